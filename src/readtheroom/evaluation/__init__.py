@@ -1,0 +1,1 @@
+"""Evaluation: annotator agreement, Stage I and Stage II metrics, reports, review."""
