@@ -11,7 +11,7 @@ $(STAMP): pyproject.toml Makefile
 	$(PY) -m pip install --quiet --upgrade pip
 	# mediapipe 0.10.14 ships its .tflite models; --no-deps keeps jax (unused) out.
 	$(PY) -m pip install --quiet --no-deps mediapipe==0.10.14
-	$(PY) -m pip install --quiet -e '.[dev]'
+	$(PY) -m pip install --quiet -e '.[dev,ros2]'
 	touch $(STAMP)
 
 lint: $(STAMP)
@@ -34,3 +34,13 @@ bench: $(STAMP)
 
 clean:
 	rm -rf $(VENV) demo_out .mypy_cache .ruff_cache .pytest_cache
+
+# The review page in a real browser: Debian's chromium driven by Playwright's Python
+# package (never `playwright install`: its browser download fails here). apt runs only
+# when /usr/bin/chromium is missing.
+test-browser: $(STAMP)
+	test -x /usr/bin/chromium || { \
+	  if [ "$$(id -u)" = 0 ]; then SUDO=; else SUDO=sudo; fi; \
+	  $$SUDO apt-get update && $$SUDO apt-get install -y chromium chromium-driver; }
+	$(PY) -c "import playwright" 2>/dev/null || $(PY) -m pip install --quiet -e '.[browser]'
+	$(VENV)/bin/pytest -q -m browser

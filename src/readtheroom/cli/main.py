@@ -18,8 +18,18 @@ from readtheroom.errors import ReadTheRoomError
 
 # One module per subcommand, in the order of the pipeline.
 COMMAND_MODULES: tuple[str, ...] = (
-    "simulate",
     "inspect",
+    "simulate",
+    "keypoints",
+    "train",
+    "detect",
+    "evaluate",
+    "annotations",
+    "review",
+    "reason",
+    "run",
+    "demo",
+    "ros2",
 )
 
 

@@ -1,1 +1,84 @@
-"""decisions"""
+"""Decisions beyond the paper: calibrated belief over time, cost-aware actions, and a
+value-of-information gate (paper appendix "Caveats and Limitations: POMDP Soundness").
+
+Per person, the engine keeps a :class:`BeliefFilter` and calls, each step::
+
+    if gate.should_call(filt.p_interact, preamble_or_none, t_s):
+        result = reasoner(...)                      # Stage II
+        filt.update(calibrator.calibrate([result.p_interact])[0], t_s)
+    else:
+        filt.predict(t_s, last_action)
+    choice = policy.decide(filt.p_interact, result_or_none)   # -> Choice(action, why)
+
+Policies come from :data:`POLICIES` (prompt, threshold, pomdp), gates from :data:`GATES`
+(preamble, voi, both), calibrators from :data:`CALIBRATORS` (identity, temperature,
+platt, isotonic). See docs/decisions.md.
+"""
+
+from readtheroom.decisions.belief import BayesBridge, BeliefFilter, TransitionModel
+from readtheroom.decisions.calibration import (
+    CALIBRATORS,
+    CalibrationChoice,
+    IdentityCalibrator,
+    IsotonicCalibrator,
+    PlattCalibrator,
+    TemperatureCalibrator,
+    brier_score,
+    choose_calibrator,
+    expected_calibration_error,
+    reliability_diagram,
+)
+from readtheroom.decisions.costs import ACTIONS, Costs
+from readtheroom.decisions.model import DecisionModel
+from readtheroom.decisions.policies import (
+    POLICIES,
+    Choice,
+    Policy,
+    PomdpPolicy,
+    PromptPolicy,
+    ThresholdPolicy,
+)
+from readtheroom.decisions.pomdp import PomdpSolution, solve_pomdp
+from readtheroom.decisions.sensor import SensorModel
+from readtheroom.decisions.voi import (
+    GATES,
+    BothGate,
+    Gate,
+    PreambleGate,
+    VoiGate,
+    expected_value_of_information,
+)
+
+__all__ = [
+    "ACTIONS",
+    "CALIBRATORS",
+    "GATES",
+    "POLICIES",
+    "BayesBridge",
+    "BeliefFilter",
+    "BothGate",
+    "CalibrationChoice",
+    "Choice",
+    "Costs",
+    "DecisionModel",
+    "Gate",
+    "IdentityCalibrator",
+    "IsotonicCalibrator",
+    "PlattCalibrator",
+    "Policy",
+    "PomdpPolicy",
+    "PomdpSolution",
+    "PreambleGate",
+    "PromptPolicy",
+    "SensorModel",
+    "TemperatureCalibrator",
+    "ThresholdPolicy",
+    "TransitionModel",
+    "VoiGate",
+    "brier_score",
+    "choose_calibrator",
+    "expected_calibration_error",
+    "expected_value_of_information",
+    "reliability_diagram",
+    "solve_pomdp",
+]

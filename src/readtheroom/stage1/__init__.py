@@ -1,1 +1,44 @@
-"""stage1"""
+"""Stage I: cheap preamble detectors that decide when a VLM call is worth making.
+
+Public API::
+
+    head_features, window_features         # the paper's 7 head features, 21 statistics
+    GazeShiftDetector                      # scikit-learn estimator (HistGradientBoosting)
+    GateConfig, PreambleGate               # thresholds; streaming gate (update/reset/scores)
+    detect_events, score_frames            # batch: same events as streaming
+    build_training_set, train_detector     # windows from annotations; grid search
+    distance_only_events, every_2s_calls   # the paper's baselines
+"""
+
+from readtheroom.stage1.baselines import distance_only_events, every_2s_calls
+from readtheroom.stage1.config import GateConfig
+from readtheroom.stage1.dataset import TrainingSet, build_training_set
+from readtheroom.stage1.detector import GazeShiftDetector
+from readtheroom.stage1.features import (
+    FEATURE_NAMES,
+    FEATURE_VERSION,
+    HEAD_FEATURE_NAMES,
+    head_features,
+    window_features,
+)
+from readtheroom.stage1.gate import PreambleGate, detect_events, score_frames
+from readtheroom.stage1.training import TrainResult, train_detector
+
+__all__ = [
+    "FEATURE_NAMES",
+    "FEATURE_VERSION",
+    "HEAD_FEATURE_NAMES",
+    "GateConfig",
+    "GazeShiftDetector",
+    "PreambleGate",
+    "TrainResult",
+    "TrainingSet",
+    "build_training_set",
+    "detect_events",
+    "distance_only_events",
+    "every_2s_calls",
+    "head_features",
+    "score_frames",
+    "train_detector",
+    "window_features",
+]

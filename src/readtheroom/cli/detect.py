@@ -1,0 +1,63 @@
+"""``readtheroom detect RECORDING --model model.skops --out events.jsonl``: Stage I events."""
+
+from __future__ import annotations
+
+import argparse
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+
+def register(sub: Any) -> None:
+    parser: argparse.ArgumentParser = sub.add_parser(
+        "detect",
+        help="run the Stage I gate over a recording: gaze-shift and proxemic events",
+        description="Without --keypoints, runs perception (the default backend) first.",
+    )
+    parser.add_argument("recording", help="bag or video")
+    parser.add_argument("--model", required=True, help="detector from `readtheroom train`")
+    parser.add_argument("--keypoints", help="keypoints Parquet of the recording (skips perception)")
+    parser.add_argument("--out", required=True, help="events JSONL to write")
+    parser.add_argument("--threshold", type=float, default=0.5, help="gaze probability threshold")
+    parser.add_argument("--near-m", type=float, default=1.2, help="proxemic entry distance")
+    parser.add_argument("--far-m", type=float, default=4.0, help="ignore people beyond this")
+    parser.add_argument(
+        "--merge-s", type=float, default=1.0, help="merge triggers closer than this"
+    )
+    parser.add_argument("--min-conf", type=float, default=0.0, help="keypoint confidence floor")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from readtheroom.atomic import write_jsonl
+    from readtheroom.formats import read_keypoints
+    from readtheroom.stage1 import GateConfig, GazeShiftDetector, detect_events
+
+    detector = GazeShiftDetector.load(args.model)
+    if args.keypoints:
+        keypoints = read_keypoints(args.keypoints)
+    else:
+        from readtheroom.perception import extract_keypoints
+
+        keypoints = extract_keypoints(args.recording)
+    config = GateConfig(
+        fps=detector.fps,
+        window_s=detector.window_s,
+        threshold=args.threshold,
+        near_m=args.near_m,
+        far_m=args.far_m,
+        merge_s=args.merge_s,
+        min_conf=args.min_conf,
+    )
+    events = detect_events(keypoints, detector, config, recording=Path(args.recording).stem)
+    write_jsonl(args.out, (e.to_dict() for e in events))
+    kinds = Counter(e.kind.value for e in events)
+    print(
+        f"{len(events)} event(s) ({kinds.get('gaze', 0)} gaze, {kinds.get('proxemic', 0)} "
+        f"proxemic) for {keypoints['track_id'].nunique()} track(s); wrote {args.out}"
+    )
+    for e in events:
+        print(
+            f"  {e.t_trigger_s:7.2f} s  person {e.track_id:<3} {e.kind.value:<8} score {e.score:.2f}"
+        )
+    return 0

@@ -1,0 +1,47 @@
+"""``readtheroom eval policies DATASET_DIR --model model.skops --out DIR``: every decision
+policy x VLM gate on the test split (calibrated on train), against the simulator's truth."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+
+def register(sub: Any) -> None:
+    parser: argparse.ArgumentParser = sub.add_parser(
+        "policies",
+        help="policies (prompt, threshold, pomdp) x gates (preamble, voi, both) on the test split",
+        description="Calibrate Stage II on the train split, then replay every policy x gate "
+        "on the test split and write DIR/policies.json, calibration.json, policies.png and "
+        "reliability.png. Stage II is the keypoint `heuristic` backend (no model, no clips).",
+    )
+    parser.add_argument("dataset_dir", type=Path, help="a dataset folder (dataset.json)")
+    parser.add_argument("--model", type=Path, required=True, help="Stage I gaze model (.skops)")
+    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument("--seed", type=int, default=0, help="Stage II sampling seed")
+    parser.add_argument(
+        "--strategy", default="consistency", help="Stage II strategy (consistency | critique)"
+    )
+    for name, default, what in (
+        ("r-hit", 0.5, "reward of approaching an interactant"),
+        ("c-intrude", 1.0, "cost of approaching a person without intent"),
+        ("c-miss", 0.5, "cost of leaving an interactant"),
+        ("c-probe", 0.05, "cost of one 2 s probe step"),
+        ("c-vlm", 0.02, "cost of one Stage II call"),
+    ):
+        parser.add_argument(f"--{name}", type=float, default=default, help=f"{what} ({default})")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from readtheroom.decisions import Costs
+    from readtheroom.evaluation.policies import evaluate_dataset
+
+    costs = Costs(args.r_hit, args.c_intrude, args.c_miss, args.c_probe, args.c_vlm)
+    result = evaluate_dataset(
+        args.dataset_dir, args.model, args.out, costs, seed=args.seed, strategy=args.strategy
+    )
+    print(result)
+    print(f"wrote {args.out / 'policies.json'}, calibration.json, policies.png, reliability.png")
+    return 0

@@ -1,0 +1,37 @@
+"""``readtheroom eval stage1 DATASET_DIR --model model.skops --out DIR``."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+
+def register(sub: Any) -> None:
+    parser: argparse.ArgumentParser = sub.add_parser(
+        "stage1",
+        help="Stage I against the paper's baselines on the test split",
+        description="Writes DIR/metrics.json, episodes.csv, comparison.md, events_*.jsonl "
+        "and the figures baselines.png, preamble_distances.png, glance_velocities.png.",
+    )
+    parser.add_argument("dataset", help="dataset folder (with dataset.json)")
+    parser.add_argument("--model", required=True, help="detector from `readtheroom train`")
+    parser.add_argument("--out", required=True, help="output folder")
+    parser.add_argument("--split", default="test", help="episodes to evaluate (default test)")
+    parser.add_argument("--threshold", type=float, default=0.5, help="gaze probability threshold")
+    parser.add_argument("--tolerance-s", type=float, default=1.0, help="timing tolerance")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from readtheroom.evaluation.stage1 import evaluate_stage1, write_stage1
+    from readtheroom.formats import read_dataset
+    from readtheroom.stage1 import GateConfig, GazeShiftDetector
+
+    detector = GazeShiftDetector.load(args.model)
+    dataset = read_dataset(args.dataset)
+    config = GateConfig(fps=detector.fps, window_s=detector.window_s, threshold=args.threshold)
+    result = evaluate_stage1(dataset, detector, config, args.split, args.tolerance_s)
+    written = write_stage1(result, args.out, dataset, detector, config)
+    print(result)
+    print(f"wrote {len(written)} file(s) to {args.out}")
+    return 0

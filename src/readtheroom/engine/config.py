@@ -1,0 +1,52 @@
+"""What the engine needs to know, in one frozen record."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from readtheroom.stage1 import GateConfig
+
+
+@dataclass(frozen=True)
+class EngineConfig:
+    """Configuration of one pipeline run (perception -> Stage I -> Stage II -> decisions).
+
+    ``keypoints_path`` switches perception to the ``precomputed`` backend. ``ring_s`` is
+    derived from the gate window and clip padding unless given.
+    """
+
+    model_path: Path
+    pose: str = "mediapipe"
+    pose_options: dict[str, Any] = field(default_factory=dict)
+    keypoints_path: Path | None = None
+    vlm: str = "heuristic"
+    vlm_options: dict[str, Any] = field(default_factory=dict)
+    strategy: str = "consistency"
+    prompts: str = "paper"
+    k: int = 5
+    temperature: float = 0.7
+    eta: float = 0.4
+    seed: int = 0
+    gate: GateConfig = field(default_factory=GateConfig)
+    pad_s: float = 2.0
+    proxemic_s: float = 2.0
+    clip_dir: Path | None = None
+    cache_path: Path | None = None
+    blur_bystanders: bool = False
+    recording: str = ""
+    policy: str = "prompt"
+    gate_kind: str = "preamble"
+    ring_s: float | None = None
+
+    @property
+    def pose_backend(self) -> str:
+        return "precomputed" if self.keypoints_path is not None else self.pose
+
+    @property
+    def horizon_s(self) -> float:
+        """How far back the ring must reach: window + padding before + padding after."""
+        if self.ring_s is not None:
+            return self.ring_s
+        return self.gate.window_s + 2 * self.pad_s + max(self.proxemic_s, 0.0) + 0.5

@@ -1,0 +1,311 @@
+"""The streaming engine: frames in, decisions out.
+
+Per frame: perception, the Stage I gate, and bookkeeping; Stage II (clip encoding and the
+VLM) runs on a background loop, so the frame loop never waits on a VLM. Every person
+starts at Probe (the default); a Stage II answer replaces it; a failed answer falls back
+to Probe with the reason. Buffers are bounded by the clip horizon, not the recording.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import logging
+import time
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from readtheroom.engine.config import EngineConfig
+from readtheroom.engine.ring import FrameRing
+from readtheroom.engine.worker import BackgroundLoop
+from readtheroom.errors import ReadTheRoomError
+from readtheroom.formats.keypoints import table_from_observations
+from readtheroom.records import (
+    Action,
+    Clip,
+    Decision,
+    Frame,
+    FramePeople,
+    PreambleEvent,
+    ReasoningResult,
+)
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """One finished Stage II job: the event, its clip and the reasoning (or the error)."""
+
+    event: PreambleEvent
+    clip: Clip | None
+    result: ReasoningResult | None
+    error: str | None
+    decision: Decision
+
+
+@dataclass
+class _Pending:
+    event: PreambleEvent
+    start_s: float
+    end_s: float
+
+
+class Engine:
+    """Runs the pipeline on a stream of frames.
+
+    Components can be injected (tests inject a slow backend); otherwise they are built
+    from ``config``. ``process_frame`` returns the decisions that became ready since the
+    previous call; ``close`` waits for the Stage II work still in flight.
+    """
+
+    def __init__(
+        self,
+        config: EngineConfig,
+        fps: float,
+        *,
+        pose: Any = None,
+        detector: Any = None,
+        reasoner: Any = None,
+    ) -> None:
+        from readtheroom.stage1 import GazeShiftDetector, PreambleGate
+
+        self.config = config
+        self.fps = fps
+        self.detector = (
+            detector if detector is not None else GazeShiftDetector.load(config.model_path)
+        )
+        self.gate = PreambleGate(self.detector, config.gate, recording=config.recording)
+        self.pose = pose if pose is not None else _build_pose(config)
+        self.reasoner = reasoner if reasoner is not None else build_reasoner(config)
+        self.clip_dir = config.clip_dir
+        horizon = config.horizon_s
+        self.ring = FrameRing(horizon, fps)
+        self._people: deque[FramePeople] = deque(maxlen=self.ring._frames.maxlen)
+        self._scores: deque[tuple[float, dict[int, float]]] = deque(maxlen=self.ring._frames.maxlen)
+        self._pending: list[_Pending] = []
+        self._futures: list[tuple[_Pending, concurrent.futures.Future[Outcome]]] = []
+        self._known_tracks: set[int] = set()
+        self._ready: list[Decision] = []
+        self.outcomes: list[Outcome] = []
+        self.events: list[PreambleEvent] = []
+        self.decisions: list[Decision] = []
+        self.latest_people: FramePeople | None = None
+        self.latest_action: dict[int, Action] = {}
+        self.frame_times_s: list[float] = []
+        self._loop = BackgroundLoop()
+        self._last_t_s = 0.0
+
+    # -- the frame loop -------------------------------------------------------------
+    def process_frame(self, frame: Frame, people: FramePeople | None = None) -> list[Decision]:
+        t0 = time.perf_counter()
+        self.ring.push(frame)
+        if people is None:
+            people = self.pose.process(frame)
+        self.latest_people = people
+        self._people.append(people)
+        self._last_t_s = frame.t_s
+        for person in people.people:
+            if person.track_id not in self._known_tracks:
+                self._known_tracks.add(person.track_id)
+                self._emit(
+                    Decision(
+                        t_s=frame.t_s,
+                        track_id=person.track_id,
+                        action=Action.PROBE,
+                        why="default: new person, no preamble yet",
+                    )
+                )
+        for event in self.gate.update(people):
+            self.events.append(event)
+            start_s, end_s = self._clip_window(event)
+            self._pending.append(_Pending(event, start_s, end_s))
+        self._scores.append((frame.t_s, dict(self.gate.scores)))
+        self._launch_due(frame.t_s)
+        self._collect()
+        self.frame_times_s.append(time.perf_counter() - t0)
+        return self._take_ready()
+
+    def close(self, timeout_s: float = 600.0) -> list[Decision]:
+        """Cut the clips still waiting for their padding, then wait for Stage II."""
+        self._launch_due(float("inf"))
+        deadline = time.monotonic() + timeout_s
+        for _pending, fut in list(self._futures):
+            remaining = max(0.0, deadline - time.monotonic())
+            try:
+                fut.result(timeout=remaining)
+            except concurrent.futures.TimeoutError:
+                log.warning("Stage II still busy after %.0f s; giving up on the rest", timeout_s)
+                break
+        self._collect()
+        self._loop.close()
+        return self._take_ready()
+
+    # -- internals ------------------------------------------------------------------
+    def _clip_window(self, event: PreambleEvent) -> tuple[float, float]:
+        from readtheroom.stage2 import clip_window
+
+        return clip_window(event, pad_s=self.config.pad_s, proxemic_s=self.config.proxemic_s)
+
+    def _launch_due(self, now_s: float) -> None:
+        due = [p for p in self._pending if p.end_s <= now_s + 0.5 / self.fps]
+        if not due:
+            return
+        self._pending = [p for p in self._pending if p not in due]
+        for p in due:
+            frames = self.ring.window(p.start_s, p.end_s)
+            if not frames:
+                log.warning("event %s: no frames left for its clip", p.event.event_id)
+                continue
+            people = [fp for fp in self._people if p.start_s - 1e-6 <= fp.t_s <= p.end_s + 1e-6]
+            table = table_from_observations(people)
+            green = tuple(
+                t
+                for t, scores in self._scores
+                if p.start_s <= t <= p.end_s
+                and scores.get(p.event.track_id, 0.0) >= self.config.gate.threshold
+            )
+            fut = self._loop.submit(self._stage_two(p, frames, table, green))
+            self._futures.append((p, fut))
+
+    async def _stage_two(
+        self, p: _Pending, frames: list[Frame], table: Any, green: tuple[float, ...]
+    ) -> Outcome:
+        from readtheroom.stage2 import ClipContext, cut_clip
+
+        t0 = time.perf_counter()
+        event = p.event
+        clip: Clip | None = None
+        ctx = ClipContext.for_event(
+            event,
+            table,
+            self.fps,
+            green,
+            pad_s=self.config.pad_s,
+            proxemic_s=self.config.proxemic_s,
+        )
+        focal = ctx.focal_track
+        others = table[table["track_id"] != event.track_id].reset_index(drop=True)
+        try:
+            out = self._clip_path(event)
+            clip = await self._loop.in_thread(
+                lambda: cut_clip(
+                    frames,
+                    event,
+                    focal,
+                    out,
+                    fps=self.fps,
+                    green_t_s=green,
+                    others=others,
+                    blur_bystanders=self.config.blur_bystanders,
+                )
+            )
+            result: ReasoningResult = await self.reasoner.reason(clip, ctx)
+        except ReadTheRoomError as err:
+            why = f"fallback: Stage II failed ({err})"
+            log.warning("event %s: %s", event.event_id, why)
+            decision = Decision(
+                t_s=p.end_s,
+                track_id=event.track_id,
+                action=Action.PROBE,
+                why=why,
+                event_id=event.event_id,
+                latency_s=time.perf_counter() - t0,
+            )
+            return Outcome(event, clip, None, str(err), decision)
+        decision = Decision(
+            t_s=p.end_s,
+            track_id=event.track_id,
+            action=result.action,
+            why=result.justification or ("deferred: uncertain" if result.deferred else ""),
+            event_id=event.event_id,
+            intent=result.intent,
+            uncertainty=result.uncertainty,
+            latency_s=time.perf_counter() - t0,
+        )
+        return Outcome(event, clip, result, None, decision)
+
+    def _clip_path(self, event: PreambleEvent) -> Path:
+        if self.clip_dir is None:
+            import tempfile
+
+            self.clip_dir = Path(tempfile.mkdtemp(prefix="readtheroom-clips-"))
+        self.clip_dir.mkdir(parents=True, exist_ok=True)
+        return self.clip_dir / f"{event.event_id}.mp4"
+
+    def _collect(self) -> None:
+        still: list[tuple[_Pending, concurrent.futures.Future[Outcome]]] = []
+        for p, fut in self._futures:
+            if not fut.done():
+                still.append((p, fut))
+                continue
+            try:
+                outcome = fut.result()
+            except Exception as err:  # a bug in a backend must not kill the robot's loop
+                log.exception("event %s: Stage II crashed", p.event.event_id)
+                outcome = Outcome(
+                    p.event,
+                    None,
+                    None,
+                    repr(err),
+                    Decision(
+                        t_s=p.end_s,
+                        track_id=p.event.track_id,
+                        action=Action.PROBE,
+                        why=f"fallback: Stage II crashed ({type(err).__name__})",
+                        event_id=p.event.event_id,
+                    ),
+                )
+            self.outcomes.append(outcome)
+            self._emit(outcome.decision)
+        self._futures = still
+
+    def _emit(self, decision: Decision) -> None:
+        self.latest_action[decision.track_id] = decision.action
+        self.decisions.append(decision)
+        self._ready.append(decision)
+
+    def _take_ready(self) -> list[Decision]:
+        ready, self._ready = self._ready, []
+        return ready
+
+    @property
+    def busy(self) -> int:
+        """Stage II jobs waiting for padding or in flight."""
+        return len(self._pending) + len(self._futures)
+
+    def annotate(self, frame: Frame) -> np.ndarray:
+        """The frame with every tracked person's box and current action, for monitoring."""
+        from readtheroom.engine.overlay import draw_people
+
+        return draw_people(frame.rgb, self.latest_people, self.latest_action, self.gate.scores)
+
+
+def _build_pose(config: EngineConfig) -> Any:
+    from readtheroom.perception import create_backend
+
+    options = dict(config.pose_options)
+    if config.keypoints_path is not None:
+        options.setdefault("path", config.keypoints_path)
+    return create_backend(config.pose_backend, **options)
+
+
+def build_reasoner(config: EngineConfig) -> Any:
+    from readtheroom.stage2 import Reasoner, ResponseCache
+    from readtheroom.stage2 import create_backend as create_vlm
+
+    backend = create_vlm(config.vlm, **config.vlm_options)
+    cache = ResponseCache(config.cache_path) if config.cache_path is not None else None
+    return Reasoner(
+        backend,
+        strategy=config.strategy,
+        prompts=config.prompts,
+        cache=cache,
+        k=config.k,
+        temperature=config.temperature,
+        eta=config.eta,
+        seed=config.seed,
+    )

@@ -1,0 +1,99 @@
+"""The batch path: Stage I over a whole keypoints table, then Stage II per event.
+
+It gives the same decisions as the streaming engine on the same recording (the test
+suite checks it); evaluation uses it where frame-by-frame streaming adds nothing.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from readtheroom.engine.config import EngineConfig
+from readtheroom.engine.engine import Outcome, build_reasoner
+from readtheroom.errors import ReadTheRoomError
+from readtheroom.records import Action, Decision, PreambleEvent
+
+
+def run_batch(
+    recording: str | Path,
+    keypoints: pd.DataFrame,
+    config: EngineConfig,
+    out_dir: Path,
+    *,
+    detector: Any = None,
+    reasoner: Any = None,
+) -> list[Outcome]:
+    """Every Stage II outcome of one recording, in event order."""
+    from readtheroom.recordings import open_recording
+    from readtheroom.stage1 import GazeShiftDetector, detect_events, score_frames
+    from readtheroom.stage2 import ClipContext, clip_window, cut_clip
+
+    det = detector if detector is not None else GazeShiftDetector.load(config.model_path)
+    rsn = reasoner if reasoner is not None else build_reasoner(config)
+    events = detect_events(keypoints, det, config.gate, recording=config.recording)
+    scores = score_frames(keypoints, det, config.gate)
+    flagged = scores[scores["p_gaze"] >= config.gate.threshold]
+    outcomes: list[Outcome] = []
+    with open_recording(recording) as rec:
+        fps = rec.fps
+        for event in events:
+            start_s, end_s = clip_window(event, pad_s=config.pad_s, proxemic_s=config.proxemic_s)
+            in_window = keypoints[
+                (keypoints["t_s"] >= start_s - 1e-6) & (keypoints["t_s"] <= end_s + 1e-6)
+            ]
+            others = in_window[in_window["track_id"] != event.track_id].reset_index(drop=True)
+            green = tuple(
+                float(t)
+                for t in flagged.loc[
+                    (flagged["track_id"] == event.track_id)
+                    & (flagged["t_s"] >= start_s)
+                    & (flagged["t_s"] <= end_s),
+                    "t_s",
+                ]
+            )
+            ctx = ClipContext.for_event(
+                event, keypoints, fps, green, pad_s=config.pad_s, proxemic_s=config.proxemic_s
+            )
+            frames = list(rec.frames(start_s=start_s, end_s=end_s))
+            out_dir.mkdir(parents=True, exist_ok=True)
+            try:
+                clip = cut_clip(
+                    frames,
+                    event,
+                    ctx.focal_track,
+                    out_dir / f"{event.event_id}.mp4",
+                    fps=fps,
+                    green_t_s=green,
+                    others=others,
+                    blur_bystanders=config.blur_bystanders,
+                )
+                result = asyncio.run(rsn.reason(clip, ctx))
+            except ReadTheRoomError as err:
+                outcomes.append(_fallback(event, end_s, str(err)))
+                continue
+            decision = Decision(
+                t_s=end_s,
+                track_id=event.track_id,
+                action=result.action,
+                why=result.justification,
+                event_id=event.event_id,
+                intent=result.intent,
+                uncertainty=result.uncertainty,
+            )
+            outcomes.append(Outcome(event, clip, result, None, decision))
+    return outcomes
+
+
+def _fallback(event: PreambleEvent, t_s: float, error: str) -> Outcome:
+    decision = Decision(
+        t_s=t_s,
+        track_id=event.track_id,
+        action=Action.PROBE,
+        why=f"fallback: Stage II failed ({error})",
+        event_id=event.event_id,
+    )
+    return Outcome(event, None, None, error, decision)

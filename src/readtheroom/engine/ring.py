@@ -1,0 +1,38 @@
+"""A bounded ring of recent frames: long enough to cut any clip the gate can ask for,
+never growing with the recording's length."""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+from readtheroom.records import Frame
+
+
+class FrameRing:
+    """Keeps the last ``horizon_s`` seconds of frames (at ``fps``), oldest first."""
+
+    def __init__(self, horizon_s: float, fps: float) -> None:
+        if horizon_s <= 0 or fps <= 0:
+            raise ValueError("FrameRing needs a positive horizon and fps")
+        self.horizon_s = horizon_s
+        self.fps = fps
+        self._frames: deque[Frame] = deque(maxlen=max(2, math.ceil(horizon_s * fps) + 2))
+
+    def push(self, frame: Frame) -> None:
+        self._frames.append(frame)
+
+    def window(self, start_s: float, end_s: float) -> list[Frame]:
+        """Frames with ``start_s <= t_s <= end_s`` still in the ring (half a frame of slack)."""
+        slack = 0.5 / self.fps
+        return [f for f in self._frames if start_s - slack <= f.t_s <= end_s + slack]
+
+    @property
+    def oldest_t_s(self) -> float | None:
+        return self._frames[0].t_s if self._frames else None
+
+    def __len__(self) -> int:
+        return len(self._frames)
+
+    def clear(self) -> None:
+        self._frames.clear()

@@ -1,0 +1,395 @@
+"""The ROS 2 node: camera topics in, the streaming engine, decisions and a monitor image out.
+
+Subscribes to the RGB topic (sensor_msgs/Image or CompressedImage), the depth topic
+(sensor_msgs/Image, 32FC1 metres or 16UC1 millimetres) and the velocity commands
+(geometry_msgs/Twist); pairs depth with RGB by header stamp; turns each pair into a
+:class:`~readtheroom.records.Frame` whose ``t_s`` counts from the first frame's stamp; runs
+the engine; publishes every decision as std_msgs/String JSON and the annotated frame as
+sensor_msgs/Image rgb8 (only while someone subscribes to it).
+
+Only rclpy API that ROS 2 Humble has too is used (the paper's robot runs Humble):
+``rclpy.init(context=, domain_id=)``, ``Node``, ``create_subscription`` /
+``create_publisher`` with ``QoSProfile``, ``SingleThreadedExecutor.spin_once``.
+The node wraps an rclpy ``Node`` rather than subclassing it, so the module type-checks
+with or without the ``ros2`` extra installed.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import signal
+import statistics
+import threading
+import types
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+from readtheroom.engine.ros2_convert import (
+    FrameClock,
+    Paired,
+    StampPairer,
+    decision_json,
+    image_fields,
+    make_frame,
+    stamp_s,
+)
+from readtheroom.engine.ros2_env import import_rclpy
+from readtheroom.errors import ReadTheRoomError
+from readtheroom.records import Decision, FloatArray, Frame, Twist
+
+rclpy = import_rclpy()
+
+from geometry_msgs.msg import Twist as TwistMsg  # noqa: E402  (after the rclpy check)
+from rclpy.context import Context  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import (  # noqa: E402
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_profile_sensor_data,
+)
+from sensor_msgs.msg import CompressedImage, Image  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
+
+from readtheroom.recordings.decode import (  # noqa: E402
+    COMPRESSED_IMAGE,
+    IMAGE,
+    decode_depth,
+    decode_image,
+    decode_twist,
+)
+from readtheroom.recordings.writer import (  # noqa: E402
+    DEFAULT_DEPTH_TOPIC,
+    DEFAULT_RGB_TOPIC,
+    DEFAULT_TWIST_TOPIC,
+)
+
+logger = logging.getLogger(__name__)
+
+DEFAULT_DECISION_TOPIC = "/readtheroom/decision"
+DEFAULT_IMAGE_TOPIC = "/readtheroom/annotated"
+FALLBACK_FPS = 15.0  # the paper's robot streams at 15 fps
+
+
+class StreamingEngine(Protocol):
+    """What the node needs from :class:`readtheroom.engine.Engine`."""
+
+    def process_frame(self, frame: Frame) -> list[Decision]: ...
+
+    def annotate(self, frame: Frame) -> np.ndarray: ...
+
+    def close(self, timeout_s: float = ...) -> list[Decision]: ...
+
+
+# fps -> engine. The engine sizes its frame ring and clips by the frame rate, which a
+# live topic only reveals once a few frames have arrived.
+EngineFactory = Callable[[float], StreamingEngine]
+
+
+@dataclass(frozen=True)
+class NodeConfig:
+    """Topics and timing of the node. An empty topic name switches that stream off.
+
+    ``rgb_compressed=None`` takes CompressedImage when the topic ends in ``/compressed``
+    (the image_transport convention). ``fps=None`` measures the rate from the first
+    ``fps_probe_frames`` stamps; depth pairs with RGB within half a frame period, as in
+    the bag reader (:class:`~readtheroom.engine.ros2_convert.StampPairer`). ``reliable`` subscribes RELIABLE with ``queue_depth``
+    (replays that must not drop a frame); the default is the sensor-data profile (best
+    effort, shallow queue: under load the node drops frames instead of falling behind).
+    """
+
+    rgb_topic: str = DEFAULT_RGB_TOPIC + "/compressed"
+    rgb_compressed: bool | None = None
+    depth_topic: str = DEFAULT_DEPTH_TOPIC
+    twist_topic: str = DEFAULT_TWIST_TOPIC
+    decision_topic: str = DEFAULT_DECISION_TOPIC
+    image_topic: str = DEFAULT_IMAGE_TOPIC
+    fps: float | None = None
+    fps_probe_frames: int = 8
+    max_wait_s: float = 0.3
+    reliable: bool = False
+    queue_depth: int = 5
+    close_timeout_s: float = 120.0
+    node_name: str = "readtheroom"
+
+    @property
+    def compressed(self) -> bool:
+        if self.rgb_compressed is not None:
+            return self.rgb_compressed
+        return self.rgb_topic.rstrip("/").endswith("/compressed")
+
+
+@dataclass
+class NodeStats:
+    """Counters, for logs and tests."""
+
+    rgb_received: int = 0
+    depth_received: int = 0
+    twist_received: int = 0
+    frames_processed: int = 0
+    frames_refused: int = 0  # stamp not after the previous frame's
+    bad_messages: int = 0
+    decisions_published: int = 0
+    images_published: int = 0
+    fps: float | None = None
+
+
+@dataclass(frozen=True)
+class NodeRun:
+    """What :func:`run_node` returns once the node has stopped."""
+
+    stats: NodeStats
+    decisions: tuple[Decision, ...]
+
+
+def init_context(domain_id: int | None = None, ros_args: Sequence[str] | None = None) -> Context:
+    """A fresh rclpy context, without rclpy's signal handlers.
+
+    rclpy's default SIGINT handler shuts every context down (on Humble) before our code
+    sees the interrupt, and then the decisions still in Stage II could not be published.
+    Without it, Ctrl-C is an ordinary KeyboardInterrupt and the node drains first.
+    """
+    context = Context()
+    kwargs: dict[str, Any] = {}
+    options = getattr(rclpy.signals, "SignalHandlerOptions", None)
+    if options is not None:
+        kwargs["signal_handler_options"] = options.NO
+    args = None if ros_args is None else ["readtheroom", *ros_args]
+    rclpy.init(args=args, context=context, domain_id=domain_id, **kwargs)
+    return context
+
+
+def _message_qos(config: NodeConfig) -> QoSProfile:
+    if not config.reliable:
+        return qos_profile_sensor_data
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=config.queue_depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+    )
+
+
+class ReadTheRoomNode:
+    """The engine behind ROS topics. ``node`` is the rclpy node to add to an executor."""
+
+    def __init__(
+        self,
+        engine_factory: EngineFactory,
+        config: NodeConfig | None = None,
+        *,
+        context: Context | None = None,
+    ) -> None:
+        self.config = config or NodeConfig()
+        self.stats = NodeStats()
+        self.decisions: list[Decision] = []
+        self._factory = engine_factory
+        self._engine: StreamingEngine | None = None
+        self._early: list[tuple[Frame, Any]] = []  # frames before the rate is known
+        self._clock = FrameClock()
+        self._twist: Twist | None = None
+        self._finished = False
+        self._warned = 0
+        cfg = self.config
+        self._pairer: StampPairer[Any, Any] = StampPairer(
+            use_depth=bool(cfg.depth_topic),
+            half_period_s=0.5 / (cfg.fps or FALLBACK_FPS),
+            max_wait_s=cfg.max_wait_s,
+        )
+        self._depth_cache: tuple[Any, FloatArray] | None = None  # (message, decoded)
+        self.node = rclpy.create_node(cfg.node_name, context=context)
+        qos = _message_qos(cfg)
+        rgb_type = CompressedImage if cfg.compressed else Image
+        self.node.create_subscription(rgb_type, cfg.rgb_topic, self._on_rgb, qos)
+        if cfg.depth_topic:
+            self.node.create_subscription(Image, cfg.depth_topic, self._on_depth, qos)
+        if cfg.twist_topic:
+            self.node.create_subscription(TwistMsg, cfg.twist_topic, self._on_twist, qos)
+        decision_qos = QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE
+        )
+        self._decision_pub = self.node.create_publisher(String, cfg.decision_topic, decision_qos)
+        self._image_pub = (
+            self.node.create_publisher(Image, cfg.image_topic, qos_profile_sensor_data)
+            if cfg.image_topic
+            else None
+        )
+        if cfg.fps is not None:
+            self._start_engine(cfg.fps)
+        logger.info(
+            "listening on %s (%s)%s; decisions on %s",
+            cfg.rgb_topic,
+            "CompressedImage" if cfg.compressed else "Image",
+            f", depth {cfg.depth_topic}" if cfg.depth_topic else "",
+            cfg.decision_topic,
+        )
+
+    # -- callbacks ------------------------------------------------------------------
+    def _on_rgb(self, msg: Any) -> None:
+        self.stats.rgb_received += 1
+        for pair in self._pairer.add_rgb(self._stamp(msg), msg):
+            self._process(pair)
+
+    def _on_depth(self, msg: Any) -> None:
+        self.stats.depth_received += 1
+        for pair in self._pairer.add_depth(self._stamp(msg), msg):
+            self._process(pair)
+
+    def _stamp(self, msg: Any) -> float:
+        # A driver that leaves header.stamp at zero gets the arrival time instead, as the
+        # bag reader falls back to the log time.
+        t_s = stamp_s(msg.header.stamp)
+        if t_s == 0.0:
+            t_s = self.node.get_clock().now().nanoseconds * 1e-9
+        return t_s
+
+    def _on_twist(self, msg: Any) -> None:
+        self.stats.twist_received += 1
+        self._twist = decode_twist(msg)
+
+    # -- frames ---------------------------------------------------------------------
+    def _process(self, pair: Paired[Any, Any]) -> None:
+        cfg = self.config
+        try:
+            rgb = decode_image(
+                pair.rgb, COMPRESSED_IMAGE if cfg.compressed else IMAGE, topic=cfg.rgb_topic
+            )
+            depth = None if pair.depth is None else self._decode_depth(pair.depth)
+        except ReadTheRoomError as err:
+            self.stats.bad_messages += 1
+            self._warn(f"skipped a frame: {err}")
+            return
+        tick = self._clock.tick(pair.stamp_s)
+        if tick is None:
+            self.stats.frames_refused += 1
+            self._warn(f"{cfg.rgb_topic}: stamp {pair.stamp_s:.3f} is not after the last frame's")
+            return
+        frame = make_frame(tick[0], tick[1], rgb, depth, self._twist)
+        header = pair.rgb.header
+        if self._engine is None:
+            self._early.append((frame, header))
+            if len(self._early) >= cfg.fps_probe_frames:
+                self._start_engine(self._measured_fps())
+            return
+        self._run(frame, header)
+
+    def _decode_depth(self, msg: Any) -> FloatArray:
+        # A slower depth stream serves several frames with one message: decode it once.
+        if self._depth_cache is None or self._depth_cache[0] is not msg:
+            self._depth_cache = (msg, decode_depth(msg, IMAGE, topic=self.config.depth_topic))
+        return self._depth_cache[1]
+
+    def _run(self, frame: Frame, header: Any) -> None:
+        assert self._engine is not None
+        self._publish(self._engine.process_frame(frame))
+        self.stats.frames_processed += 1
+        if self._image_pub is not None and self._image_pub.get_subscription_count() > 0:
+            msg = Image(**image_fields(np.asarray(self._engine.annotate(frame), dtype=np.uint8)))
+            msg.header = header
+            self._image_pub.publish(msg)
+            self.stats.images_published += 1
+
+    def _measured_fps(self) -> float:
+        times = [f.t_s for f, _ in self._early]
+        gaps = [b - a for a, b in itertools.pairwise(times) if b > a]
+        if not gaps:
+            return FALLBACK_FPS
+        fps = 1.0 / statistics.median(gaps)
+        return fps if 1.0 <= fps <= 240.0 else FALLBACK_FPS
+
+    def _start_engine(self, fps: float) -> None:
+        self.stats.fps = fps
+        self._pairer.half_period_s = 0.5 / fps
+        logger.info("starting the engine at %.1f fps", fps)
+        early, self._early = self._early, []  # taken first: a failing factory is not retried
+        self._engine = self._factory(fps)
+        for frame, header in early:
+            self._run(frame, header)
+
+    def _publish(self, decisions: list[Decision]) -> None:
+        for decision in decisions:
+            self._decision_pub.publish(String(data=decision_json(decision, self._clock.t0_s)))
+            self.decisions.append(decision)
+            self.stats.decisions_published += 1
+            logger.info(
+                "t=%.2f s person %d: %s (%s)",
+                decision.t_s,
+                decision.track_id,
+                decision.action.value,
+                decision.why,
+            )
+
+    def _warn(self, text: str) -> None:
+        # First few, then every 100th: a broken stream must not flood the log.
+        self._warned += 1
+        if self._warned <= 3 or self._warned % 100 == 0:
+            logger.warning("%s (%d so far)", text, self._warned)
+
+    # -- end ------------------------------------------------------------------------
+    def finish(self) -> list[Decision]:
+        """End of stream: process the frames still waiting, drain Stage II, publish.
+
+        Returns the decisions published by this call. Idempotent.
+        """
+        if self._finished:
+            return []
+        self._finished = True
+        before = len(self.decisions)
+        for pair in self._pairer.flush():
+            self._process(pair)
+        if self._engine is None and self._early:
+            self._start_engine(self._measured_fps())
+        if self._engine is not None:
+            self._publish(self._engine.close(timeout_s=self.config.close_timeout_s))
+        return self.decisions[before:]
+
+    def destroy(self) -> None:
+        self.node.destroy_node()
+
+
+def _interrupt(signum: int, frame: types.FrameType | None) -> None:
+    raise KeyboardInterrupt
+
+
+def run_node(
+    engine_factory: EngineFactory,
+    config: NodeConfig | None = None,
+    *,
+    domain_id: int | None = None,
+    ros_args: Sequence[str] | None = None,
+    stop: threading.Event | None = None,
+) -> NodeRun:
+    """Spin the node until Ctrl-C, SIGTERM, ``stop`` or the context's shutdown; then drain.
+
+    A second Ctrl-C while Stage II drains abandons the drain.
+    """
+    context = init_context(domain_id, ros_args)
+    in_main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _interrupt) if in_main else None
+    executor = SingleThreadedExecutor(context=context)
+    node: ReadTheRoomNode | None = None
+    try:
+        node = ReadTheRoomNode(engine_factory, config, context=context)
+        executor.add_node(node.node)
+        while context.ok() and not (stop is not None and stop.is_set()):
+            executor.spin_once(timeout_sec=0.1)
+    except KeyboardInterrupt:
+        logger.info("interrupted: draining the decisions still in Stage II")
+    finally:
+        try:
+            if node is not None:
+                node.finish()
+        finally:
+            if node is not None:
+                executor.remove_node(node.node)
+                node.destroy()
+            executor.shutdown()
+            context.try_shutdown()
+            if in_main:
+                signal.signal(signal.SIGTERM, previous)
+    if node is None:
+        return NodeRun(NodeStats(), ())
+    return NodeRun(node.stats, tuple(node.decisions))

@@ -1,0 +1,496 @@
+"""``eval policies``: every policy x gate on the test split, against the simulator's truth.
+
+Per person, the evaluation replays a stream of 2 s *ticks* (while the person is tracked
+within ``far_m``). At each tick the gate sees the person's current belief and the
+preamble that fired in the tick, if any; a call buys the Stage II answer for the clip the
+engine would send (the preamble's clip, or the last 2 s of the track without one). The
+policy then acts; Approach or Leave ends the person's episode. A person still undecided
+at the last tick is left (the robot moves on): that counts as a miss for an interactant.
+
+Answers are computed once per tick and shared by all combinations, so every combination
+sees the same Stage II behaviour and differs only in when it asks and what it does.
+Calibration, the sensor model, the transition model and the preamble likelihood ratios
+are fitted on the train split only.
+"""
+
+from __future__ import annotations
+
+import io
+import logging
+import os
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from readtheroom.atomic import write_bytes, write_json
+from readtheroom.decisions import (
+    Costs,
+    DecisionModel,
+    SensorModel,
+    TransitionModel,
+    brier_score,
+    choose_calibrator,
+    expected_calibration_error,
+    reliability_diagram,
+)
+from readtheroom.decisions.calibration import IdentityCalibrator
+from readtheroom.decisions.voi import TICK, clip_kind
+from readtheroom.errors import EvaluationError
+from readtheroom.records import Action, PreambleEvent, ReasoningResult, TriggerKind
+
+logger = logging.getLogger(__name__)
+
+PAPER = ("prompt", "preamble")  # (policy, gate) of the paper's pipeline: the first row
+
+
+@dataclass(frozen=True)
+class Tick:
+    """One 2 s step of one person: the preamble (if any) and the answer a call would buy.
+
+    ``answer_t_s`` is when that answer exists (the clip's end: a gaze clip runs on past
+    its trigger). ``answer`` may be ``None`` when Stage II failed on this clip.
+    """
+
+    t_s: float
+    preamble: PreambleEvent | None
+    answer: ReasoningResult | None
+    answer_t_s: float
+
+
+@dataclass(frozen=True)
+class PersonStream:
+    episode_id: str
+    person_id: int
+    interact: bool  # latent truth: intent == "interact"
+    t_first_s: float  # first time the person is tracked within range
+    ticks: tuple[Tick, ...]
+    t_annotated_s: float | None = None  # end of the annotated decision interval, if any
+
+
+@dataclass(frozen=True)
+class Outcome:
+    action: Action  # APPROACH or LEAVE (a timeout is LEAVE with ``timed_out``)
+    t_s: float
+    vlm_calls: int
+    timed_out: bool
+    why: str
+
+
+@dataclass(frozen=True)
+class Fitted:
+    """What was learned on the train split, and how the calibrator was chosen."""
+
+    model: DecisionModel
+    calibration: dict[str, Any] = field(default_factory=dict)
+
+
+def run_person(
+    stream: PersonStream, policy_name: str, gate_name: str, fitted: Fitted, costs: Costs
+) -> Outcome:
+    """Replay one person's ticks under one policy and gate."""
+    policy, gate = _build(policy_name, gate_name, fitted, costs)
+    return _replay(stream, policy, gate, fitted)
+
+
+def _build(policy_name: str, gate_name: str, fitted: Fitted, costs: Costs) -> tuple[Any, Any]:
+    return fitted.model.policy(policy_name, costs), fitted.model.gate(gate_name, costs)
+
+
+def _replay(stream: PersonStream, policy: Any, gate: Any, fitted: Fitted) -> Outcome:
+    filt = fitted.model.new_filter()
+    filt.reset(stream.t_first_s)
+    calls = 0
+    last = Action.PROBE
+    t_now = stream.t_first_s
+    for tick in stream.ticks:
+        t_now = max(tick.t_s, filt.t_s or tick.t_s)
+        filt.predict(t_now, last)
+        result = None
+        if gate.should_call(filt.p_interact, tick.preamble, t_now):
+            calls += 1
+            if tick.answer is not None and tick.answer.p_interact is not None:
+                result = tick.answer
+                t_now = max(tick.answer_t_s, t_now)
+                q = fitted.model.calibrate(float(tick.answer.p_interact), clip_kind(tick.preamble))
+                filt.update(q, t_now)
+        choice = policy.decide(filt.p_interact, result)
+        if choice.action is not Action.PROBE:
+            return Outcome(choice.action, t_now, calls, False, choice.why)
+        last = Action.PROBE
+    return Outcome(
+        Action.LEAVE, t_now, calls, True, "no decision before the person left: the robot moves on"
+    )
+
+
+@dataclass(frozen=True)
+class PolicyRow:
+    policy: str
+    gate: str
+    vlm_calls: int
+    accuracy: float
+    intrusions: int  # approached a person without intent
+    misses: int  # left (or never approached) a person with intent
+    mean_time_to_decision_s: float
+    people: int
+    approached: int
+    undecided: int  # timed out (counted as Leave)
+    mean_delay_vs_annotation_s: float | None
+
+    @property
+    def errors(self) -> int:
+        return self.intrusions + self.misses
+
+
+def score(
+    policy: str, gate: str, streams: Sequence[PersonStream], outcomes: Sequence[Outcome]
+) -> PolicyRow:
+    correct = intr = miss = appr = undecided = 0
+    times, delays = [], []
+    for s, o in zip(streams, outcomes, strict=True):
+        approach = o.action is Action.APPROACH
+        appr += approach
+        undecided += o.timed_out
+        correct += approach == s.interact
+        intr += approach and not s.interact
+        miss += s.interact and not approach
+        times.append(o.t_s - s.t_first_s)
+        if s.t_annotated_s is not None and not o.timed_out:
+            delays.append(o.t_s - s.t_annotated_s)
+    n = len(streams)
+    return PolicyRow(
+        policy=policy,
+        gate=gate,
+        vlm_calls=sum(o.vlm_calls for o in outcomes),
+        accuracy=correct / n if n else float("nan"),
+        intrusions=intr,
+        misses=miss,
+        mean_time_to_decision_s=float(np.mean(times)) if times else float("nan"),
+        people=n,
+        approached=appr,
+        undecided=undecided,
+        mean_delay_vs_annotation_s=float(np.mean(delays)) if delays else None,
+    )
+
+
+def evaluate_streams(
+    streams: Sequence[PersonStream],
+    fitted: Fitted,
+    costs: Costs,
+    policies: Iterable[str] = ("prompt", "threshold", "pomdp"),
+    gates: Iterable[str] = ("preamble", "voi", "both"),
+) -> list[PolicyRow]:
+    """One row per policy x gate; the paper's pipeline first."""
+    combos = [(p, g) for p in policies for g in gates]
+    combos.sort(key=lambda c: c != PAPER)
+    rows = []
+    for pol_name, gate_name in combos:
+        policy, gate = _build(pol_name, gate_name, fitted, costs)
+        outcomes = [_replay(s, policy, gate, fitted) for s in streams]
+        rows.append(score(pol_name, gate_name, streams, outcomes))
+        logger.info("%s/%s: %s", pol_name, gate_name, rows[-1])
+    return rows
+
+
+#: c_vlm values swept for the cost-aware gates: the VLM-calls / decision-quality curve.
+C_VLM_SWEEP: tuple[float, ...] = (0.0, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2)
+
+
+def frontier(
+    streams: Sequence[PersonStream],
+    fitted: Fitted,
+    costs: Costs,
+    c_vlms: Sequence[float] = C_VLM_SWEEP,
+    policies: Iterable[str] = ("threshold", "pomdp"),
+    gates: Iterable[str] = ("voi", "both"),
+) -> list[dict[str, Any]]:
+    """Rows of ``evaluate_streams`` for each ``c_vlm``: how calls trade against errors."""
+    out = []
+    pols, gts = tuple(policies), tuple(gates)
+    for c in c_vlms:
+        swept = replace(costs, c_vlm=c)
+        for row in evaluate_streams(streams, fitted, swept, pols, gts):
+            out.append({"c_vlm": c, **asdict(row)})
+    return out
+
+
+# --- fitting on the train split -------------------------------------------------------
+
+
+def fit_on_train(
+    streams: Sequence[PersonStream],
+    annotation_sequences: Iterable[Sequence[tuple[bool, Action | None]]] = (),
+    calibrate: bool = True,
+    sensor_bins: int = 5,
+    min_per_kind: int = 20,
+) -> Fitted:
+    """Calibrator, priors, sensor model, transitions and preamble ratios from train people."""
+    p_raw, y, kinds = _answers(streams, with_kinds=True)
+    if p_raw.size == 0 or len(set(y.tolist())) < 2:
+        raise EvaluationError(
+            "eval policies: the train split gave no Stage II answers of both classes; "
+            "simulate more episodes (readtheroom simulate --episodes ...)"
+        )
+    if calibrate:
+        choice = choose_calibrator(p_raw, y)
+        cal, cal_name = choice.calibrator, choice.name
+        cv = {"cv_brier": dict(choice.cv_brier), "cv_ece": dict(choice.cv_ece)}
+    else:
+        cal, cal_name, cv = IdentityCalibrator().fit(p_raw, y), "identity", {}
+    clip_rate = float(np.clip(y.mean(), 0.01, 0.99))
+    pooled = DecisionModel(calibrator=cal, bridge_prior=clip_rate)
+    kind_cals, kind_priors = {}, {}
+    for kind in (TICK, *(k.value for k in TriggerKind)):
+        m = kinds == kind
+        n_min = int(min(y[m].sum(), (1 - y[m]).sum())) if m.any() else 0
+        if calibrate and n_min >= min_per_kind:
+            kind_cals[kind] = choose_calibrator(p_raw[m], y[m]).calibrator
+            kind_priors[kind] = float(y[m].mean())
+    pooled = replace(pooled, kind_calibrators=kind_cals, kind_priors=kind_priors)
+    q = np.array([pooled.calibrate(float(v), str(k)) for v, k in zip(p_raw, kinds, strict=True)])
+    kind_sensors = {
+        k: SensorModel.fit(q[kinds == k], y[kinds == k], n_bins=sensor_bins) for k in kind_cals
+    }
+    person_rate = float(np.clip(np.mean([s.interact for s in streams]), 0.01, 0.99))
+    transitions = TransitionModel.fit(annotation_sequences)
+    model = DecisionModel(
+        calibrator=cal,
+        prior_interact=person_rate,
+        bridge_prior=clip_rate,
+        sensor=SensorModel.fit(q, y, n_bins=sensor_bins),
+        transitions=transitions,
+        preamble_lr=preamble_ratios(streams),
+        p_depart=1.0 / max(1.0, float(np.mean([len(s.ticks) for s in streams]))),
+        kind_calibrators=kind_cals,
+        kind_priors=kind_priors,
+        kind_sensors=kind_sensors,
+    )
+    info = {
+        "calibrator": cal_name,
+        "kind_calibrators": {k: type(c).__name__ for k, c in kind_cals.items()},
+        **cv,
+        "train_clips": int(p_raw.size),
+        "train_interact_rate": float(y.mean()),
+    }
+    return Fitted(model, info)
+
+
+def _answers(streams: Iterable[PersonStream], with_kinds: bool = False) -> Any:
+    """Raw answers and labels (and the clip kind of each) of every tick with an answer."""
+    p, y, k = [], [], []
+    for s in streams:
+        for t in s.ticks:
+            if t.answer is not None and t.answer.p_interact is not None:
+                p.append(float(t.answer.p_interact))
+                y.append(float(s.interact))
+                k.append(clip_kind(t.preamble))
+    arrays = np.asarray(p, dtype=float), np.asarray(y, dtype=float)
+    return (*arrays, np.asarray(k, dtype=object)) if with_kinds else arrays
+
+
+def preamble_ratios(
+    streams: Sequence[PersonStream], alpha: float = 1.0
+) -> dict[TriggerKind, float]:
+    """Per-tick ``P(preamble of kind | I) / P(preamble of kind | N)``, Laplace-smoothed."""
+    out = {}
+    for kind in TriggerKind:
+        hits = {True: alpha, False: alpha}
+        n = {True: 2 * alpha, False: 2 * alpha}
+        for s in streams:
+            for t in s.ticks:
+                n[s.interact] += 1
+                hits[s.interact] += t.preamble is not None and t.preamble.kind is kind
+        out[kind] = float((hits[True] / n[True]) / (hits[False] / n[False]))
+    return out
+
+
+def _kind_q(model: DecisionModel, p_raw: float, kind: str) -> float:
+    cal = model.kind_calibrators.get(kind, model.calibrator)
+    return float(cal.calibrate([p_raw])[0])
+
+
+def calibration_report(
+    fitted: Fitted, test: Sequence[PersonStream], out_dir: Path | None = None
+) -> dict[str, Any]:
+    """ECE and Brier on held-out (test) clips before and after calibration; the diagram."""
+    p_raw, y, kinds = _answers(test, with_kinds=True)
+    if p_raw.size == 0:
+        return {**fitted.calibration, "test_clips": 0}
+    # Each answer calibrated by its kind's calibrator, as a probability of that kind's clips.
+    q = np.array(
+        [_kind_q(fitted.model, float(v), str(k)) for v, k in zip(p_raw, kinds, strict=True)]
+    )
+    report = {
+        **fitted.calibration,
+        "test_clips": int(p_raw.size),
+        "test_interact_rate": float(y.mean()),
+        "ece_raw": expected_calibration_error(p_raw, y),
+        "ece_calibrated": expected_calibration_error(q, y),
+        "brier_raw": brier_score(p_raw, y),
+        "brier_calibrated": brier_score(q, y),
+    }
+    if out_dir is not None:
+        reliability_diagram(
+            out_dir / "reliability.png",
+            {
+                "raw (vote fraction)": (p_raw, y),
+                f"calibrated ({fitted.calibration.get('calibrator', '?')})": (q, y),
+            },
+            title="Stage II P(Interact), held-out test clips",
+        )
+    return report
+
+
+# --- output ------------------------------------------------------------------------
+
+
+def format_table(rows: Sequence[PolicyRow]) -> str:
+    head = "| policy | gate | VLM calls | accuracy | intrusions | misses | int.+miss | undecided | mean time to decision (s) |"
+    lines = [head, "|" + "---|" * 9]
+    for r in rows:
+        lines.append(
+            f"| {r.policy} | {r.gate} | {r.vlm_calls} | {r.accuracy:.3f} | {r.intrusions} | "
+            f"{r.misses} | {r.errors} | {r.undecided} | {r.mean_time_to_decision_s:.1f} |"
+        )
+    return "\n".join(lines)
+
+
+def plot_rows(
+    path: str | os.PathLike[str],
+    rows: Sequence[PolicyRow],
+    sweep: Sequence[Mapping[str, Any]] = (),
+) -> None:
+    """VLM calls (x) against intrusions + misses (y), one labelled point per combination;
+    dotted lines: the ``c_vlm`` sweep of each cost-aware policy/gate."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    markers = {"preamble": "o", "voi": "s", "both": "^"}
+    colours = {"prompt": "tab:grey", "threshold": "tab:blue", "pomdp": "tab:orange"}
+    curves: dict[tuple[str, str], list[tuple[int, int]]] = {}
+    for sw in sweep:
+        curves.setdefault((sw["policy"], sw["gate"]), []).append(
+            (sw["vlm_calls"], sw["intrusions"] + sw["misses"])
+        )
+    for (pol, gate), pts in curves.items():
+        xs, ys = zip(*sorted(pts), strict=True)
+        ax.plot(xs, ys, ls=":", lw=1, c=colours.get(pol, "k"), label=f"{pol}/{gate}, c_vlm sweep")
+    for r in rows:
+        ax.scatter(
+            r.vlm_calls,
+            r.errors,
+            marker=markers.get(r.gate, "x"),
+            c=colours.get(r.policy, "k"),
+            s=80 if (r.policy, r.gate) == PAPER else 50,
+            edgecolors="k" if (r.policy, r.gate) == PAPER else "none",
+        )
+        ax.annotate(
+            f"{r.policy}/{r.gate}\nacc {r.accuracy:.2f}",
+            (r.vlm_calls, r.errors),
+            textcoords="offset points",
+            xytext=(5, 4),
+            fontsize=7,
+        )
+    ax.set_xlabel("VLM calls on the test split")
+    ax.set_ylabel("intrusions + misses")
+    ax.set_title("Decision quality against VLM calls (paper's pipeline circled)")
+    ax.grid(alpha=0.3)
+    if curves:
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    write_bytes(path, buf.getvalue())
+
+
+def write_outputs(
+    out_dir: Path,
+    rows: Sequence[PolicyRow],
+    calibration: Mapping[str, Any],
+    meta: Mapping[str, Any],
+    sweep: Sequence[Mapping[str, Any]] = (),
+) -> None:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_json(out_dir / "policies.json", [asdict(r) for r in rows])
+    write_json(out_dir / "calibration.json", dict(calibration))
+    write_json(out_dir / "meta.json", dict(meta))
+    write_json(out_dir / "frontier.json", list(sweep))
+    plot_rows(out_dir / "policies.png", rows, sweep)
+
+
+@dataclass(frozen=True)
+class PolicyEvaluation:
+    rows: list[PolicyRow]
+    calibration: dict[str, Any]
+    meta: dict[str, Any]
+
+    def __str__(self) -> str:
+        c = self.calibration
+        cal = (
+            f"calibration ({c.get('calibrator')}, {c.get('test_clips')} held-out clips): "
+            f"ECE {c.get('ece_raw', float('nan')):.3f} -> {c.get('ece_calibrated', float('nan')):.3f}, "
+            f"Brier {c.get('brier_raw', float('nan')):.3f} -> {c.get('brier_calibrated', float('nan')):.3f}"
+        )
+        return f"{format_table(self.rows)}\n{cal}"
+
+
+def evaluate_dataset(
+    dataset_dir: str | os.PathLike[str],
+    model_path: str | os.PathLike[str],
+    out_dir: str | os.PathLike[str] | None = None,
+    costs: Costs | None = None,
+    seed: int = 0,
+    strategy: str = "consistency",
+) -> PolicyEvaluation:
+    """Fit on the train split, replay every policy x gate on the test split, write DIR."""
+    from readtheroom.evaluation.policy_streams import build_streams
+    from readtheroom.formats import read_dataset
+    from readtheroom.stage1 import GateConfig, GazeShiftDetector
+    from readtheroom.stage2 import Reasoner, create_backend
+
+    cost = costs or Costs()
+    ds = read_dataset(dataset_dir)
+    train_eps, test_eps = ds.split("train"), ds.split("test")
+    if not train_eps or not test_eps:
+        raise EvaluationError(
+            f"{ds.root}: eval policies needs train and test episodes (has {len(train_eps)} "
+            f"train, {len(test_eps)} test); set 'split' in dataset.json"
+        )
+    detector = GazeShiftDetector.load(model_path)
+    reasoner = Reasoner(create_backend("heuristic"), strategy=strategy, seed=seed)
+    cfg = GateConfig(fps=ds.fps)
+    train, sequences = build_streams(ds, train_eps, detector, reasoner, cfg)
+    test, _ = build_streams(ds, test_eps, detector, reasoner, cfg)
+    if not test:
+        raise EvaluationError(
+            f"{ds.root}: no test person was tracked within range; nothing to score"
+        )
+    fitted = fit_on_train(train, sequences)
+    out = Path(out_dir) if out_dir is not None else None
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+    calibration = calibration_report(fitted, test, out)
+    rows = evaluate_streams(test, fitted, cost)
+    meta = {
+        "dataset": str(ds.root),
+        "model": str(model_path),
+        "costs": asdict(cost),
+        "tau": cost.tau,
+        "train_people": len(train),
+        "test_people": len(test),
+        "test_interactants": sum(s.interact for s in test),
+        "test_ticks": sum(len(s.ticks) for s in test),
+        "decision_model": fitted.model.to_dict(),
+        "stage2": {"backend": "heuristic", "strategy": strategy, "seed": seed},
+    }
+    result = PolicyEvaluation(rows, calibration, meta)
+    if out is not None:
+        write_outputs(out, rows, calibration, meta, frontier(test, fitted, cost))
+        write_json(out / "decision_model.json", fitted.model.to_dict())
+    return result

@@ -1,0 +1,104 @@
+"""Run a pose backend over a whole recording into the keypoints table."""
+
+from __future__ import annotations
+
+import logging
+import os
+import sys
+from collections.abc import Iterator
+from contextlib import ExitStack
+from pathlib import Path
+from typing import Any, Protocol
+
+import pandas as pd
+from tqdm import tqdm
+
+from readtheroom.formats import table_from_observations
+from readtheroom.records import Frame, FramePeople
+
+from .base import POSE_BACKENDS, PoseBackend, create_backend
+
+log = logging.getLogger(__name__)
+
+
+class FrameSource(Protocol):
+    """What extract needs of a recording (``readtheroom.recordings.Recording`` has it)."""
+
+    fps: float
+
+    def frames(
+        self, start_s: float | None = None, end_s: float | None = None
+    ) -> Iterator[Frame]: ...
+
+
+def extract_keypoints(
+    recording: str | os.PathLike[str] | FrameSource,
+    backend: str | PoseBackend = "mediapipe",
+    *,
+    progress: bool = False,
+    start_s: float | None = None,
+    end_s: float | None = None,
+    **options: Any,
+) -> pd.DataFrame:
+    """Keypoints of everyone in every frame of ``recording`` (``start_s..end_s``).
+
+    ``recording`` is a path (bag or video, opened with
+    :func:`readtheroom.recordings.open_recording`) or an open recording; ``backend`` a
+    registered name (built with ``options`` and closed afterwards) or a backend instance
+    (reset first, left open). Returns the table of :mod:`readtheroom.formats.keypoints`
+    with ``attrs`` fps, width_px, height_px and source (the backend's name).
+    """
+    if isinstance(backend, str):
+        POSE_BACKENDS.factory(backend)  # an unknown name fails before the recording opens
+    with ExitStack() as stack:
+        if isinstance(recording, (str, os.PathLike)):
+            from readtheroom.recordings import open_recording
+
+            rec: Any = stack.enter_context(open_recording(Path(recording)))
+        else:
+            rec = recording
+        if isinstance(backend, str):
+            # Backends that read their own topic of the recording (zed) get it open.
+            if getattr(POSE_BACKENDS.factory(backend), "needs_recording", False):
+                options.setdefault("recording", rec)
+            pose: PoseBackend = create_backend(backend, **options)
+            stack.callback(pose.close)
+        else:
+            if options:
+                raise TypeError("backend options are only accepted with a backend name")
+            pose = backend
+            pose.reset()
+        total = _frame_total(rec, start_s, end_s)
+        results: list[FramePeople] = []
+        width = height = 0
+        bar = tqdm(
+            rec.frames(start_s=start_s, end_s=end_s),
+            total=total,
+            disable=not progress,
+            file=sys.stderr,
+            unit="frame",
+            desc=f"keypoints ({pose.name})",
+        )
+        for frame in bar:
+            width, height = frame.width_px, frame.height_px
+            results.append(pose.process(frame))
+        df = table_from_observations(results)
+        df.attrs.update(
+            fps=float(getattr(rec, "fps", 0.0) or 0.0),
+            width_px=int(getattr(rec, "width_px", 0) or width),
+            height_px=int(getattr(rec, "height_px", 0) or height),
+            source=pose.name,
+            frames=len(results),
+        )
+        log.info("%d frames, %d person rows with %s", len(results), len(df), pose.name)
+        return df
+
+
+def _frame_total(rec: Any, start_s: float | None, end_s: float | None) -> int | None:
+    fps = getattr(rec, "fps", None)
+    duration = getattr(rec, "duration_s", None)
+    if not fps or duration is None:
+        return None
+    lo = max(start_s or 0.0, 0.0)
+    hi = duration if end_s is None else min(end_s, duration)
+    return max(round(float(hi - lo) * float(fps)), 0)

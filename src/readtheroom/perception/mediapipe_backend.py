@@ -1,0 +1,383 @@
+"""The default pose backend: MediaPipe BlazePose, run top-down so it sees several people.
+
+BlazePose's own detector is face-based and returns one person per call; the Tasks
+PoseLandmarker's ``num_poses`` re-runs that detector on the whole frame every frame and
+still misses small or crowded people. So, top-down:
+
+1. every ``detect_every`` frames (every frame while nobody is tracked), MediaPipe's
+   full-range face detector (shipped in the wheel) finds faces in the whole frame;
+2. each face not yet followed starts a *follower*: its own PoseLandmarker (VIDEO mode,
+   one pose) on a square crop window around that person. Inside the window BlazePose
+   tracks its ROI from the previous frame's landmarks, so its detector only runs when a
+   person is first seen or lost. The window follows the landmarks with hysteresis and a
+   capped step, so the landmarker's tracked ROI never jumps;
+3. followers run in parallel threads (MediaPipe releases the GIL): two people cost about
+   one person's time on two cores;
+4. the followers' boxes go through :class:`~readtheroom.perception.tracking.ByteTracker`,
+   which gives the stable ids and bridges short occlusions (a follower that loses its
+   person is dropped; when the face is found again ByteTrack gives back the old id).
+
+Models come from the mediapipe wheel (see :mod:`.task_bundle`); nothing is downloaded.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import warnings
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from readtheroom.errors import MissingExtraError, PerceptionError
+from readtheroom.records import FloatArray, Frame, FramePeople, ImageArray, PersonObservation
+
+from .coco import blazepose_to_coco
+from .distance import DEFAULT_RADIUS_PX, shoulder_distance_m
+from .task_bundle import pose_landmarker_bundle
+from .tracking import ByteTracker, iou_matrix
+
+log = logging.getLogger(__name__)
+
+
+_HEAD = slice(0, 11)  # BlazePose face landmarks: nose, eyes, ears, mouth
+_WINDOW_SCALE = 1.6  # crop side / landmark extent
+_FACE_TO_WINDOW = 6.0  # crop side / face size, for a person seen only by the face detector
+_MAX_STEP = 0.08  # largest window move per frame, as a fraction of its side
+_HYSTERESIS = 0.12  # the window moves only once it is this far (fraction of side) off
+_COOLDOWN = 30  # frames a face with no body found is not tried again
+
+
+@dataclass
+class _Follower:
+    landmarker: Any
+    window: npt.NDArray[np.float64]  # x0, y0, side (pixels, full frame; may leave the frame)
+    face: tuple[float, float, float] = (0.0, 0.0, 0.0)  # the face that started it
+    last_ms: int = -1
+    misses: int = 0
+    xy_px: FloatArray | None = None  # 33 x 2, full-frame pixels
+    vis: FloatArray | None = None  # 33
+
+
+class MediaPipeBackend:
+    """Multi-person BlazePose from the models inside ``mediapipe==0.10.14``.
+
+    Options: ``detect_every`` (frames between face-detector runs), ``max_people``,
+    ``min_face_score``, ``min_pose_score`` (BlazePose detection / presence / tracking
+    thresholds), ``min_keypoint_conf`` (visibility below which a keypoint is dropped),
+    ``num_threads``, ``max_lost_frames`` (how long ByteTrack keeps a hidden person's id),
+    ``depth_radius_px``, ``cache_dir`` (where the .task bundle is built).
+    """
+
+    name = "mediapipe"
+
+    def __init__(
+        self,
+        *,
+        detect_every: int = 5,
+        max_people: int = 8,
+        min_face_score: float = 0.5,
+        min_pose_score: float = 0.5,
+        min_keypoint_conf: float = 0.0,
+        num_threads: int = 2,
+        max_lost_frames: int = 30,
+        depth_radius_px: float = DEFAULT_RADIUS_PX,
+        cache_dir: str | None = None,
+    ) -> None:
+        try:
+            import mediapipe as mp
+            from mediapipe.python.solutions import face_detection
+            from mediapipe.tasks.python import BaseOptions, vision
+        except ImportError as err:
+            raise MissingExtraError(
+                "the mediapipe pose backend", "mediapipe", "mediapipe==0.10.14"
+            ) from err
+        if detect_every < 1 or max_people < 1 or num_threads < 1:
+            raise PerceptionError(
+                "mediapipe backend: detect_every, max_people and num_threads must be >= 1"
+            )
+        # mediapipe 0.10.14 calls a protobuf API that protobuf 4.25 marks deprecated, on
+        # every result, from worker threads; the warning is nothing a user can act on.
+        warnings.filterwarnings(
+            "ignore",
+            message=r"SymbolDatabase\.GetPrototype\(\) is deprecated",
+            category=UserWarning,
+        )
+        self._mp = mp
+        self._vision = vision
+        self._base_options = BaseOptions
+        self.detect_every = detect_every
+        self.max_people = max_people
+        self.min_pose_score = min_pose_score
+        self.min_keypoint_conf = min_keypoint_conf
+        self.depth_radius_px = depth_radius_px
+        self._bundle = str(pose_landmarker_bundle(cache_dir))
+        # model_selection=1 is the full-range (up to ~5 m) model, shipped in the wheel.
+        self._faces = face_detection.FaceDetection(
+            model_selection=1, min_detection_confidence=min_face_score
+        )
+        self._pool = ThreadPoolExecutor(max_workers=num_threads, thread_name_prefix="mediapipe")
+        self._tracker = ByteTracker(max_lost_frames=max_lost_frames)
+        self._followers: list[_Follower] = []
+        self._frames_seen = 0
+        self._lost_one = False
+        self._cooldown: list[tuple[npt.NDArray[np.float64], int]] = []
+        self._closed = False
+
+    # -- streaming API ---------------------------------------------------------------
+
+    def process(self, frame: Frame) -> FramePeople:
+        if self._closed:
+            raise PerceptionError("mediapipe backend: process() after close(); create a new one")
+        rgb = np.ascontiguousarray(frame.rgb)
+        if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+            raise PerceptionError(
+                f"frame {frame.index}: rgb must be H x W x 3 uint8, got {rgb.shape} {rgb.dtype}"
+            )
+        h, w = rgb.shape[:2]
+        t_ms = round(frame.t_s * 1000.0)
+        # Also look again right after losing someone: they may only have been hidden.
+        detect = not self._followers or self._lost_one or self._frames_seen % self.detect_every == 0
+        self._frames_seen += 1
+
+        jobs = [self._pool.submit(self._follow, f, rgb, t_ms) for f in self._followers]
+        # The face detector runs here while the followers run in the pool.
+        faces = self._detect_faces(rgb) if detect else None
+        kept = [f for f, job in zip(self._followers, jobs, strict=True) if job.result()]
+        self._lost_one = len(kept) < len(self._followers)
+        for f in self._followers:
+            if f not in kept:
+                f.landmarker.close()
+        self._followers = kept
+        if faces is not None:
+            new = self._spawn(faces)
+            for job in [self._pool.submit(self._follow, f, rgb, t_ms) for f in new]:
+                job.result()
+            for f in new:
+                if f.xy_px is not None:
+                    self._followers.append(f)
+                else:
+                    # A face BlazePose finds no body for (a poster, a head at the image
+                    # edge): do not pay for a new landmarker on it at every detection.
+                    f.landmarker.close()
+                    self._cooldown.append((_face_box(f.face), self._frames_seen + _COOLDOWN))
+        self._drop_duplicates()
+
+        people = self._observations(frame, w, h)
+        return FramePeople(frame_index=frame.index, t_s=frame.t_s, people=people)
+
+    def reset(self) -> None:
+        for f in self._followers:
+            f.landmarker.close()
+        self._followers = []
+        self._tracker.reset()
+        self._frames_seen = 0
+        self._lost_one = False
+        self._cooldown = []
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self.reset()
+        self._faces.close()
+        self._pool.shutdown(wait=True)
+        self._closed = True
+
+    def __enter__(self) -> MediaPipeBackend:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- steps -----------------------------------------------------------------------
+
+    def _detect_faces(self, rgb: ImageArray) -> list[tuple[float, float, float]]:
+        """Faces as (centre x, centre y, size) in pixels."""
+        h, w = rgb.shape[:2]
+        result = self._faces.process(rgb)
+        out = []
+        for det in result.detections or ():
+            box = det.location_data.relative_bounding_box
+            size = max(box.width * w, box.height * h)
+            out.append(((box.xmin + box.width / 2) * w, (box.ymin + box.height / 2) * h, size))
+        return out
+
+    def _spawn(self, faces: list[tuple[float, float, float]]) -> list[_Follower]:
+        new: list[_Follower] = []
+        heads = [_head_box(f) for f in self._followers if f.xy_px is not None]
+        self._cooldown = [(b, until) for b, until in self._cooldown if until > self._frames_seen]
+        for face in sorted(faces, key=lambda f: -f[2]):
+            if len(self._followers) + len(new) >= self.max_people:
+                break
+            cx, cy, size = face
+            box = _face_box(face)
+            if any(_covers(hb, cx, cy, box) for hb in heads):
+                continue
+            if any(float(iou_matrix(b, box)[0, 0]) > 0.3 for b, _ in self._cooldown):
+                continue
+            side = _FACE_TO_WINDOW * size
+            # The body hangs below the face: centre the window lower than the face.
+            window = np.array([cx - side / 2, cy + 1.5 * size - side / 2, side])
+            new.append(_Follower(landmarker=self._new_landmarker(), window=window, face=face))
+            heads.append(box)
+        return new
+
+    def _new_landmarker(self) -> Any:
+        v = self._vision
+        opts = v.PoseLandmarkerOptions(
+            base_options=self._base_options(model_asset_path=self._bundle),
+            running_mode=v.RunningMode.VIDEO,
+            num_poses=1,
+            min_pose_detection_confidence=self.min_pose_score,
+            min_pose_presence_confidence=self.min_pose_score,
+            min_tracking_confidence=self.min_pose_score,
+        )
+        return v.PoseLandmarker.create_from_options(opts)
+
+    def _follow(self, f: _Follower, rgb: ImageArray, t_ms: int) -> bool:
+        """Run one follower on this frame; False when it has lost its person."""
+        x0, y0, side = f.window
+        crop = _crop(rgb, round(x0), round(y0), max(round(side), 16))
+        n = crop.shape[0]
+        f.last_ms = max(t_ms, f.last_ms + 1)  # VIDEO mode wants strictly rising stamps
+        image = self._mp.Image(image_format=self._mp.ImageFormat.SRGB, data=crop)
+        result = f.landmarker.detect_for_video(image, f.last_ms)
+        if not result.pose_landmarks:
+            f.misses += 1
+            f.xy_px = f.vis = None
+            return f.misses <= 1  # one miss may be a blink of the tracker; two drop it
+        marks = result.pose_landmarks[0]
+        xy = np.array([[m.x, m.y] for m in marks], dtype=np.float32) * n
+        xy += np.array([round(x0), round(y0)], dtype=np.float32)
+        vis = np.array([m.visibility or 0.0 for m in marks], dtype=np.float32)
+        f.xy_px, f.vis, f.misses = xy, vis, 0
+        f.window = _follow_window(f.window, xy, vis)
+        return True
+
+    def _drop_duplicates(self) -> None:
+        """Two followers that have locked on the same person: keep the older one."""
+        keep: list[_Follower] = []
+        for f in self._followers:
+            if f.xy_px is not None and any(
+                k.xy_px is not None
+                and float(iou_matrix(_extent(f.xy_px), _extent(k.xy_px))[0, 0]) > 0.6
+                for k in keep
+            ):
+                f.landmarker.close()
+                continue
+            keep.append(f)
+        self._followers = keep
+
+    def _observations(self, frame: Frame, w: int, h: int) -> tuple[PersonObservation, ...]:
+        cands: list[tuple[FloatArray, FloatArray, tuple[float, float, float, float], float]] = []
+        for f in self._followers:
+            if f.xy_px is None or f.vis is None:
+                continue
+            xy, vis = f.xy_px, f.vis
+            inside = (xy[:, 0] >= 0) & (xy[:, 0] < w) & (xy[:, 1] >= 0) & (xy[:, 1] < h)
+            if not inside.any():
+                continue
+            # Landmarks BlazePose extrapolates outside the image are not observations.
+            conf = np.where(inside, vis, 0.0).astype(np.float32)
+            kp_xy, kp_conf = blazepose_to_coco(
+                np.where(inside[:, None], xy, np.nan), conf, min_conf=self.min_keypoint_conf
+            )
+            pts = xy[inside]
+            x1, y1 = pts.min(axis=0)
+            x2, y2 = pts.max(axis=0)
+            pad = 0.05 * max(float(x2 - x1), float(y2 - y1))
+            # Landmarks stop at the eyes; the person's box should hold the whole head.
+            head = xy[_HEAD][inside[_HEAD]]
+            head_px = float(np.ptp(head, axis=0).max()) if len(head) >= 2 else 0.0
+            box = (
+                max(float(x1) - pad, 0.0),
+                max(float(y1) - max(pad, head_px), 0.0),
+                min(float(x2) + pad, float(w)),
+                min(float(y2) + pad, float(h)),
+            )
+            # BlazePose has passed its own presence threshold; the score only ranks.
+            score = float(np.clip(np.mean(vis[:13]), 0.0, 1.0)) * 0.5 + 0.5
+            cands.append((kp_xy, kp_conf, box, score))
+        if not cands:
+            self._tracker.update(np.zeros((0, 4)), np.zeros(0))
+            return ()
+        ids = self._tracker.update(np.array([c[2] for c in cands]), np.array([c[3] for c in cands]))
+        people = []
+        for (kp_xy, kp_conf, box, _), tid in zip(cands, ids, strict=True):
+            if tid < 0:
+                continue
+            dist = shoulder_distance_m(frame.depth_m, kp_xy, kp_conf, (w, h), self.depth_radius_px)
+            people.append(
+                PersonObservation(
+                    track_id=int(tid),
+                    bbox_xyxy_px=box,
+                    keypoints_xy_px=kp_xy,
+                    keypoint_conf=kp_conf,
+                    distance_m=dist,
+                )
+            )
+        return tuple(sorted(people, key=lambda p: p.track_id))
+
+
+# -- geometry helpers ----------------------------------------------------------------
+
+
+def _crop(rgb: ImageArray, x0: int, y0: int, side: int) -> ImageArray:
+    """The ``side x side`` square at (x0, y0), zero-padded where it leaves the image."""
+    h, w = rgb.shape[:2]
+    if x0 >= 0 and y0 >= 0 and x0 + side <= w and y0 + side <= h:
+        return np.ascontiguousarray(rgb[y0 : y0 + side, x0 : x0 + side])
+    out = np.zeros((side, side, 3), dtype=np.uint8)
+    sx0, sy0 = max(x0, 0), max(y0, 0)
+    sx1, sy1 = min(x0 + side, w), min(y0 + side, h)
+    if sx1 > sx0 and sy1 > sy0:
+        out[sy0 - y0 : sy1 - y0, sx0 - x0 : sx1 - x0] = rgb[sy0:sy1, sx0:sx1]
+    return out
+
+
+def _face_box(face: tuple[float, float, float]) -> npt.NDArray[np.float64]:
+    cx, cy, size = face
+    return np.array([cx - size / 2, cy - size / 2, cx + size / 2, cy + size / 2])
+
+
+def _extent(xy: FloatArray | None) -> npt.NDArray[np.float64]:
+    assert xy is not None
+    return np.array([*xy.min(axis=0), *xy.max(axis=0)], dtype=np.float64)
+
+
+def _head_box(f: _Follower) -> npt.NDArray[np.float64]:
+    assert f.xy_px is not None
+    head = f.xy_px[_HEAD]
+    x1, y1 = head.min(axis=0)
+    x2, y2 = head.max(axis=0)
+    pad = 0.5 * max(float(x2 - x1), float(y2 - y1), 4.0)
+    return np.array([x1 - pad, y1 - pad, x2 + pad, y2 + pad], dtype=np.float64)
+
+
+def _covers(
+    head_box: npt.NDArray[np.float64], cx: float, cy: float, face_box: npt.NDArray[np.float64]
+) -> bool:
+    inside = head_box[0] <= cx <= head_box[2] and head_box[1] <= cy <= head_box[3]
+    return inside or float(iou_matrix(head_box, face_box)[0, 0]) > 0.3
+
+
+def _follow_window(
+    window: npt.NDArray[np.float64], xy: FloatArray, vis: FloatArray
+) -> npt.NDArray[np.float64]:
+    """Move the crop window toward the landmarks' extent, with hysteresis and a capped step."""
+    pts = xy[vis > 0.5] if (vis > 0.5).sum() >= 4 else xy
+    lo, hi = pts.min(axis=0).astype(np.float64), pts.max(axis=0).astype(np.float64)
+    want_side = max(float((hi - lo).max()) * _WINDOW_SCALE, 32.0)
+    want_c = (lo + hi) / 2.0
+    x0, y0, side = window
+    c = np.array([x0 + side / 2, y0 + side / 2])
+    off = want_c - c
+    if np.abs(off).max() > _HYSTERESIS * side:
+        c = c + np.clip(off, -_MAX_STEP * side, _MAX_STEP * side)
+    ratio = want_side / side
+    if not (1 - 2 * _HYSTERESIS) <= ratio <= (1 + 2 * _HYSTERESIS):
+        side *= math.exp(np.clip(math.log(ratio), -_MAX_STEP, _MAX_STEP))
+    return np.array([c[0] - side / 2, c[1] - side / 2, side])

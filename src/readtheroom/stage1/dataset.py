@@ -1,0 +1,145 @@
+"""The gaze-shift training set from a dataset's annotations and keypoints.
+
+Positives are the annotated 2 s intervals whose preamble is ``gaze-shift``; negatives
+are the 2 s just before each positive (the paper's balancing rule), and, optionally,
+``extra_negatives`` more random intervals without a preamble per positive. The window
+of an interval is the one ending at its ``t_end_s`` on the detector's grid. Intervals
+whose window is invalid (the person was not tracked, or too much is missing) are left
+out and counted.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Collection
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from readtheroom.errors import StageOneError
+from readtheroom.formats.annotations import merged_view, read_annotations
+from readtheroom.formats.keypoints import read_keypoints
+from readtheroom.formats.manifest import Dataset, EpisodeEntry, read_dataset
+from readtheroom.stage1.config import GateConfig
+from readtheroom.stage1.features import F64, N_FEATURES
+from readtheroom.stage1.windows import TrackWindows, track_windows, window_at
+
+log = logging.getLogger(__name__)
+
+GAZE = "gaze-shift"
+
+
+@dataclass(frozen=True)
+class TrainingSet:
+    X: F64  # (n, 21)
+    y: np.ndarray  # (n,) 1 = gaze-shift preamble
+    day: np.ndarray  # (n,) deployment day of each window
+    rows: pd.DataFrame  # episode_id, person_id, t_start_s, t_end_s, label, day
+    skipped: int = 0
+    counts: dict[str, int] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.y)
+
+    def select(self, days: Collection[int]) -> TrainingSet:
+        m = np.isin(self.day, list(days))
+        return TrainingSet(self.X[m], self.y[m], self.day[m], self.rows[m].reset_index(drop=True))
+
+
+def load_annotations(dataset: Dataset, episodes: Collection[EpisodeEntry]) -> pd.DataFrame:
+    """Merged annotation rows of ``episodes`` (one file per episode, or one shared file)."""
+    known = {e.episode_id for e in dataset.episodes}
+    frames: dict[Path, pd.DataFrame] = {}
+    for e in episodes:
+        path = dataset.path(e, "annotations")
+        if path not in frames:
+            frames[path] = merged_view(read_annotations(path, known_episodes=known))
+    if not frames:
+        return pd.DataFrame(columns=["episode_id", "person_id", "t_start_s", "t_end_s"])
+    ann = pd.concat(frames.values(), ignore_index=True)
+    wanted = {e.episode_id for e in episodes}
+    return ann[ann["episode_id"].isin(wanted)].reset_index(drop=True)
+
+
+def episode_windows(
+    dataset: Dataset, episode: EpisodeEntry, config: GateConfig
+) -> dict[int, TrackWindows]:
+    path = dataset.path(episode, "keypoints")
+    df = read_keypoints(path)
+    return {tw.track_id: tw for tw in track_windows(df, config, str(path))}
+
+
+def build_training_set(
+    dataset: Dataset | str | os.PathLike[str],
+    config: GateConfig | None = None,
+    days: Collection[int] | None = None,
+    extra_negatives: int = 0,
+    seed: int = 0,
+) -> TrainingSet:
+    """Windows and labels for the episodes of ``days`` (default: every episode)."""
+    ds = dataset if isinstance(dataset, Dataset) else read_dataset(dataset)
+    cfg = config or GateConfig()
+    episodes = [e for e in ds.episodes if days is None or e.day in set(days)]
+    ann = load_annotations(ds, episodes)
+    rng = np.random.default_rng(seed)
+    xs: list[F64] = []
+    labels: list[int] = []
+    meta: list[tuple[str, int, float, float, int, int]] = []
+    skipped = 0
+    by_episode = {eid: g for eid, g in ann.groupby("episode_id", sort=False)}
+    for e in episodes:
+        rows = by_episode.get(e.episode_id)
+        if rows is None or not (rows["preamble"] == GAZE).any():
+            continue
+        tracks = episode_windows(ds, e, cfg)
+        for pid, g in rows.groupby("person_id", sort=True):
+            g = g.sort_values("t_start_s")
+            pos = g[g["preamble"] == GAZE]
+            gaze_starts = set(np.round(pos["t_start_s"].to_numpy(), 3))
+            picks: list[tuple[float, float, int]] = []
+            for a, b in zip(pos["t_start_s"], pos["t_end_s"], strict=True):
+                picks.append((float(a), float(b), 1))
+                before = round(float(a) - cfg.window_s, 3)
+                if before >= 0.0 and before not in gaze_starts:
+                    picks.append((before, float(a), 0))
+            if extra_negatives:
+                quiet = g[(g["preamble"] == "none") & (g["t_start_s"] >= 0.0)]
+                taken = {round(p[0], 3) for p in picks}
+                quiet = quiet[~quiet["t_start_s"].round(3).isin(taken)]
+                n = min(len(quiet), extra_negatives * len(pos))
+                for i in rng.choice(len(quiet), size=n, replace=False):
+                    r = quiet.iloc[int(i)]
+                    picks.append((float(r["t_start_s"]), float(r["t_end_s"]), 0))
+            tw = tracks.get(int(str(pid)))
+            for a, b, label in picks:
+                row = None if tw is None else window_at(tw, b, cfg.fps)
+                if tw is None or row is None or np.isnan(tw.X[row]).all():
+                    skipped += 1
+                    continue
+                xs.append(tw.X[row])
+                labels.append(label)
+                meta.append((e.episode_id, int(str(pid)), a, b, label, e.day))
+    if skipped:
+        log.info("training set: %d annotated interval(s) had no valid window, left out", skipped)
+    x = np.vstack(xs) if xs else np.zeros((0, N_FEATURES))
+    y = np.asarray(labels, dtype=np.int64)
+    if len(np.unique(y)) < 2:
+        raise StageOneError(
+            f"{ds.root}: the annotations of the selected days give {len(y)} usable window(s) "
+            "without both gaze-shift preambles and negatives; check the days and the "
+            "annotations' preamble column"
+        )
+    table = pd.DataFrame(
+        meta, columns=["episode_id", "person_id", "t_start_s", "t_end_s", "label", "day"]
+    )
+    return TrainingSet(
+        X=x,
+        y=y,
+        day=table["day"].to_numpy(dtype=np.int64),
+        rows=table,
+        skipped=skipped,
+        counts={"positives": int(y.sum()), "negatives": int((y == 0).sum())},
+    )

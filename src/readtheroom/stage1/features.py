@@ -1,0 +1,227 @@
+"""Head features of the paper's Stage I table and their windowed velocity statistics.
+
+Per frame (:func:`head_features`): keypoints are re-centred at the shoulder midpoint and
+scaled by the inverse torso length (shoulder midpoint to hip midpoint), then seven head
+features are taken (:data:`HEAD_FEATURE_NAMES`). Windows use the window's median torso
+length as the scale (per-frame torso lengths jitter with the hips and would add that
+jitter to every velocity); :func:`head_pixel_features` gives the unscaled values.
+
+====  =====================  =====================================================
+ 0-1  left ear to nose x, y  ``P_left_ear - P_nose``
+ 2-3  right ear to nose x, y ``P_right_ear - P_nose``
+  4   eye separation         ``||P_left_eye - P_right_eye||``
+  5   ear separation         ``||P_left_ear - P_right_ear||``
+  6   ear symmetry           ``min(||le - nose||, ||re - nose||) / max(...)``
+====  =====================  =====================================================
+
+Per window (:func:`window_features`): a window is ``W`` samples of those seven features on
+the detector's time grid (``W = window_s * fps``: 30 at 15 fps over 2 s, so 29
+frame-to-frame velocities); the maximum, minimum and standard deviation of each feature's
+velocity give the 21 values of :data:`FEATURE_NAMES` (all maxima, then minima, then
+standard deviations). Velocities are per grid step (1/fps s) in torso lengths.
+
+Missing keypoints, explicitly: a feature is NaN in a frame where one of its own
+keypoints (or a shoulder or hip, for the scale) is missing: NaN, or confidence under
+``min_conf``. Inside a window, each feature's gaps are filled by linear interpolation
+between its nearest valid samples (held flat at the window's edges). A feature with
+fewer than ``min_valid_frac`` valid samples has NaN statistics, which the gradient
+boosting treats as missing (a profile view hides the far ear for a while); a window with
+fewer than ``min_features`` usable features (3 of 7: eye separation and one ear) is
+invalid, its 21 values all NaN,
+and the gate never scores it. Filling uses only the window's own samples, so a streaming
+gate and a batch pass see the same numbers.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import numpy.typing as npt
+
+from readtheroom.errors import StageOneError
+from readtheroom.records import KP
+
+# Bump whenever the numbers a model was trained on would change (saved with the model).
+FEATURE_VERSION = 1
+
+HEAD_FEATURE_NAMES: tuple[str, ...] = (
+    "left_ear_nose_x",
+    "left_ear_nose_y",
+    "right_ear_nose_x",
+    "right_ear_nose_y",
+    "eye_separation",
+    "ear_separation",
+    "ear_symmetry",
+)
+STATS: tuple[str, ...] = ("max", "min", "std")
+FEATURE_NAMES: tuple[str, ...] = tuple(
+    f"{name}_vel_{stat}" for stat in STATS for name in HEAD_FEATURE_NAMES
+)
+N_HEAD = len(HEAD_FEATURE_NAMES)
+N_PX = N_HEAD + 1  # head_pixel_features columns: the seven, then the torso length
+N_FEATURES = len(FEATURE_NAMES)
+
+# Torso length (shoulder to hip midpoint) over shoulder width: about 1.35 for adults
+# (1.36 measured with mediapipe on the two-girls clip, where both are visible).
+TORSO_PER_SHOULDER = 1.35
+
+F64 = npt.NDArray[np.float64]
+
+
+def head_pixel_features(
+    xy: npt.ArrayLike, conf: npt.ArrayLike | None = None, min_conf: float = 0.0
+) -> F64:
+    """The seven head features in pixels plus the torso length: ``(N, 17, 2)`` -> ``(N, 8)``.
+
+    Columns 0-5 are pixel lengths, column 6 (ear symmetry) is a ratio, column 7 is the
+    torso length in pixels (shoulder midpoint to hip midpoint; with one hip missing, to
+    the other hip; with both missing, 1.35 shoulder widths). A feature is NaN where one
+    of its own keypoints is missing.
+    """
+    pts = np.asarray(xy, dtype=np.float64)
+    if pts.ndim != 3 or pts.shape[1:] != (17, 2):
+        raise StageOneError(
+            f"head_features: keypoints must have shape (N, 17, 2) in COCO-17 order, got {pts.shape}"
+        )
+    if conf is not None and min_conf > 0.0:
+        c = np.asarray(conf, dtype=np.float64)
+        pts = np.where((c < min_conf)[..., None], np.nan, pts)
+    sm = 0.5 * (pts[:, KP["left_shoulder"]] + pts[:, KP["right_shoulder"]])
+    lh, rh = pts[:, KP["left_hip"]], pts[:, KP["right_hip"]]
+    # Seated people often lose one hip behind a table: fall back to the visible one.
+    hm = np.where(np.isnan(lh), rh, np.where(np.isnan(rh), lh, 0.5 * (lh + rh)))
+    d = sm - hm
+    torso = np.hypot(d[:, 0], d[:, 1])
+    # Close-ups (a person at the robot) lose both hips: stand in the shoulder width times
+    # the adult torso-to-shoulder ratio, so those windows are still scored.
+    d = pts[:, KP["left_shoulder"]] - pts[:, KP["right_shoulder"]]
+    shoulders = np.hypot(d[:, 0], d[:, 1])
+    torso = np.where(np.isnan(torso), TORSO_PER_SHOULDER * shoulders, torso)
+    # A torso shorter than a pixel is a detector artefact, not a person.
+    torso = np.where(torso > 1.0, torso, np.nan)
+    nose = pts[:, KP["nose"]]
+    le, re = pts[:, KP["left_ear"]], pts[:, KP["right_ear"]]
+    ley, rey = pts[:, KP["left_eye"]], pts[:, KP["right_eye"]]
+    l2n = le - nose
+    r2n = re - nose
+    ln = np.hypot(l2n[:, 0], l2n[:, 1])
+    rn = np.hypot(r2n[:, 0], r2n[:, 1])
+    eyes = ley - rey
+    ears = le - re
+    hi = np.maximum(ln, rn)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        sym = np.where(hi > 0.0, np.minimum(ln, rn) / hi, np.nan)
+    return np.column_stack(
+        (
+            l2n[:, 0],
+            l2n[:, 1],
+            r2n[:, 0],
+            r2n[:, 1],
+            np.hypot(eyes[:, 0], eyes[:, 1]),
+            np.hypot(ears[:, 0], ears[:, 1]),
+            sym,
+            torso,
+        )
+    )
+
+
+def head_features(
+    xy: npt.ArrayLike, conf: npt.ArrayLike | None = None, min_conf: float = 0.0
+) -> F64:
+    """Seven normalised head features per frame: ``(N, 17, 2)`` pixels -> ``(N, 7)``.
+
+    Keypoints re-centred at the shoulder midpoint and scaled by the inverse torso length
+    of the same frame (the re-centring cancels in these differences). ``conf`` below
+    ``min_conf`` marks a keypoint missing, like NaN. The windows scale by the window's
+    median torso length instead (:func:`window_features`), which is less noisy.
+    """
+    px = head_pixel_features(xy, conf, min_conf)
+    out = px[:, :N_HEAD].copy()
+    out[:, :6] /= px[:, 7:8]
+    out[np.isnan(px[:, 7])] = np.nan
+    return out
+
+
+def seq_sum(a: F64) -> F64:
+    """Sum over axis 1 in sequence (``add.accumulate`` never reorders).
+
+    ``sum`` picks pairwise or SIMD orders by array shape, so a window summed alone
+    (streaming) and among thousands (batch) could differ in the last bit.
+    """
+    out: F64 = np.add.accumulate(a, axis=1)[:, -1]
+    return out
+
+
+def fill_gaps(windows: npt.ArrayLike) -> tuple[F64, npt.NDArray[np.bool_]]:
+    """Linearly fill the NaN samples of each window and feature from its valid ones.
+
+    ``(n, W, k)`` -> the filled copy and the ``(n, W, k)`` mask of valid samples.
+    Leading/trailing gaps hold the nearest valid value; a feature without any valid
+    sample in a window stays NaN.
+    """
+    w = np.asarray(windows, dtype=np.float64)
+    valid = np.asarray(~np.isnan(w), dtype=np.bool_)
+    if valid.all():
+        return w.copy(), valid
+    n, length, k = w.shape
+    idx = np.arange(length)[None, :, None]
+    prev = np.maximum.accumulate(np.where(valid, idx, -1), axis=1)
+    nxt = np.minimum.accumulate(np.where(valid, idx, length)[:, ::-1], axis=1)[:, ::-1]
+    lo = np.where(prev < 0, nxt, prev)
+    hi = np.where(nxt >= length, prev, nxt)
+    lo_c = np.clip(lo, 0, length - 1)
+    hi_c = np.clip(hi, 0, length - 1)
+    rows = np.arange(n)[:, None, None]
+    cols = np.arange(k)[None, None, :]
+    v_lo = w[rows, lo_c, cols]
+    v_hi = w[rows, hi_c, cols]
+    span = (hi - lo).astype(np.float64)
+    frac = np.divide(idx - lo, span, out=np.zeros_like(span), where=span > 0)
+    filled = v_lo + frac * (v_hi - v_lo)
+    filled[valid] = w[valid]
+    return filled, valid
+
+
+def window_features(
+    windows: npt.ArrayLike, min_valid_frac: float = 0.5, min_features: int = 3
+) -> F64:
+    """21 velocity statistics per window: ``(n, W, 7)`` head features -> ``(n, 21)``.
+
+    With ``(n, W, 8)`` input (:func:`head_pixel_features`), the six length features are
+    divided by the window's median torso length first; a window without any torso
+    length is invalid.
+
+    A feature with fewer than ``min_valid_frac`` valid samples in a window has NaN
+    statistics (the classifier treats them as missing: a profile view hides one ear);
+    a window with fewer than ``min_features`` usable features is invalid, all NaN.
+    """
+    # A contiguous copy: reductions over strided views round differently, and streaming
+    # must reproduce batch numbers bit for bit.
+    w = np.ascontiguousarray(windows, dtype=np.float64)
+    if w.ndim != 3 or w.shape[2] not in (N_HEAD, N_HEAD + 1) or w.shape[1] < 3:
+        raise StageOneError(
+            f"window_features: windows must have shape (n, W>=3, {N_HEAD} or {N_HEAD + 1}), "
+            f"got {w.shape}"
+        )
+    no_scale = np.zeros(w.shape[0], dtype=bool)
+    if w.shape[2] == N_HEAD + 1:
+        torso = w[:, :, N_HEAD]
+        no_scale = np.asarray(np.isnan(torso).all(axis=1), dtype=bool)
+        if np.isnan(torso).any():
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN rows: see below
+                scale = np.nanmedian(torso, axis=1)
+        else:
+            scale = np.median(torso, axis=1)
+        w = w[:, :, :N_HEAD].copy()
+        w[:, :, :6] /= scale[:, None, None]
+    filled, valid = fill_gaps(w)
+    usable = valid.mean(axis=1) >= min_valid_frac  # (n, 7)
+    vel = np.diff(filled, axis=1)
+    mean = seq_sum(vel) / vel.shape[1]
+    std = np.sqrt(seq_sum((vel - mean[:, None, :]) ** 2) / vel.shape[1])
+    out = np.concatenate((vel.max(axis=1), vel.min(axis=1), std), axis=1)
+    out[~np.tile(usable, (1, len(STATS)))] = np.nan
+    out[(usable.sum(axis=1) < min_features) | no_scale] = np.nan
+    return out

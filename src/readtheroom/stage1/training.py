@@ -1,0 +1,150 @@
+"""Training the gaze-shift detector as the paper does: split by whole days, five-fold
+cross-validated grid search on the training days optimising F1, one evaluation on the
+held-out days."""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+from collections.abc import Collection, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from sklearn.metrics import accuracy_score, confusion_matrix, f1_score, roc_auc_score
+from sklearn.model_selection import GridSearchCV, StratifiedKFold
+
+from readtheroom.errors import StageOneError
+from readtheroom.formats.manifest import Dataset, read_dataset
+from readtheroom.stage1.config import GateConfig
+from readtheroom.stage1.dataset import TrainingSet, build_training_set
+from readtheroom.stage1.detector import GazeShiftDetector
+
+log = logging.getLogger(__name__)
+
+# The paper's best (0.1, 7, 100, 8) is in both grids.
+SMALL_GRID: dict[str, list[Any]] = {
+    "learning_rate": [0.05, 0.1],
+    "max_depth": [3, 7],
+    "max_iter": [100],
+    "min_samples_leaf": [8, 20],
+}
+LARGE_GRID: dict[str, list[Any]] = {
+    "learning_rate": [0.03, 0.1, 0.3],
+    "max_depth": [3, 5, 7, None],
+    "max_iter": [50, 100, 200],
+    "min_samples_leaf": [4, 8, 20],
+}
+# For tests and smoke runs only.
+TINY_GRID: dict[str, list[Any]] = {
+    "learning_rate": [0.1],
+    "max_depth": [3, 7],
+    "max_iter": [20],
+    "min_samples_leaf": [8],
+}
+GRIDS = {"small": SMALL_GRID, "large": LARGE_GRID, "tiny": TINY_GRID}
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    detector: GazeShiftDetector
+    metrics: dict[str, Any]
+
+    def __str__(self) -> str:
+        m = self.metrics
+        (tn, fp), (fn, tp) = m["confusion_matrix"]
+        return (
+            f"best {m['best_params']}  (train {m['n_train']} windows, test {m['n_test']})\n"
+            f"validation F1 {m['val_f1']:.3f}   test F1 {m['test_f1']:.3f}   "
+            f"accuracy {m['test_accuracy']:.3f}   ROC AUC {m['test_auc']:.3f}\n"
+            f"confusion [[tn fp] [fn tp]] = [[{tn} {fp}] [{fn} {tp}]]"
+        )
+
+
+def split_days(dataset: Dataset) -> tuple[list[int], list[int]]:
+    train = sorted({e.day for e in dataset.split("train")})
+    test = sorted({e.day for e in dataset.split("test")})
+    return train, test
+
+
+def classifier_metrics(detector: GazeShiftDetector, test: TrainingSet) -> dict[str, Any]:
+    if len(test) == 0:
+        return {
+            "test_f1": float("nan"),
+            "test_accuracy": float("nan"),
+            "test_auc": float("nan"),
+            "confusion_matrix": [[0, 0], [0, 0]],
+            "n_test": 0,
+        }
+    proba = detector.predict_proba(test.X)[:, 1]
+    pred = (proba >= 0.5).astype(int)
+    auc = float(roc_auc_score(test.y, proba)) if len(np.unique(test.y)) == 2 else float("nan")
+    cm = confusion_matrix(test.y, pred, labels=[0, 1])
+    return {
+        "test_f1": float(f1_score(test.y, pred, zero_division=0)),
+        "test_accuracy": float(accuracy_score(test.y, pred)),
+        "test_auc": auc,
+        "confusion_matrix": [[int(v) for v in r] for r in cm],
+        "n_test": len(test),
+    }
+
+
+def train_detector(
+    dataset: Dataset | str | os.PathLike[str],
+    config: GateConfig | None = None,
+    grid: Mapping[str, Sequence[Any]] | str = "small",
+    train_days: Collection[int] | None = None,
+    test_days: Collection[int] | None = None,
+    folds: int = 5,
+    extra_negatives: int = 0,
+    n_jobs: int | None = None,
+    seed: int = 0,
+) -> TrainResult:
+    """Grid search on the training days, refit on all of them, score the test days."""
+    ds = dataset if isinstance(dataset, Dataset) else read_dataset(dataset)
+    cfg = config or GateConfig()
+    if isinstance(grid, str):
+        if grid not in GRIDS:
+            raise StageOneError(f"unknown grid {grid!r}; choose one of {', '.join(GRIDS)}")
+        grid = GRIDS[grid]
+    d_train, d_test = split_days(ds)
+    tr_days = sorted(train_days) if train_days is not None else d_train
+    te_days = sorted(test_days) if test_days is not None else d_test
+    t0 = time.perf_counter()
+    full = build_training_set(
+        ds, cfg, days=set(tr_days) | set(te_days), extra_negatives=extra_negatives, seed=seed
+    )
+    train, test = full.select(tr_days), full.select(te_days)
+    if len(np.unique(train.y)) < 2 or min(np.bincount(train.y)) < folds:
+        raise StageOneError(
+            f"{ds.root}: training days {tr_days} give {len(train)} window(s) "
+            f"({int(train.y.sum())} positive); need at least {folds} of each class"
+        )
+    base = GazeShiftDetector(fps=cfg.fps, window_s=cfg.window_s, random_state=seed)
+    search = GridSearchCV(
+        base,
+        {k: list(v) for k, v in grid.items()},
+        scoring="f1",
+        cv=StratifiedKFold(folds, shuffle=True, random_state=seed),
+        n_jobs=n_jobs,
+        refit=True,
+    )
+    search.fit(train.X, train.y)
+    det: GazeShiftDetector = search.best_estimator_
+    metrics: dict[str, Any] = {
+        "val_f1": float(search.best_score_),
+        **classifier_metrics(det, test),
+        "best_params": {k: search.best_params_[k] for k in sorted(search.best_params_)},
+        "grid_size": len(search.cv_results_["params"]),
+        "folds": folds,
+        "n_train": len(train),
+        "train_positives": int(train.y.sum()),
+        "test_positives": int(test.y.sum()),
+        "skipped_intervals": full.skipped,
+        "train_days": tr_days,
+        "test_days": te_days,
+        "fit_seconds": round(time.perf_counter() - t0, 2),
+    }
+    log.info("trained gaze-shift detector: %s", metrics)
+    return TrainResult(det, metrics)

@@ -1,0 +1,189 @@
+"""The VLM backend Protocol, its registry, and what every backend shares: the request
+and reply records, retries with exponential backoff, API keys, cost estimates."""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import os
+import random
+from collections.abc import Awaitable, Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Protocol, TypeVar, runtime_checkable
+
+from readtheroom.errors import BackendError, ConfigError
+from readtheroom.registry import Registry
+
+if TYPE_CHECKING:
+    from readtheroom.records import Clip
+    from readtheroom.stage2.context import ClipContext
+
+log = logging.getLogger(__name__)
+T = TypeVar("T")
+
+
+@dataclass(frozen=True, slots=True)
+class VLMRequest:
+    """One prompt (with or without the clip) to be answered once per sample index.
+
+    ``prompt`` and ``clip`` are what a model sees. The structured fields (``context``,
+    ``analyses``, ``contradictions``, ``log_text``) repeat what the prompt was filled
+    with, for backends that reason without a model (``heuristic``).
+    """
+
+    purpose: str  # "analysis" | "contradictions" | "critique" | "synthesis" | "action"
+    prompt: str
+    event_id: str
+    clip: Clip | None = None
+    temperature: float = 0.7
+    sample_indices: tuple[int, ...] = (0,)
+    context: ClipContext | None = None
+    analyses: tuple[str, ...] = ()
+    contradictions: str = ""
+    log_text: str = ""
+    content_keys: tuple[str, ...] = ()  # per sample, for the replay backend
+    seed: int = 0  # for backends that sample locally; VLMs get K distinct samples instead
+
+
+@dataclass(frozen=True, slots=True)
+class VLMReply:
+    text: str
+    latency_s: float = 0.0
+    tokens_in: int | None = None
+    tokens_out: int | None = None
+    cost_usd: float | None = None
+    cached: bool = False
+
+
+@runtime_checkable
+class VLMBackend(Protocol):
+    """``await backend.generate(request)`` returns one reply per ``request.sample_indices``."""
+
+    name: str
+    model: str
+
+    @property
+    def options_key(self) -> str:
+        """The options that change replies (thinking budget, frame sampling), for the cache."""
+        ...
+
+    async def generate(self, request: VLMRequest) -> list[VLMReply]: ...
+
+    async def aclose(self) -> None: ...
+
+
+VLM_BACKENDS: Registry[VLMBackend] = Registry("VLM backend")
+VLM_BACKENDS.register_lazy("heuristic", "readtheroom.stage2.backends.heuristic:HeuristicBackend")
+VLM_BACKENDS.register_lazy("gemini", "readtheroom.stage2.backends.gemini:GeminiBackend")
+VLM_BACKENDS.register_lazy("openai", "readtheroom.stage2.backends.openai_compat:OpenAIBackend")
+VLM_BACKENDS.register_lazy("replay", "readtheroom.stage2.backends.replay:ReplayBackend")
+
+
+def create_backend(name: str, **options: object) -> VLMBackend:
+    """A backend by name; ``options`` go to its constructor (unknown ones: ConfigError)."""
+    factory = VLM_BACKENDS.factory(name)
+    try:
+        return factory(**options)
+    except TypeError as err:
+        raise ConfigError(f"VLM backend {name!r}: bad option ({err}); see docs/stage2.md") from err
+
+
+# Prices in USD per million tokens (input, output), for cost estimates only.
+PRICES_PER_MTOK: dict[str, tuple[float, float]] = {
+    "gemini-2.5-flash": (0.30, 2.50),
+    "gemini-2.5-flash-lite": (0.10, 0.40),
+    "gemini-2.5-pro": (1.25, 10.00),
+    "gemini-2.0-flash": (0.10, 0.40),
+    "gpt-4o": (2.50, 10.00),
+    "gpt-4o-mini": (0.15, 0.60),
+}
+
+
+def estimate_cost_usd(
+    model: str,
+    tokens_in: int | None,
+    tokens_out: int | None,
+    prices: tuple[float, float] | None = None,
+) -> float | None:
+    """Tokens times the model's list price; ``None`` when the model or tokens are unknown."""
+    price = prices or PRICES_PER_MTOK.get(model.removeprefix("models/"))
+    if price is None or tokens_in is None or tokens_out is None:
+        return None
+    return (tokens_in * price[0] + tokens_out * price[1]) / 1e6
+
+
+def read_api_key(env_vars: tuple[str, ...], key_file: str | os.PathLike[str] | None) -> str | None:
+    """The API key from ``key_file`` if given, else the first set variable of ``env_vars``."""
+    if key_file is not None:
+        path = Path(key_file)
+        try:
+            key = path.read_text(encoding="utf-8").strip()
+        except OSError as err:
+            raise ConfigError(f"{path}: cannot read the API key file ({err.strerror})") from err
+        if not key:
+            raise ConfigError(f"{path}: the API key file is empty")
+        return key
+    for var in env_vars:
+        if os.environ.get(var):
+            return os.environ[var]
+    return None
+
+
+class TransientError(Exception):
+    """A failure worth retrying (429, 5xx, timeout, dropped connection)."""
+
+
+@dataclass(frozen=True, slots=True)
+class RetryPolicy:
+    """``attempts`` includes the first; delays double from ``initial_delay_s`` with jitter."""
+
+    attempts: int = 4
+    initial_delay_s: float = 1.0
+    max_delay_s: float = 30.0
+    jitter: float = 0.25
+    rng: random.Random = field(default_factory=random.Random, compare=False)
+
+    def delay_s(self, retry: int) -> float:
+        base = min(self.max_delay_s, self.initial_delay_s * 2.0**retry)
+        return base * (1.0 + self.jitter * self.rng.random())
+
+
+async def with_retries(call: Callable[[], Awaitable[T]], policy: RetryPolicy, what: str) -> T:
+    """Run ``call``; on :class:`TransientError` wait and try again, up to ``policy.attempts``."""
+    for attempt in range(policy.attempts):
+        try:
+            return await call()
+        except TransientError as err:
+            if attempt + 1 >= policy.attempts:
+                raise BackendError(
+                    f"{what}: still failing after {policy.attempts} attempts ({err}); "
+                    "check the server, or raise --retries"
+                ) from err
+            wait = policy.delay_s(attempt)
+            log.warning("%s: %s; retry %d in %.2f s", what, err, attempt + 1, wait)
+            await asyncio.sleep(wait)
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
+async def gather_samples(
+    once: Callable[[int], Awaitable[list[VLMReply]]], k: int, batched: bool, what: str
+) -> list[VLMReply]:
+    """K replies: with ``batched``, one request asking for all K (``n`` / ``candidate_count``),
+    topped up with single requests when the server returns fewer (Ollama ignores ``n``);
+    otherwise K concurrent single requests."""
+    replies: list[VLMReply] = []
+    if batched and k > 1:
+        replies = (await once(k))[:k]
+        if len(replies) < k:
+            log.warning(
+                "%s: asked for %d samples, got %d; asking for the rest one by one",
+                what,
+                k,
+                len(replies),
+            )
+    rest = k - len(replies)
+    if rest:
+        more = await asyncio.gather(*(once(1) for _ in range(rest)))
+        replies += [r[0] for r in more]
+    return replies

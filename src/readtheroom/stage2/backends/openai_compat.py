@@ -1,0 +1,205 @@
+"""``openai``: any OpenAI-compatible chat-completions server through the official openai
+SDK (vLLM, Ollama, llama.cpp server, LM Studio, OpenAI).
+
+``video_mode="video"`` sends the clip as a base64 ``video_url`` part (vLLM takes video);
+``"frames"`` sends frames sampled at ``frames_fps`` as ``image_url`` parts, each after a
+``[mm:ss.s]`` text label so the model can cite times (Ollama and llama.cpp take only
+images). ``n_mode="n"`` asks for ``n=K`` in one request (vLLM); ``"concurrent"`` sends K
+requests (Ollama ignores ``n``, llama.cpp rejects it). OPENAI_BASE_URL and
+OPENAI_API_KEY are honoured; a local server without a key gets a placeholder.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import base64
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import av
+import cv2
+
+from readtheroom.errors import BackendError, ConfigError
+from readtheroom.stage2.backends.base import (
+    VLM_BACKENDS,
+    RetryPolicy,
+    TransientError,
+    VLMReply,
+    VLMRequest,
+    estimate_cost_usd,
+    gather_samples,
+    read_api_key,
+    with_retries,
+)
+
+_RETRY_STATUS = {408, 409, 429, 500, 502, 503, 504}
+_NO_KEY = "not-needed"  # vLLM / Ollama accept any key; the SDK insists on one
+
+
+def sample_frames_jpeg(path: str, fps: float, max_frames: int) -> list[tuple[float, bytes]]:
+    """``(t_s, jpeg)`` pairs at about ``fps``, at most ``max_frames``, from an mp4."""
+    out: list[tuple[float, bytes]] = []
+    with av.open(path) as container:
+        stream = container.streams.video[0]
+        next_t = 0.0
+        for frame in container.decode(stream):
+            t = float(frame.time or 0.0)
+            if t + 1e-6 < next_t:
+                continue
+            bgr = frame.to_ndarray(format="bgr24")
+            ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, 85])
+            if ok:
+                out.append((t, buf.tobytes()))
+            next_t = t + 1.0 / fps
+    if len(out) > max_frames:
+        step = len(out) / max_frames
+        out = [out[int(i * step)] for i in range(max_frames)]
+    return out
+
+
+@VLM_BACKENDS.register("openai")
+class OpenAIBackend:
+    name = "openai"
+
+    def __init__(
+        self,
+        model: str = "Qwen/Qwen2.5-VL-7B-Instruct",
+        *,
+        base_url: str | None = None,
+        api_key_file: str | os.PathLike[str] | None = None,
+        video_mode: str = "video",
+        n_mode: str = "concurrent",
+        frames_fps: float = 2.0,
+        max_frames: int = 16,
+        max_tokens: int | None = None,
+        timeout_s: float = 120.0,
+        retries: int = 4,
+        retry_initial_delay_s: float = 1.0,
+        prices_per_mtok: tuple[float, float] | None = None,
+        max_concurrency: int = 8,
+    ) -> None:
+        import openai
+
+        if video_mode not in ("video", "frames"):
+            raise ConfigError(f"openai: video_mode {video_mode!r}; choose video or frames")
+        if n_mode not in ("n", "concurrent"):
+            raise ConfigError(f"openai: n_mode {n_mode!r}; choose n or concurrent")
+        key = read_api_key(("OPENAI_API_KEY",), api_key_file) or _NO_KEY
+        self._secret = key
+        self.model = model
+        self.video_mode = video_mode
+        self.n_mode = n_mode
+        self.frames_fps = frames_fps
+        self.max_frames = max_frames
+        self.max_tokens = max_tokens
+        self.prices = prices_per_mtok
+        self.policy = RetryPolicy(attempts=retries + 1, initial_delay_s=retry_initial_delay_s)
+        self._limit = asyncio.Semaphore(max_concurrency)
+        self._client = openai.AsyncOpenAI(
+            api_key=key, base_url=base_url, timeout=timeout_s, max_retries=0
+        )
+        self._media: dict[str, list[dict[str, Any]]] = {}
+
+    def __repr__(self) -> str:  # never show the key
+        return f"OpenAIBackend(model={self.model!r}, video_mode={self.video_mode!r})"
+
+    @property
+    def options_key(self) -> str:
+        frames = (
+            f";fps={self.frames_fps};max={self.max_frames}" if self.video_mode == "frames" else ""
+        )
+        return f"video_mode={self.video_mode}{frames};max_tokens={self.max_tokens}"
+
+    async def aclose(self) -> None:
+        await self._client.close()
+
+    def _media_parts(self, path: str, mime_type: str) -> list[dict[str, Any]]:
+        if path in self._media:
+            return self._media[path]
+        if self.video_mode == "video":
+            b64 = base64.b64encode(Path(path).read_bytes()).decode()
+            parts: list[dict[str, Any]] = [
+                {"type": "video_url", "video_url": {"url": f"data:{mime_type};base64,{b64}"}}
+            ]
+        else:
+            parts = []
+            for t, jpeg in sample_frames_jpeg(path, self.frames_fps, self.max_frames):
+                m, s = divmod(t, 60.0)
+                parts.append({"type": "text", "text": f"[{int(m):02d}:{s:04.1f}]"})
+                b64 = base64.b64encode(jpeg).decode()
+                parts.append(
+                    {"type": "image_url", "image_url": {"url": f"data:image/jpeg;base64,{b64}"}}
+                )
+        self._media = {path: parts}  # keep one clip, not all
+        return parts
+
+    def _messages(self, request: VLMRequest) -> list[dict[str, Any]]:
+        content: list[dict[str, Any]] = []
+        if request.clip is not None:
+            content += self._media_parts(request.clip.path, request.clip.mime_type)
+        content.append({"type": "text", "text": request.prompt})
+        return [{"role": "user", "content": content}]
+
+    def _scrub(self, err: BaseException) -> str:
+        return str(err).replace(self._secret, "***")[:300]
+
+    async def _once(self, request: VLMRequest, n: int) -> list[VLMReply]:
+        import openai
+
+        what = f"openai {self.model} ({request.purpose}, event {request.event_id})"
+        extra: dict[str, Any] = {}
+        if n > 1:
+            extra["n"] = n
+        if self.max_tokens is not None:
+            extra["max_tokens"] = self.max_tokens
+
+        async def call() -> Any:
+            async with self._limit:
+                try:
+                    return await self._client.chat.completions.create(
+                        model=self.model,
+                        messages=self._messages(request),  # type: ignore[arg-type]
+                        temperature=request.temperature,
+                        **extra,
+                    )
+                except openai.APIStatusError as err:
+                    if err.status_code in _RETRY_STATUS:
+                        raise TransientError(f"HTTP {err.status_code}") from err
+                    raise BackendError(
+                        f"{what}: HTTP {err.status_code}: {self._scrub(err)}"
+                    ) from err
+                except (openai.APITimeoutError, openai.APIConnectionError) as err:
+                    raise TransientError(type(err).__name__) from err
+                except Exception as err:
+                    raise BackendError(
+                        f"{what}: unreadable reply ({type(err).__name__}: {self._scrub(err)})"
+                    ) from err
+
+        t0 = time.perf_counter()
+        response = await with_retries(call, self.policy, what)
+        latency = time.perf_counter() - t0
+        choices = getattr(response, "choices", None)
+        if not isinstance(choices, list):
+            raise BackendError(
+                f"{what}: reply has no choices; is this an OpenAI-compatible server?"
+            )
+        texts = [(c.message.content or "") for c in choices[:n]]
+        if not texts and n == 1:
+            texts = [""]  # an empty reply: the parser will say so
+        usage = getattr(response, "usage", None)
+        tin = getattr(usage, "prompt_tokens", None)
+        tout = getattr(usage, "completion_tokens", None)
+        share_in = None if tin is None else tin // max(1, len(texts))
+        share_out = None if tout is None else tout // max(1, len(texts))
+        cost = estimate_cost_usd(self.model, share_in, share_out, self.prices)
+        return [VLMReply(t, latency, share_in, share_out, cost) for t in texts]
+
+    async def generate(self, request: VLMRequest) -> list[VLMReply]:
+        return await gather_samples(
+            lambda n: self._once(request, n),
+            len(request.sample_indices),
+            self.n_mode == "n",
+            f"openai {self.model}",
+        )

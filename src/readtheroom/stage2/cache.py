@@ -1,0 +1,173 @@
+"""A content-addressed SQLite store of VLM requests and replies.
+
+The key hashes everything that decides a reply: backend, model, purpose, prompt text,
+media hash, temperature, sample index and the backend's output-relevant options, never
+an API key. Each write is one transaction (SQLite commits atomically; WAL keeps readers
+going), so a crash leaves either the whole row or none of it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import sqlite3
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from readtheroom.errors import StageTwoError
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS replies (
+    key TEXT PRIMARY KEY,
+    content_key TEXT NOT NULL,
+    backend TEXT NOT NULL,
+    model TEXT NOT NULL,
+    purpose TEXT NOT NULL,
+    sample_index INTEGER NOT NULL,
+    temperature REAL NOT NULL,
+    media_sha256 TEXT NOT NULL,
+    prompt TEXT NOT NULL,
+    text TEXT NOT NULL,
+    latency_s REAL NOT NULL,
+    tokens_in INTEGER,
+    tokens_out INTEGER,
+    cost_usd REAL,
+    created_unix_s REAL NOT NULL
+);
+CREATE INDEX IF NOT EXISTS replies_content ON replies (content_key);
+"""
+
+
+def content_key(
+    *, purpose: str, prompt: str, media_sha256: str, temperature: float, sample_index: int
+) -> str:
+    """The hash of a request's content alone (what ``replay`` matches on)."""
+    blob = json.dumps(
+        [purpose, prompt, media_sha256, round(float(temperature), 6), int(sample_index)]
+    )
+    return hashlib.sha256(blob.encode()).hexdigest()
+
+
+def request_key(backend: str, model: str, options: str, content: str) -> str:
+    """The full key: which backend and model, with which options, answered this content."""
+    return hashlib.sha256(json.dumps([backend, model, options, content]).encode()).hexdigest()
+
+
+@dataclass(frozen=True, slots=True)
+class CachedReply:
+    text: str
+    latency_s: float
+    tokens_in: int | None
+    tokens_out: int | None
+    cost_usd: float | None
+    backend: str
+    model: str
+
+
+class ResponseCache:
+    """``ResponseCache(path)``: get / put replies by key; safe across threads."""
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._lock = threading.Lock()
+        try:
+            self._db = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None)
+            self._db.execute("PRAGMA journal_mode=WAL")
+            self._db.executescript(_SCHEMA)
+        except sqlite3.DatabaseError as err:
+            raise StageTwoError(
+                f"{self.path}: not a readable response cache ({err}); delete it or pass another --cache"
+            ) from err
+        self.hits = 0
+        self.misses = 0
+
+    def _row(self, sql: str, args: tuple[object, ...]) -> CachedReply | None:
+        with self._lock:
+            row = self._db.execute(sql, args).fetchone()
+        if row is None:
+            self.misses += 1
+            return None
+        self.hits += 1
+        return CachedReply(*row)
+
+    def get(self, key: str) -> CachedReply | None:
+        return self._row(
+            "SELECT text, latency_s, tokens_in, tokens_out, cost_usd, backend, model "
+            "FROM replies WHERE key = ?",
+            (key,),
+        )
+
+    def find(self, content: str, model: str | None = None) -> CachedReply | None:
+        """The newest reply to this content from any backend (or only from ``model``)."""
+        where = "content_key = ?" + ("" if model is None else " AND model = ?")
+        args: tuple[object, ...] = (content,) if model is None else (content, model)
+        return self._row(
+            "SELECT text, latency_s, tokens_in, tokens_out, cost_usd, backend, model "
+            f"FROM replies WHERE {where} ORDER BY created_unix_s DESC LIMIT 1",
+            args,
+        )
+
+    def put(
+        self,
+        key: str,
+        *,
+        content: str,
+        backend: str,
+        model: str,
+        purpose: str,
+        sample_index: int,
+        temperature: float,
+        media_sha256: str,
+        prompt: str,
+        text: str,
+        latency_s: float,
+        tokens_in: int | None,
+        tokens_out: int | None,
+        cost_usd: float | None,
+    ) -> None:
+        with self._lock:
+            self._db.execute("BEGIN IMMEDIATE")
+            try:
+                self._db.execute(
+                    "INSERT OR REPLACE INTO replies VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)",
+                    (
+                        key,
+                        content,
+                        backend,
+                        model,
+                        purpose,
+                        sample_index,
+                        temperature,
+                        media_sha256,
+                        prompt,
+                        text,
+                        latency_s,
+                        tokens_in,
+                        tokens_out,
+                        cost_usd,
+                        time.time(),
+                    ),
+                )
+                self._db.execute("COMMIT")
+            except BaseException:
+                self._db.execute("ROLLBACK")
+                raise
+
+    def __len__(self) -> int:
+        with self._lock:
+            (n,) = self._db.execute("SELECT COUNT(*) FROM replies").fetchone()
+        return int(n)
+
+    def close(self) -> None:
+        with self._lock:
+            self._db.close()
+
+    def __enter__(self) -> ResponseCache:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

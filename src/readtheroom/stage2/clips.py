@@ -1,0 +1,211 @@
+"""Cutting an event's clip: draw the focal person's box, blur bystanders' faces on
+request, encode H.264 (yuv420p, +faststart) with PyAV's bundled libx264.
+
+H.264 in MP4 with the moov atom first is what Gemini, vLLM and browsers all read;
+OpenCV's mp4v is refused by browsers and misread by Qwen-VL. The box is blue for a gaze
+event, orange for a proxemic one, green on frames the gaze detector flagged, and only the
+focal person gets one (set-of-marks prompting: one referent per video).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+import tempfile
+from collections.abc import Iterable, Sequence
+from fractions import Fraction
+from pathlib import Path
+
+import av
+import cv2
+import numpy as np
+import pandas as pd
+
+from readtheroom.errors import StageTwoError
+from readtheroom.records import KP, Clip, Frame, ImageArray, PreambleEvent, TriggerKind
+
+log = logging.getLogger(__name__)
+
+# RGB colours of the box.
+BLUE = (0, 90, 255)
+ORANGE = (255, 140, 0)
+GREEN = (0, 220, 0)
+BOX_RGB = {TriggerKind.GAZE: BLUE, TriggerKind.PROXEMIC: ORANGE}
+_HEAD = [KP[n] for n in ("nose", "left_eye", "right_eye", "left_ear", "right_ear")]
+
+
+def _rows_by_time(rows: pd.DataFrame | None) -> tuple[np.ndarray, list[pd.DataFrame]]:
+    """Rows grouped by frame time, for nearest-time lookup (index offsets do not matter)."""
+    if rows is None or len(rows) == 0:
+        return np.zeros(0), []
+    groups = list(rows.groupby("t_s", sort=True))
+    return np.array([t for t, _ in groups], dtype=np.float64), [g for _, g in groups]
+
+
+def _at(
+    times: np.ndarray, groups: list[pd.DataFrame], t_s: float, tol_s: float
+) -> pd.DataFrame | None:
+    if len(times) == 0:
+        return None
+    i = int(np.searchsorted(times, t_s))
+    best = min((j for j in (i - 1, i) if 0 <= j < len(times)), key=lambda j: abs(times[j] - t_s))
+    return groups[best] if abs(times[best] - t_s) <= tol_s else None
+
+
+def face_box(
+    row: pd.Series, width_px: int, height_px: int, scale: float = 1.0
+) -> tuple[int, int, int, int] | None:
+    """A square around the head keypoints (or the top of the bbox when none are seen), in
+    the pixels of an image ``scale`` times the keypoints' frame."""
+    pts = [
+        (float(row[f"{name}_x"]), float(row[f"{name}_y"]))
+        for name, idx in KP.items()
+        if idx in _HEAD and float(row[f"{name}_conf"]) > 0.2 and np.isfinite(row[f"{name}_x"])
+    ]
+    x1, y1, x2, y2 = (float(row[c]) for c in ("bbox_x1", "bbox_y1", "bbox_x2", "bbox_y2"))
+    if not all(np.isfinite(v) for v in (x1, y1, x2, y2)):
+        return None
+    if pts:
+        xs, ys = zip(*pts, strict=True)
+        cx, cy = float(np.mean(xs)), float(np.mean(ys))
+        half = max(max(xs) - min(xs), max(ys) - min(ys), 0.18 * (x2 - x1)) * 0.9 + 4.0
+    else:
+        cx, cy = (x1 + x2) / 2.0, y1 + 0.12 * (y2 - y1)
+        half = 0.25 * (x2 - x1) + 4.0
+    cx, cy, half = cx * scale, cy * scale, half * scale
+    box = (int(cx - half), int(cy - half), int(cx + half), int(cy + half))
+    bx1, by1 = max(0, box[0]), max(0, box[1])
+    bx2, by2 = min(width_px, box[2]), min(height_px, box[3])
+    return (bx1, by1, bx2, by2) if bx2 > bx1 and by2 > by1 else None
+
+
+def blur_region(img: ImageArray, box: tuple[int, int, int, int]) -> None:
+    """Pixelate then blur ``box`` in place: unrecognisable, still reads as a face."""
+    x1, y1, x2, y2 = box
+    roi = img[y1:y2, x1:x2]
+    h, w = roi.shape[:2]
+    small = cv2.resize(roi, (max(1, w // 12), max(1, h // 12)), interpolation=cv2.INTER_AREA)
+    coarse = cv2.resize(small, (w, h), interpolation=cv2.INTER_NEAREST)
+    k = max(3, (min(w, h) // 4) | 1)
+    img[y1:y2, x1:x2] = cv2.GaussianBlur(coarse, (k, k), 0)
+
+
+def draw_box(
+    img: ImageArray, row: pd.Series, rgb: tuple[int, int, int], scale: float = 1.0
+) -> None:
+    x1, y1, x2, y2 = (float(row[c]) * scale for c in ("bbox_x1", "bbox_y1", "bbox_x2", "bbox_y2"))
+    if not all(np.isfinite(v) for v in (x1, y1, x2, y2)):
+        return
+    thickness = max(3, round(min(img.shape[:2]) / 120))  # thin lines blur away in 4:2:0
+    cv2.rectangle(img, (int(x1), int(y1)), (int(x2), int(y2)), rgb, thickness)
+
+
+def _even(img: ImageArray) -> ImageArray:
+    """yuv420p needs even width and height: drop a last odd row / column."""
+    h, w = img.shape[:2]
+    return img[: h - h % 2, : w - w % 2]
+
+
+def cut_clip(
+    frames: Iterable[Frame],
+    event: PreambleEvent,
+    focal_track: pd.DataFrame,
+    out_path: str | os.PathLike[str],
+    *,
+    fps: float,
+    green_t_s: Sequence[float] = (),
+    others: pd.DataFrame | None = None,
+    blur_bystanders: bool = False,
+    max_side_px: int | None = 960,
+    crf: int = 23,
+    preset: str = "veryfast",
+) -> Clip:
+    """Annotate and encode ``frames`` (already the clip window) into ``out_path``.
+
+    ``focal_track``: keypoints rows of the focal track (bbox per frame); ``others``: rows
+    of everyone else, whose faces are blurred when ``blur_bystanders``. Frames larger than
+    ``max_side_px`` are scaled down first: VLMs see about that much anyway (Gemini's
+    default media resolution, Qwen2.5-VL's pixel budget) and libx264 at 720p costs ~50 ms
+    a frame on two cores. Written atomically;
+    ``Clip.media_sha256`` is the hash of the file's bytes.
+    """
+    out = Path(out_path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tol_s = 0.5 / fps
+    focal_t, focal_g = _rows_by_time(focal_track)
+    other_t, other_g = _rows_by_time(others if blur_bystanders else None)
+    greens = np.sort(np.asarray(list(green_t_s), dtype=np.float64))
+    colour = BOX_RGB[event.kind]
+    rate = Fraction(fps).limit_denominator(1001)
+
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".mp4", dir=out.parent)
+    os.close(fd)
+    tmp = Path(tmp_name)
+    first_t: float | None = None
+    last_t = 0.0
+    n = 0
+    try:
+        with av.open(str(tmp), "w", format="mp4", options={"movflags": "+faststart"}) as container:
+            stream: av.VideoStream | None = None
+            for frame in frames:
+                img = np.array(frame.rgb, dtype=np.uint8, copy=True)
+                side = max(img.shape[:2])
+                scale = 1.0 if not max_side_px or side <= max_side_px else max_side_px / side
+                if scale < 1.0:
+                    size = (round(img.shape[1] * scale), round(img.shape[0] * scale))
+                    img = np.asarray(cv2.resize(img, size, interpolation=cv2.INTER_AREA), np.uint8)
+                h, w = img.shape[:2]
+                if blur_bystanders:
+                    rows = _at(other_t, other_g, frame.t_s, tol_s)
+                    for _, row in (rows if rows is not None else pd.DataFrame()).iterrows():
+                        if int(row["track_id"]) == event.track_id:
+                            continue
+                        box = face_box(row, w, h, scale)
+                        if box is not None:
+                            blur_region(img, box)
+                focal = _at(focal_t, focal_g, frame.t_s, tol_s)
+                if focal is not None:
+                    flagged = len(greens) > 0 and float(np.min(np.abs(greens - frame.t_s))) <= tol_s
+                    draw_box(img, focal.iloc[0], GREEN if flagged else colour, scale)
+                img = _even(img)
+                if stream is None:
+                    stream = container.add_stream("libx264", rate=rate)
+                    stream.width, stream.height = img.shape[1], img.shape[0]
+                    stream.pix_fmt = "yuv420p"
+                    stream.options = {"crf": str(crf), "preset": preset}
+                elif (img.shape[1], img.shape[0]) != (stream.width, stream.height):
+                    raise StageTwoError(
+                        f"{out}: frame {frame.index} is {img.shape[1]}x{img.shape[0]}, "
+                        f"the clip is {stream.width}x{stream.height}; frames must share one size"
+                    )
+                vf = av.VideoFrame.from_ndarray(img, format="rgb24")
+                vf.pts = n
+                vf.time_base = 1 / rate
+                container.mux(stream.encode(vf))
+                first_t = frame.t_s if first_t is None else first_t
+                last_t = frame.t_s
+                n += 1
+            if stream is None:
+                raise StageTwoError(
+                    f"{out}: no frames for event {event.event_id} in its window; "
+                    "check the event times against the recording"
+                )
+            container.mux(stream.encode(None))
+        data = tmp.read_bytes()
+        tmp.chmod(0o644)  # mkstemp makes 0600; clips are meant to be viewed and served
+        tmp.replace(out)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    assert first_t is not None
+    log.debug("clip %s: %d frames, %d bytes", out, n, len(data))
+    return Clip(
+        event_id=event.event_id,
+        path=str(out),
+        kind=event.kind,
+        t_start_s=first_t,
+        t_end_s=last_t + 1.0 / fps,
+        fps=fps,
+        media_sha256=hashlib.sha256(data).hexdigest(),
+    )

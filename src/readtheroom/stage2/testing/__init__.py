@@ -1,0 +1,1 @@
+"""Fakes shipped for tests and demos (clearly named as such)."""

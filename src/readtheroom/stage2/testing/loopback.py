@@ -1,0 +1,281 @@
+"""FAKE VLM servers for tests and demos: a real HTTP server on 127.0.0.1 that speaks the
+Gemini REST ``generateContent`` protocol and the OpenAI ``chat/completions`` protocol.
+
+No model behind it: replies are canned texts in the paper's formats, chosen by what the
+prompt asks for. It is scriptable (a delay per request, queued faults: 429, 503, a
+stall past the client's timeout, a malformed body, a garbage text) and records every
+request, so contract tests can run the real SDKs over real sockets.
+
+    with FakeVLMServer(delay_s=0.5) as server:
+        create_backend("gemini", base_url=server.url)
+        create_backend("openai", base_url=server.openai_base_url)
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import threading
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from typing import Any
+
+FAKE_ANALYSIS = (
+    "Answer: The person's body language shows a clear turn of the head toward the camera "
+    "and an open posture, showing interest in interacting with the robot.\n"
+    "Evidence: [00:01] turns the head toward the camera as the box turns green\n"
+    "Evidence: [00:03] holds the gaze on the robot for about two seconds\n"
+    "Overall intention: Interact"
+)
+FAKE_SYNTHESIS = (
+    "vote_summary:\n  - behavior: turns the head toward the camera\n    votes: 5/5\n"
+    "    time: 00:01\n    decision: include(4+/5)\ncontradictions:\n"
+    "Final log (Majority Vote):\n  - [00:01] turns the head toward the camera (votes: 5/5)\n"
+    "Overall intention: Interact (votes: 5/5)"
+)
+FAKE_CONTRADICTIONS = "contradictions: []"
+FAKE_CRITIQUE = (
+    "contradictions:\nFinal log (Verification):\n - [00:01] turns the head toward the camera\n"
+    "Overall intention: Interact (rationale: sustained gaze toward the robot)"
+)
+FAKE_ACTION = "Approach to interact. The person turned toward the robot and held the gaze."
+FAKE_TEXTS: dict[str, tuple[str, ...]] = {
+    "analysis": (FAKE_ANALYSIS,),
+    "synthesis": (FAKE_SYNTHESIS,),
+    "contradictions": (FAKE_CONTRADICTIONS,),
+    "critique": (FAKE_CRITIQUE,),
+    "action": (FAKE_ACTION,),
+}
+
+
+def purpose_of(prompt: str) -> str:
+    """Which Stage II prompt this is, from its wording (paper prompt set)."""
+    if "Majority Vote Synthesizer" in prompt:
+        return "synthesis"
+    if "ROLE: Verifier" in prompt:
+        return "critique"
+    if "extract all contradictions" in prompt:
+        return "contradictions"
+    if "appropriate robot action" in prompt:
+        return "action"
+    return "analysis"
+
+
+@dataclass(frozen=True, slots=True)
+class Fault:
+    """What the next request gets instead of a normal reply."""
+
+    status: int = 200
+    delay_s: float = 0.0
+    body: bytes | None = None  # raw body, e.g. b"{not json"
+    text: str | None = None  # a reply text, e.g. one the parser cannot read
+    drop: bool = False  # close the connection without answering
+
+
+@dataclass(frozen=True, slots=True)
+class RecordedRequest:
+    protocol: str  # "gemini" | "openai"
+    path: str
+    headers: dict[str, str]
+    body: dict[str, Any]
+    purpose: str
+    t_s: float
+
+    @property
+    def prompt(self) -> str:
+        return _prompt(self.protocol, self.body)
+
+
+def _prompt(protocol: str, body: Mapping[str, Any]) -> str:
+    texts: list[str] = []
+    if protocol == "gemini":
+        for content in body.get("contents", []):
+            texts += [p["text"] for p in content.get("parts", []) if "text" in p]
+    else:
+        for msg in body.get("messages", []):
+            content = msg.get("content")
+            if isinstance(content, str):
+                texts.append(content)
+            else:
+                texts += [p["text"] for p in content if p.get("type") == "text"]
+    return "\n".join(texts)
+
+
+@dataclass
+class FakeVLMServer:
+    """FAKE: see the module docstring. ``texts`` overrides the canned replies per purpose
+    (each list is cycled); ``delay_s`` delays every reply; ``max_n`` caps the samples per
+    reply (1: a server that ignores ``n`` / ``candidateCount``, like Ollama)."""
+
+    delay_s: float = 0.0
+    max_n: int | None = None
+    texts: Mapping[str, Sequence[str]] = field(default_factory=dict)
+    requests: list[RecordedRequest] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self._lock = threading.Lock()
+        self._faults: list[Fault] = []
+        merged = {**FAKE_TEXTS, **{k: tuple(v) for k, v in self.texts.items()}}
+        self._cycles = {k: itertools.cycle(v) for k, v in merged.items()}
+        self._httpd: ThreadingHTTPServer | None = None
+        self._thread: threading.Thread | None = None
+
+    # --- scripting --------------------------------------------------------------
+    def fail_next(self, *faults: Fault) -> None:
+        """Queue faults; each request takes the next one (then normal replies resume)."""
+        with self._lock:
+            self._faults.extend(faults)
+
+    def count(self, purpose: str | None = None) -> int:
+        with self._lock:
+            return sum(purpose is None or r.purpose == purpose for r in self.requests)
+
+    @property
+    def url(self) -> str:
+        assert self._httpd is not None, "start the server first"
+        host, port = self._httpd.server_address[:2]
+        return f"http://{host!s}:{port}"
+
+    @property
+    def openai_base_url(self) -> str:
+        return self.url + "/v1"
+
+    # --- serving ----------------------------------------------------------------
+    def _next(self, purpose: str) -> tuple[Fault | None, str]:
+        with self._lock:
+            fault = self._faults.pop(0) if self._faults else None
+            return fault, next(self._cycles[purpose])
+
+    def _cap(self, n: int) -> int:
+        return n if self.max_n is None else min(n, self.max_n)
+
+    def handle(
+        self, protocol: str, path: str, headers: dict[str, str], raw: bytes
+    ) -> tuple[int, bytes, float]:
+        try:
+            body = json.loads(raw or b"{}")
+        except json.JSONDecodeError:
+            return 400, b'{"error": {"code": 400, "message": "bad JSON"}}', 0.0
+        prompt = _prompt(protocol, body)
+        purpose = purpose_of(prompt)
+        with self._lock:
+            self.requests.append(
+                RecordedRequest(protocol, path, headers, body, purpose, time.monotonic())
+            )
+        fault, text = self._next(purpose)
+        delay = self.delay_s + (fault.delay_s if fault else 0.0)
+        if fault is not None and fault.drop:
+            return 0, b"", delay
+        if fault is not None and fault.status != 200:
+            msg = {
+                "error": {"code": fault.status, "message": "fake fault", "status": "UNAVAILABLE"}
+            }
+            return fault.status, json.dumps(msg).encode(), delay
+        if fault is not None and fault.body is not None:
+            return 200, fault.body, delay
+        if fault is not None and fault.text is not None:
+            text = fault.text
+        tokens_in = len(prompt.split()) + (
+            1000 if "inlineData" in str(body)[:2000] or "_url" in str(body)[:4000] else 0
+        )
+        if protocol == "gemini":
+            n = self._cap(int(body.get("generationConfig", {}).get("candidateCount", 1) or 1))
+            texts = [text] + [next(self._cycles[purpose]) for _ in range(n - 1)]
+            reply: dict[str, Any] = {
+                "candidates": [
+                    {
+                        "content": {"role": "model", "parts": [{"text": t}]},
+                        "finishReason": "STOP",
+                        "index": i,
+                    }
+                    for i, t in enumerate(texts)
+                ],
+                "usageMetadata": {
+                    "promptTokenCount": tokens_in,
+                    "candidatesTokenCount": sum(len(t.split()) for t in texts),
+                    "totalTokenCount": tokens_in + sum(len(t.split()) for t in texts),
+                },
+                "modelVersion": "fake-gemini",
+            }
+        else:
+            n = self._cap(int(body.get("n", 1) or 1))
+            texts = [text] + [next(self._cycles[purpose]) for _ in range(n - 1)]
+            out_tokens = sum(len(t.split()) for t in texts)
+            reply = {
+                "id": f"chatcmpl-fake{len(self.requests)}",
+                "object": "chat.completion",
+                "created": int(time.time()),
+                "model": str(body.get("model", "fake")),
+                "choices": [
+                    {
+                        "index": i,
+                        "message": {"role": "assistant", "content": t},
+                        "finish_reason": "stop",
+                    }
+                    for i, t in enumerate(texts)
+                ],
+                "usage": {
+                    "prompt_tokens": tokens_in,
+                    "completion_tokens": out_tokens,
+                    "total_tokens": tokens_in + out_tokens,
+                },
+            }
+        return 200, json.dumps(reply).encode(), delay
+
+    def start(self) -> FakeVLMServer:
+        server = self
+
+        class Handler(BaseHTTPRequestHandler):
+            protocol_version = "HTTP/1.1"
+
+            def log_message(self, format: str, *args: Any) -> None:
+                return None  # tests stay quiet
+
+            def do_POST(self) -> None:
+                length = int(self.headers.get("content-length", 0))
+                raw = self.rfile.read(length)
+                protocol = "openai" if "/chat/completions" in self.path else "gemini"
+                if protocol == "gemini" and ":generateContent" not in self.path:
+                    status, body, delay = (
+                        404,
+                        b'{"error": {"code": 404, "message": "unknown path"}}',
+                        0.0,
+                    )
+                else:
+                    headers = {k.lower(): v for k, v in self.headers.items()}
+                    status, body, delay = server.handle(protocol, self.path, headers, raw)
+                if delay:
+                    time.sleep(delay)
+                if status == 0:
+                    self.close_connection = True
+                    return
+                try:
+                    self.send_response(status)
+                    self.send_header("content-type", "application/json")
+                    self.send_header("content-length", str(len(body)))
+                    self.end_headers()
+                    self.wfile.write(body)
+                except (BrokenPipeError, ConnectionResetError):
+                    pass  # the client gave up (a timeout test)
+
+        self._httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        self._httpd.daemon_threads = True
+        self._thread = threading.Thread(
+            target=self._httpd.serve_forever, name="fake-vlm", daemon=True
+        )
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        if self._httpd is not None:
+            self._httpd.shutdown()
+            self._httpd.server_close()
+            self._httpd = None
+
+    def __enter__(self) -> FakeVLMServer:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()

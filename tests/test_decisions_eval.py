@@ -1,0 +1,212 @@
+"""The policy x gate replay and its scoring, on two people worked through by hand."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from readtheroom.decisions import (
+    Costs,
+    DecisionModel,
+    IdentityCalibrator,
+    SensorModel,
+    TransitionModel,
+)
+from readtheroom.evaluation.policies import (
+    Fitted,
+    PersonStream,
+    Tick,
+    calibration_report,
+    evaluate_streams,
+    fit_on_train,
+    format_table,
+    preamble_ratios,
+    write_outputs,
+)
+from readtheroom.records import Action, Intent, PreambleEvent, ReasoningResult, TriggerKind
+
+
+def _answer(p: float, action: Action) -> ReasoningResult:
+    return ReasoningResult(
+        event_id="e",
+        strategy="self-consistency",
+        analyses=(),
+        analysis_intents=(),
+        synthesis="",
+        contradictions="",
+        intent=Intent.INCONCLUSIVE,
+        uncertainty=0.0,
+        action=action,
+        justification=str(action),
+        deferred=False,
+        p_interact=p,
+    )
+
+
+def _pre(kind: TriggerKind, t_s: float) -> PreambleEvent:
+    return PreambleEvent(f"e{t_s}", 1, kind, t_s - 2.0, t_s, t_s, 0.9)
+
+
+# A wants to interact: no cue at 2 s (answer 0.8, VLM says Probe), a gaze shift at 4 s
+# whose clip ends at 6 s (answer 1.0, VLM says Approach).
+A = PersonStream(
+    "ep",
+    1,
+    True,
+    0.0,
+    (
+        Tick(2.0, None, _answer(0.8, Action.PROBE), 2.0),
+        Tick(4.0, _pre(TriggerKind.GAZE, 4.0), _answer(1.0, Action.APPROACH), 6.0),
+    ),
+)
+# B does not: a proxemic entry at 2 s (answer 0.4 but the action prompt says Approach),
+# nothing at 4 s (answer 0.2, Leave).
+B = PersonStream(
+    "ep",
+    2,
+    False,
+    0.0,
+    (
+        Tick(2.0, _pre(TriggerKind.PROXEMIC, 2.0), _answer(0.4, Action.APPROACH), 2.0),
+        Tick(4.0, None, _answer(0.2, Action.LEAVE), 4.0),
+    ),
+)
+
+UNIT = Costs(r_hit=1.0, c_intrude=1.0, c_miss=1.0, c_probe=0.05, c_vlm=0.02)
+FITTED = Fitted(
+    DecisionModel(
+        calibrator=IdentityCalibrator().fit([0.0, 1.0], [0, 1]),
+        prior_interact=0.5,
+        bridge_prior=0.5,
+        sensor=SensorModel.symmetric(0.8),
+        transitions=TransitionModel.static(),
+        preamble_lr={TriggerKind.GAZE: 3.0, TriggerKind.PROXEMIC: 1.0},
+    )
+)
+
+
+def test_replay_by_hand() -> None:
+    # prompt/preamble (the paper): A probes at 2 s (no preamble, no call), calls at 4 s and
+    #   approaches when the clip ends at 6 s. B: call at 2 s, the prompt says Approach: an
+    #   intrusion. Calls 2, accuracy 1/2, mean time (6 + 2) / 2 = 4 s.
+    # threshold/voi (unit costs, 80 % sensor): A at 2 s: EVOI(0.5) = 0.275 > 0.02, call,
+    #   b = 0.8, U_A = 0.6 -> Approach at 2 s. B at 2 s: call, b = 0.4 -> U = (-0.2, -0.4,
+    #   -0.05): Probe. At 4 s: EVOI(0.4) = 0.44*0.4545 - 0.56*0.05 + 0.05 = 0.222 > 0.02,
+    #   call, q = 0.2 -> b = 0.1/0.7 = 0.143: still Probe (U_L = -0.143 < -0.05); the
+    #   person leaves undecided -> Leave at 4 s, correct. Calls 3, accuracy 1, time 3 s.
+    rows = evaluate_streams(
+        [A, B], FITTED, UNIT, policies=("threshold", "prompt"), gates=("voi", "preamble")
+    )
+    assert (rows[0].policy, rows[0].gate) == ("prompt", "preamble")  # the paper first
+    paper = rows[0]
+    assert (paper.vlm_calls, paper.accuracy, paper.intrusions, paper.misses) == (2, 0.5, 1, 0)
+    assert paper.mean_time_to_decision_s == pytest.approx(4.0)
+    tv = next(r for r in rows if (r.policy, r.gate) == ("threshold", "voi"))
+    assert (tv.vlm_calls, tv.accuracy, tv.intrusions, tv.misses, tv.undecided) == (3, 1.0, 0, 0, 1)
+    assert tv.mean_time_to_decision_s == pytest.approx(3.0)
+    assert len(rows) == 4
+    # both: only at preambles. A at 4 s: gaze LR 3 from 0.5 -> 0.75, EVOI > 0.02: call.
+    both = evaluate_streams([A, B], FITTED, UNIT, policies=("threshold",), gates=("both",))[0]
+    assert both.vlm_calls <= paper.vlm_calls
+
+
+def test_an_interactant_never_approached_is_a_miss() -> None:
+    quiet = PersonStream("ep", 3, True, 0.0, (Tick(2.0, None, _answer(0.9, Action.APPROACH), 2.0),))
+    row = evaluate_streams([quiet], FITTED, UNIT, policies=("prompt",), gates=("preamble",))[0]
+    assert (row.misses, row.undecided, row.vlm_calls, row.accuracy) == (1, 1, 0, 0.0)
+
+
+def test_fit_and_outputs(tmp_path: Path) -> None:
+    train = [A, B] * 10
+    fitted = fit_on_train(train, calibrate=True)
+    assert 0 < fitted.model.prior_interact < 1 and fitted.calibration["calibrator"] in {
+        "temperature",
+        "platt",
+        "isotonic",
+    }
+    # Gaze fires in 1 of A's 2 ticks and never for B: LR = ((10+1)/(20+2)) / (1/(20+2)) = 11.
+    assert preamble_ratios(train)[TriggerKind.GAZE] == pytest.approx(11.0)
+    rows = evaluate_streams([A, B], fitted, UNIT)
+    report = calibration_report(fitted, [A, B], tmp_path)
+    assert report["test_clips"] == 4 and "ece_calibrated" in report
+    write_outputs(tmp_path, rows, report, {"test_people": 2})
+    table = json.loads((tmp_path / "policies.json").read_text())
+    assert len(table) == 9 and table[0]["policy"] == "prompt" and table[0]["gate"] == "preamble"
+    assert set(table[0]) >= {
+        "policy",
+        "gate",
+        "vlm_calls",
+        "accuracy",
+        "intrusions",
+        "misses",
+        "mean_time_to_decision_s",
+    }
+    for png in ("policies.png", "reliability.png"):
+        assert (tmp_path / png).read_bytes()[:4] == b"\x89PNG"
+    assert format_table(rows).count("\n") == 10
+
+
+@pytest.fixture(scope="module")
+def tiny_dataset(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """A small simulated deployment (keypoints only) and a Stage I model fitted on it."""
+    from readtheroom.sim import simulate
+    from readtheroom.stage1 import GazeShiftDetector, build_training_set
+
+    root = tmp_path_factory.mktemp("policies_sim")
+    ds = simulate(root / "sim", keypoints_only=True, seed=1, episodes=10, days=5)
+    ts = build_training_set(ds)
+    model = root / "gaze.skops"
+    GazeShiftDetector(max_iter=30).fit(ts.X, ts.y).save(model)
+    return root / "sim", model
+
+
+@pytest.mark.slow
+def test_eval_policies_cli_end_to_end(
+    tiny_dataset: tuple[Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from readtheroom.cli.main import main
+
+    sim, model = tiny_dataset
+    out = tmp_path / "eval"
+    assert main(["eval", "policies", str(sim), "--model", str(model), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "| prompt | preamble |" in printed.splitlines()[2]  # the paper's row first
+    rows = json.loads((out / "policies.json").read_text())
+    assert (rows[0]["policy"], rows[0]["gate"]) == ("prompt", "preamble") and len(rows) == 9
+    n = rows[0]["people"]
+    for r in rows:
+        assert r["people"] == n and 0.0 <= r["accuracy"] <= 1.0
+        assert r["intrusions"] + r["misses"] == round(n * (1 - r["accuracy"]))
+    # both never calls more than the preamble gate it filters.
+    by = {(r["policy"], r["gate"]): r for r in rows}
+    for pol in ("prompt", "threshold", "pomdp"):
+        assert by[pol, "both"]["vlm_calls"] <= by[pol, "preamble"]["vlm_calls"]
+    cal = json.loads((out / "calibration.json").read_text())
+    assert cal["test_clips"] > 0 and cal["ece_calibrated"] < cal["ece_raw"]
+    for png in ("policies.png", "reliability.png"):
+        assert (out / png).read_bytes()[:4] == b"\x89PNG"
+
+
+def test_eval_policies_cli_bad_model(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from readtheroom.cli.main import main
+    from readtheroom.formats import Dataset
+    from readtheroom.formats.manifest import EpisodeEntry
+
+    Dataset(
+        tmp_path, (EpisodeEntry("e1", 1, "train", 1.0, {}), EpisodeEntry("e2", 5, "test", 1.0, {}))
+    ).write()
+    code = main(
+        [
+            "eval",
+            "policies",
+            str(tmp_path),
+            "--model",
+            str(tmp_path / "none.skops"),
+            "--out",
+            str(tmp_path / "o"),
+        ]
+    )
+    err = capsys.readouterr().err
+    assert code == 2 and "none.skops" in err and len(err.strip().splitlines()) == 1

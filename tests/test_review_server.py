@@ -1,0 +1,241 @@
+"""The review server over real loopback HTTP: files, verdicts, path traversal, write guard."""
+
+import http.client
+import json
+
+import pytest
+
+from readtheroom.evaluation.review.server import TOKEN_HEADER, ReviewServer
+from readtheroom.evaluation.verdicts import VerdictStore
+from test_review_fixture import build_run
+
+
+@pytest.fixture
+def served(tmp_path):
+    root = build_run(tmp_path)
+    (tmp_path / "secret.txt").write_text("outside the run")
+    with ReviewServer(root, port=0) as srv:
+        yield srv, root, tmp_path
+
+
+def _req(srv, method, path, body=None, headers=None, host=None):
+    conn = http.client.HTTPConnection("127.0.0.1", srv.app.port, timeout=10)
+    hdrs = {"Host": host or f"127.0.0.1:{srv.app.port}"}
+    hdrs.update(headers or {})
+    data = None if body is None else json.dumps(body).encode()
+    # skip_host so that our Host header (good or bad) is the only one sent
+    conn.putrequest(method, path, skip_host=True, skip_accept_encoding=True)
+    for k, v in hdrs.items():
+        conn.putheader(k, v)
+    if data is not None:
+        conn.putheader("Content-Length", str(len(data)))
+    conn.endheaders(data)
+    resp = conn.getresponse()
+    out = resp.status, dict(resp.getheaders()), resp.read()
+    conn.close()
+    return out
+
+
+def _write_headers(srv, token=None, origin=None):
+    h = {"Content-Type": "application/json", TOKEN_HEADER: srv.token if token is None else token}
+    if origin is not False:
+        h["Origin"] = origin or f"http://127.0.0.1:{srv.app.port}"
+    return h
+
+
+def test_page_embeds_token_and_lists_events(served):
+    srv, _root, _ = served
+    status, headers, body = _req(srv, "GET", "/")
+    assert status == 200 and srv.token in body.decode()
+    assert "script-src 'self'" in headers["Content-Security-Policy"]
+    status, _, body = _req(srv, "GET", "/api/events")
+    items = json.loads(body)["items"]
+    assert [i["key"] for i in items] == ["ep1/g1", "ep1/g2", "ep2/p1", "ep2/p2"]
+    assert items[0]["clip_url"] == "/files/ep1/clips/g1.mp4"
+    assert len(items[0]["analyses"]) == 5
+
+
+def test_clip_served_with_ranges(served):
+    srv, root, _ = served
+    data = (root / "ep1/clips/g1.mp4").read_bytes()
+    status, headers, body = _req(srv, "GET", "/files/ep1/clips/g1.mp4")
+    assert status == 200 and body == data and headers["Content-Type"] == "video/mp4"
+    status, headers, body = _req(
+        srv, "GET", "/files/ep1/clips/g1.mp4", headers={"Range": "bytes=10-19"}
+    )
+    assert status == 206 and body == data[10:20]
+    assert headers["Content-Range"] == f"bytes 10-19/{len(data)}"
+
+
+@pytest.mark.parametrize(
+    "path",
+    [
+        "/files/../secret.txt",
+        "/files/ep1/../../secret.txt",
+        "/files/%2e%2e/secret.txt",
+        "/files/ep1/%2E%2E/%2e%2e/secret.txt",
+        "/files/..%2fsecret.txt",
+        "/files/%2fetc%2fpasswd",
+        "/files//etc/passwd",
+        "/files/..%5csecret.txt",
+        "/files/link_out.txt",
+        "/files/verdicts.sqlite",
+        "/static/../../server.py",
+        "/media/0",
+    ],
+)
+def test_no_path_traversal(served, path):
+    srv, root, tmp = served
+    (root / "link_out.txt").symlink_to(tmp / "secret.txt")
+    status, _, body = _req(srv, "GET", path)
+    assert status == 404, path
+    assert b"outside the run" not in body and b"root:" not in body
+
+
+def test_symlink_inside_run_is_served(served):
+    srv, root, _ = served
+    (root / "alias.mp4").symlink_to(root / "ep1/clips/g1.mp4")
+    assert _req(srv, "GET", "/files/alias.mp4")[0] == 200
+
+
+def test_verdict_saved_and_survives_restart(served):
+    srv, root, _ = served
+    body = {
+        "key": "ep1/g2",
+        "log_correct": False,
+        "invented": 2,
+        "action": "ambiguous",
+        "note": "early",
+    }
+    status, _, resp = _req(srv, "POST", "/api/verdict", body, _write_headers(srv))
+    assert status == 200, resp
+    srv.close()
+    # a new server (new token) over the same run finds it; so does the store itself
+    v = VerdictStore(root).get("ep1/g2")
+    assert (v.log_correct, v.invented, v.action, v.note) == (False, 2, "ambiguous", "early")
+    with ReviewServer(root, port=0) as again:
+        items = json.loads(_req(again, "GET", "/api/events")[2])["items"]
+        assert next(i for i in items if i["key"] == "ep1/g2")["verdict"]["invented"] == 2
+
+
+@pytest.mark.parametrize(
+    ("token", "origin", "host", "ctype"),
+    [
+        ("", None, None, "application/json"),  # no token
+        ("wrong-token", None, None, "application/json"),  # wrong token
+        (None, "http://evil.example", None, "application/json"),  # foreign origin
+        (None, "http://127.0.0.1:1", None, "application/json"),  # other local port
+        (None, None, "evil.example", "application/json"),  # DNS rebinding host
+        (None, None, None, "text/plain"),  # a plain form post
+    ],
+)
+def test_writes_from_elsewhere_are_refused(served, token, origin, host, ctype):
+    srv, root, _ = served
+    headers = _write_headers(srv, token, origin)
+    headers["Content-Type"] = ctype
+    body = {"key": "ep1/g1", "log_correct": True}
+    status, _, _ = _req(srv, "POST", "/api/verdict", body, headers, host=host)
+    assert status in (403, 415)
+    assert VerdictStore(root).get("ep1/g1") is None
+
+
+def test_write_without_origin_but_with_token_is_accepted(served):
+    srv, _, _ = served
+    status, _, _ = _req(
+        srv,
+        "POST",
+        "/api/verdict",
+        {"key": "ep1/g1", "action": "right"},
+        _write_headers(srv, origin=False),
+    )
+    assert status == 200
+
+
+def test_bad_verdicts_rejected(served):
+    srv, _root, _ = served
+    for body in ({"key": "nope/x", "action": "right"}, {"key": "ep1/g1", "action": "maybe"}):
+        status, _, resp = _req(srv, "POST", "/api/verdict", body, _write_headers(srv))
+        assert status == 400 and json.loads(resp)["error"]
+    assert _req(srv, "GET", "/", host="evil.example:80")[0] == 403
+    assert _req(srv, "DELETE", "/api/verdict")[0] == 405
+
+
+def test_labels_and_csv_export(served):
+    srv, _, _ = served
+    recs = json.loads(_req(srv, "GET", "/api/recordings")[2])
+    name = recs[0]["name"]
+    for t0, dec in ((0.0, "probe"), (2.0, "approach")):
+        row = {
+            "recording": name,
+            "person_id": 1,
+            "annotator": "ann",
+            "t_start_s": t0,
+            "t_end_s": t0 + 2,
+        }
+        row |= {"preamble": "gaze-shift", "cue": "wave", "signal": "request", "decision": dec}
+        assert _req(srv, "POST", "/api/label", row, _write_headers(srv))[0] == 200
+    bad = {"recording": "../x", "person_id": 1, "t_start_s": 0, "t_end_s": 2}
+    assert _req(srv, "POST", "/api/label", bad, _write_headers(srv))[0] == 400
+    _status, headers, body = _req(srv, "GET", f"/api/annotations.csv?recording={name}")
+    lines = body.decode().strip().splitlines()
+    assert (
+        lines[0] == "episode_id,person_id,annotator,t_start_s,t_end_s,preamble,cue,signal,decision"
+    )
+    assert lines[2] == f"{name},1,ann,2.000,4.000,gaze-shift,wave,request,approach"
+    assert "attachment" in headers["Content-Disposition"]
+
+
+def test_annotate_converts_a_non_browser_video(tmp_path):
+    import av
+    import numpy as np
+
+    root = build_run(tmp_path, with_clips=False)
+    src = tmp_path / "new_recording.avi"
+    with av.open(str(src), "w") as out:
+        s = out.add_stream("mpeg4", rate=15)
+        s.width, s.height, s.pix_fmt = 320, 180, "yuv420p"
+        for i in range(45):
+            img = np.full((180, 320, 3), i * 5, np.uint8)
+            for p in s.encode(av.VideoFrame.from_ndarray(img, format="rgb24")):
+                out.mux(p)
+        for p in s.encode():
+            out.mux(p)
+    with ReviewServer(root, port=0, annotate=[src]) as srv:
+        recs = json.loads(_req(srv, "GET", "/api/recordings")[2])
+        assert recs[0] == {
+            "name": "new_recording",
+            "url": "/media/0",
+            "source": "command line",
+            "people": [],
+        }
+        status, headers, body = _req(srv, "GET", "/media/0")
+        assert status == 200 and headers["Content-Type"] == "video/mp4"
+    converted = root / "annotate" / "new_recording.mp4"
+    assert converted.read_bytes() == body
+    with av.open(str(converted)) as f:
+        v = f.streams.video[0]
+        assert v.codec_context.name == "h264" and v.codec_context.pix_fmt == "yuv420p"
+        frames = list(f.decode(v))
+        assert len(frames) == 45
+        assert frames[-1].time == pytest.approx(44 / 15, abs=0.01)
+    assert _req_free_port_busy(root)
+
+
+def _req_free_port_busy(root):
+    # a second server on a port already taken fails with a one-line error naming the fix
+    from readtheroom.errors import EvaluationError
+
+    with (
+        ReviewServer(root, port=0) as first,
+        pytest.raises(EvaluationError, match="pick another --port"),
+    ):
+        ReviewServer(root, port=first.app.port)
+    return True
+
+
+def test_cli_review_bad_run_dir_is_one_line(tmp_path, capsys):
+    from readtheroom.cli.main import main
+
+    assert main(["review", str(tmp_path / "missing"), "--port", "0"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "run directory not found" in err

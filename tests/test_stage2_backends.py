@@ -1,0 +1,360 @@
+"""Contract tests: the real google-genai and openai SDKs against the FAKE loopback
+server (real HTTP on 127.0.0.1), through the Reasoner, the cache and the parsers."""
+
+from __future__ import annotations
+
+import base64
+import json
+import logging
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from readtheroom.errors import BackendError, ConfigError, StageTwoError
+from readtheroom.records import Action, Clip, Intent
+from readtheroom.stage2 import Reasoner, ResponseCache, create_backend, cut_clip, result_to_dict
+from readtheroom.stage2.testing.loopback import FakeVLMServer, Fault
+from readtheroom.stage2.testing.tracks import synthetic_event, synthetic_frames, synthetic_track
+
+SECRET = "sk-test-SECRET-4f7c1e"
+FAST = {"retry_initial_delay_s": 0.01}
+
+
+@pytest.fixture(scope="module")
+def clip(tmp_path_factory: pytest.TempPathFactory) -> Clip:
+    event = synthetic_event()
+    track = synthetic_track("facing", n_frames=30, t0_s=1.0, frame0=15)
+    frames = synthetic_frames(30, t0_s=1.0, size=(120, 160))
+    return cut_clip(frames, event, track, tmp_path_factory.mktemp("clip") / "ev1.mp4", fps=15.0)
+
+
+@pytest.fixture
+def server() -> Iterator[FakeVLMServer]:
+    with FakeVLMServer() as s:
+        yield s
+
+
+@pytest.fixture(autouse=True)
+def _keys(monkeypatch: pytest.MonkeyPatch) -> None:
+    for var in (
+        "GOOGLE_API_KEY",
+        "GEMINI_API_KEY",
+        "OPENAI_API_KEY",
+        "GOOGLE_GEMINI_BASE_URL",
+        "OPENAI_BASE_URL",
+    ):
+        monkeypatch.delenv(var, raising=False)
+    monkeypatch.setenv("GEMINI_API_KEY", SECRET)
+    monkeypatch.setenv("OPENAI_API_KEY", SECRET)
+
+
+def make(name: str, server: FakeVLMServer, **kw: Any) -> Any:
+    url = server.url if name == "gemini" else server.openai_base_url
+    return create_backend(name, base_url=url, **{**FAST, **kw})
+
+
+def b64(data: str) -> bytes:
+    """Standard or URL-safe base64 (the genai SDK sends bytes URL-safe)."""
+    return base64.urlsafe_b64decode(data + "=" * (-len(data) % 4))
+
+
+def media_of(req: Any) -> list[tuple[str, bytes]]:
+    """(mime type, bytes) of every inline media part of a recorded request."""
+    out = []
+    if req.protocol == "gemini":
+        for c in req.body["contents"]:
+            for p in c["parts"]:
+                if "inlineData" in p:  # proto3 JSON: the SDK writes mime_type, the docs mimeType
+                    blob = p["inlineData"]
+                    mime = blob.get("mimeType", blob.get("mime_type"))
+                    out.append((mime, b64(blob["data"])))
+    else:
+        for m in req.body["messages"]:
+            for p in m["content"]:
+                if p["type"] in ("video_url", "image_url"):
+                    head, data = p[p["type"]]["url"].split(",", 1)
+                    out.append((head.removeprefix("data:").removesuffix(";base64"), b64(data)))
+    return out
+
+
+BACKENDS = ["gemini", "openai"]
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+async def test_consistency_round_trip(name: str, server: FakeVLMServer, clip: Clip) -> None:
+    backend = make(name, server)
+    try:
+        result = await Reasoner(backend, strategy="consistency", k=5).reason(clip)
+    finally:
+        await backend.aclose()
+    assert result.action is Action.APPROACH and result.intent is Intent.INTERACT
+    assert result.uncertainty == 0.0 and not result.deferred
+    assert len(result.analyses) == 5 and result.analysis_intents == (Intent.INTERACT,) * 5
+    assert [c.purpose for c in result.calls].count("analysis") == 5
+    assert (
+        server.count("analysis") == 5
+        and server.count("synthesis") == 1
+        and server.count("action") == 1
+    )
+    video = Path(clip.path).read_bytes()
+    for req in server.requests:
+        temp = (
+            req.body["generationConfig"]["temperature"]
+            if name == "gemini"
+            else req.body["temperature"]
+        )
+        assert temp == pytest.approx(0.7)
+        if req.purpose == "analysis":
+            assert media_of(req) == [("video/mp4", video)]
+            if name == "gemini":
+                part = req.body["contents"][0]["parts"][0]
+                assert part["videoMetadata"]["fps"] == pytest.approx(15.0)
+        else:
+            assert media_of(req) == []  # synthesis and action are text-only
+    assert all(c.tokens_in and c.tokens_out for c in result.calls)
+    if name == "gemini":
+        assert all(c.cost_usd and c.cost_usd > 0 for c in result.calls)
+
+
+async def test_gemini_candidate_count_and_openai_n(server: FakeVLMServer, clip: Clip) -> None:
+    g = make("gemini", server, sample_mode="candidates")
+    o = make("openai", server, n_mode="n")
+    try:
+        rg = await Reasoner(g, k=5).reason(clip)
+        ro = await Reasoner(o, k=5).reason(clip)
+    finally:
+        await g.aclose()
+        await o.aclose()
+    analysis = [r for r in server.requests if r.purpose == "analysis"]
+    assert len(analysis) == 2
+    assert analysis[0].body["generationConfig"]["candidateCount"] == 5
+    assert analysis[1].body["n"] == 5
+    assert len(rg.analyses) == len(ro.analyses) == 5
+
+
+@pytest.mark.parametrize(
+    ("name", "option"), [("gemini", {"sample_mode": "candidates"}), ("openai", {"n_mode": "n"})]
+)
+async def test_server_that_ignores_n_is_topped_up(
+    name: str, option: dict[str, str], clip: Clip
+) -> None:
+    with FakeVLMServer(max_n=2) as server:
+        backend = make(name, server, **option)
+        try:
+            result = await Reasoner(backend, k=5).reason(clip)
+        finally:
+            await backend.aclose()
+        assert len(result.analyses) == 5 and result.analysis_intents == (Intent.INTERACT,) * 5
+        assert server.count("analysis") == 1 + 3  # one batched request, then the rest singly
+
+
+async def test_openai_frames_mode_sends_jpeg_images(server: FakeVLMServer, clip: Clip) -> None:
+    backend = make("openai", server, video_mode="frames", frames_fps=2.0)
+    try:
+        await Reasoner(backend, strategy="single").reason(clip)
+    finally:
+        await backend.aclose()
+    (req,) = [r for r in server.requests if r.purpose == "analysis"]
+    media = media_of(req)
+    assert 3 <= len(media) <= 5 and all(
+        m == "image/jpeg" and d[:2] == b"\xff\xd8" for m, d in media
+    )
+    labels = [p["text"] for p in req.body["messages"][0]["content"] if p["type"] == "text"][:-1]
+    assert labels[0] == "[00:00.0]"
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+async def test_retries_after_429_503_and_a_dropped_connection(
+    name: str, server: FakeVLMServer, clip: Clip
+) -> None:
+    server.fail_next(Fault(status=429), Fault(status=503), Fault(drop=True))
+    backend = make(name, server)
+    try:
+        result = await Reasoner(backend, strategy="single").reason(clip)
+    finally:
+        await backend.aclose()
+    assert result.action is Action.APPROACH
+    assert server.count() == 2 + 3  # analysis + action, plus the three failed attempts
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+async def test_timeout_is_retried_then_gives_up_to_probe(
+    name: str, server: FakeVLMServer, clip: Clip
+) -> None:
+    server.fail_next(Fault(delay_s=1.5))
+    backend = make(name, server, timeout_s=0.4)
+    try:
+        ok = await Reasoner(backend, strategy="single").reason(clip)
+        assert ok.action is Action.APPROACH and server.count() == 3
+        server.fail_next(*[Fault(delay_s=1.5)] * 2)
+        stubborn = make(name, server, timeout_s=0.4, retries=1)
+        try:
+            failed = await Reasoner(stubborn, strategy="single", temperature=0.5).reason(clip)
+        finally:
+            await stubborn.aclose()
+    finally:
+        await backend.aclose()
+    assert failed.action is Action.PROBE and failed.deferred
+    assert (
+        failed.justification.startswith("backend failed") and "2 attempts" in failed.justification
+    )
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+async def test_malformed_body_leads_to_probe(name: str, server: FakeVLMServer, clip: Clip) -> None:
+    server.fail_next(Fault(body=b'{"candidates": [ {not json'))
+    backend = make(name, server)
+    try:
+        result = await Reasoner(backend, strategy="single").reason(clip)
+    finally:
+        await backend.aclose()
+    assert result.action is Action.PROBE and result.deferred
+    assert "unreadable reply" in result.justification
+    assert server.count() == 1  # a malformed body is not retried at the HTTP level
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+async def test_unparseable_action_one_retry_then_probe(
+    name: str, server: FakeVLMServer, clip: Clip
+) -> None:
+    garbage = "As an AI model I find this video very interesting!"
+    backend = make(name, server)
+    try:
+        server.fail_next(Fault(), Fault(text=garbage))  # analysis fine, action garbage once
+        recovered = await Reasoner(backend, strategy="single").reason(clip)
+        server.fail_next(Fault(), Fault(text=garbage), Fault(text=garbage))
+        failed = await Reasoner(backend, strategy="single", temperature=0.6).reason(clip)
+    finally:
+        await backend.aclose()
+    assert recovered.action is Action.APPROACH
+    assert [c.purpose for c in recovered.calls] == ["analysis", "action", "action"]
+    assert failed.action is Action.PROBE and failed.deferred
+    assert "action reply unparseable after 1 retry" in failed.justification
+
+
+async def test_unparseable_analyses_are_retried_then_probe(
+    server: FakeVLMServer, clip: Clip
+) -> None:
+    server = server
+    backend = make("gemini", server)
+    with FakeVLMServer(texts={"analysis": ["lorem ipsum dolor"]}) as bad:
+        backend = make("gemini", bad)
+        try:
+            result = await Reasoner(backend, k=3).reason(clip)
+        finally:
+            await backend.aclose()
+        assert bad.count("analysis") == 6 and bad.count("synthesis") == 0
+    assert result.action is Action.PROBE and "no analysis stated an intent" in result.justification
+
+
+async def test_analyses_run_concurrently(clip: Clip) -> None:
+    with FakeVLMServer(delay_s=0.5) as server:
+        backend = make("gemini", server)
+        try:
+            await Reasoner(backend, k=5).reason(clip)
+        finally:
+            await backend.aclose()
+        arrivals = [r.t_s for r in server.requests if r.purpose == "analysis"]
+    # all five were in flight before the first reply (0.5 s) could have come back
+    assert len(arrivals) == 5 and max(arrivals) - min(arrivals) < 0.4
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+async def test_cache_second_run_makes_no_call(
+    name: str, server: FakeVLMServer, clip: Clip, tmp_path: Path
+) -> None:
+    cache = ResponseCache(tmp_path / "cache.sqlite")
+    backend = make(name, server)
+    try:
+        first = await Reasoner(backend, cache=cache).reason(clip)
+        n = server.count()
+        second = await Reasoner(backend, cache=cache).reason(clip)
+    finally:
+        await backend.aclose()
+    assert n == 7 and server.count() == n
+    assert all(c.cached for c in second.calls) and not any(c.cached for c in first.calls)
+    assert [c.text for c in first.calls] == [c.text for c in second.calls]
+    assert second.action is first.action and second.uncertainty == first.uncertainty
+    assert all(c.latency_s > 0 and c.tokens_in for c in first.calls)
+    assert len(cache) == 7
+
+
+async def test_replay_answers_from_cache(server: FakeVLMServer, clip: Clip, tmp_path: Path) -> None:
+    cache = ResponseCache(tmp_path / "cache.sqlite")
+    backend = make("gemini", server)
+    try:
+        first = await Reasoner(backend, cache=cache, strategy="critique").reason(clip)
+    finally:
+        await backend.aclose()
+    n = server.count()
+    replay = create_backend("replay", cache=cache)
+    again = await Reasoner(replay, cache=cache, strategy="critique").reason(clip)
+    assert server.count() == n
+    assert again.action is first.action and again.synthesis == first.synthesis
+    with pytest.raises(StageTwoError, match=r"ev1 .*run once with a real backend"):
+        await Reasoner(replay, cache=cache, strategy="critique", temperature=0.2).reason(clip)
+
+
+async def test_environment_base_urls(
+    server: FakeVLMServer, clip: Clip, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("GOOGLE_GEMINI_BASE_URL", server.url)
+    monkeypatch.setenv("OPENAI_BASE_URL", server.openai_base_url)
+    for name in BACKENDS:
+        backend = create_backend(name, **FAST)
+        try:
+            await Reasoner(backend, strategy="single").reason(clip)
+        finally:
+            await backend.aclose()
+    assert {r.protocol for r in server.requests} == {"gemini", "openai"}
+
+
+async def test_api_keys_never_leak(
+    server: FakeVLMServer,
+    clip: Clip,
+    tmp_path: Path,
+    caplog: pytest.LogCaptureFixture,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    caplog.set_level(logging.DEBUG)
+    key_file = tmp_path / "key.txt"
+    key_file.write_text(SECRET + "-file\n")
+    monkeypatch.delenv("GEMINI_API_KEY")
+    cache = ResponseCache(tmp_path / "cache.sqlite")
+    server.fail_next(Fault(status=429))
+    gemini = make("gemini", server, api_key_file=key_file)
+    openai = make("openai", server)
+    try:
+        rows = [
+            result_to_dict(await Reasoner(b, cache=cache).reason(clip)) for b in (gemini, openai)
+        ]
+        assert SECRET not in repr(gemini) + repr(openai)
+    finally:
+        await gemini.aclose()
+        await openai.aclose()
+    gem = [r for r in server.requests if r.protocol == "gemini"]
+    assert gem[0].headers["x-goog-api-key"] == SECRET + "-file"  # the key did reach the server
+    oai = [r for r in server.requests if r.protocol == "openai"]
+    assert oai[0].headers["authorization"] == f"Bearer {SECRET}"
+    cache.close()
+    blobs = [json.dumps(rows), caplog.text, Path(clip.path).read_bytes().decode("latin-1")]
+    blobs += [p.read_bytes().decode("latin-1") for p in tmp_path.glob("cache.sqlite*")]
+    assert not any(SECRET in b for b in blobs)
+
+
+def test_missing_key_and_bad_options(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    monkeypatch.delenv("GEMINI_API_KEY")
+    with pytest.raises(ConfigError, match="GEMINI_API_KEY"):
+        create_backend("gemini")
+    with pytest.raises(ConfigError, match="empty"):
+        (tmp_path / "k").write_text("")
+        create_backend("gemini", api_key_file=tmp_path / "k")
+    with pytest.raises(ConfigError, match="choose one of"):
+        create_backend("claude")
+    with pytest.raises(ConfigError, match="video_mode"):
+        create_backend("openai", video_mode="gif")
+    with pytest.raises(ConfigError, match="bad option"):
+        create_backend("heuristic", temperature=3)
+    assert issubclass(BackendError, StageTwoError)

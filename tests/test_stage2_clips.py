@@ -1,0 +1,142 @@
+"""Clip cutting: real H.264 through PyAV, box colours, +faststart, bystander blur."""
+
+from __future__ import annotations
+
+import hashlib
+import struct
+from pathlib import Path
+
+import av
+import numpy as np
+import pytest
+
+from readtheroom.records import TriggerKind
+from readtheroom.stage2 import clip_window, cut_clip
+from readtheroom.stage2.testing.tracks import synthetic_event, synthetic_frames, synthetic_track
+
+FPS = 15.0
+
+
+def top_level_boxes(data: bytes) -> list[str]:
+    boxes, i = [], 0
+    while i + 8 <= len(data):
+        size, kind = struct.unpack(">I4s", data[i : i + 8])
+        if size == 1:
+            size = struct.unpack(">Q", data[i + 8 : i + 16])[0]
+        boxes.append(kind.decode("latin-1"))
+        if size < 8:
+            break
+        i += size
+    return boxes
+
+
+def decode(path: str) -> tuple[av.codec.context.CodecContext, list[np.ndarray]]:
+    with av.open(path) as f:
+        stream = f.streams.video[0]
+        frames = [fr.to_ndarray(format="rgb24") for fr in f.decode(stream)]
+        return stream.codec_context, frames
+
+
+def test_clip_window() -> None:
+    gaze = synthetic_event(TriggerKind.GAZE, t_start_s=5.0, t_end_s=7.0)
+    assert clip_window(gaze) == (3.0, 9.0)
+    prox = synthetic_event(TriggerKind.PROXEMIC, t_start_s=5.0, t_end_s=7.0)
+    assert clip_window(prox) == (5.0, 7.0)
+    early = synthetic_event(TriggerKind.GAZE, t_start_s=0.5, t_end_s=2.5)
+    assert clip_window(early) == (0.0, 4.5)
+
+
+@pytest.mark.parametrize(
+    ("kind", "rgb"), [(TriggerKind.GAZE, (0, 90, 255)), (TriggerKind.PROXEMIC, (255, 140, 0))]
+)
+def test_clip_is_h264_faststart_with_coloured_box(
+    tmp_path: Path, kind: TriggerKind, rgb: tuple[int, int, int]
+) -> None:
+    event = synthetic_event(kind)
+    track = synthetic_track("facing", n_frames=30, x_px=200.0)
+    frames = synthetic_frames(30, size=(480, 640))
+    green_at = [frames[20].t_s]
+    clip = cut_clip(frames, event, track, tmp_path / "c.mp4", fps=FPS, green_t_s=green_at)
+    data = Path(clip.path).read_bytes()
+    assert clip.media_sha256 == hashlib.sha256(data).hexdigest()
+    boxes = top_level_boxes(data)
+    assert "moov" in boxes and "mdat" in boxes and boxes.index("moov") < boxes.index("mdat")
+    ctx, decoded = decode(clip.path)
+    assert ctx.name == "h264" and ctx.pix_fmt == "yuv420p" and len(decoded) == 30
+    # the box's left edge is at x = 130 (200 - 70), from y = 60 to 360
+    edge = (200, 131)  # (row, column) on the left edge, inside its 3-4 px thickness
+    inside = (200, 200)
+    for i, img in enumerate(decoded):
+        expected = (0, 220, 0) if i == 20 else rgb
+        assert np.abs(img[edge].astype(int) - expected).max() < 40, (i, img[edge])
+        assert np.abs(img[inside].astype(int) - frames[i].rgb[inside]).max() < 12  # untouched
+    assert clip.kind is kind and clip.t_start_s == 0.0 and clip.t_end_s == pytest.approx(2.0)
+
+
+def test_no_focal_row_no_box_and_only_focal_person(tmp_path: Path) -> None:
+    event = synthetic_event()
+    track = synthetic_track("facing", n_frames=30).iloc[:10]  # the box disappears after frame 9
+    other = synthetic_track("facing", n_frames=30, track_id=2, x_px=480.0)
+    frames = synthetic_frames(30, size=(480, 640))
+    clip = cut_clip(frames, event, track, tmp_path / "c.mp4", fps=FPS, others=other)
+    _, decoded = decode(clip.path)
+    assert np.abs(decoded[5][200, 131].astype(int) - (0, 90, 255)).max() < 40
+    assert np.abs(decoded[20][200, 131].astype(int) - frames[20].rgb[200, 131]).max() < 12
+    # the other person (box edge at x = 410) gets no box
+    assert np.abs(decoded[5][200, 411].astype(int) - frames[5].rgb[200, 411]).max() < 12
+
+
+def textured_frames(n: int) -> list:
+    frames = synthetic_frames(n, size=(480, 640))
+    rng = np.random.default_rng(0)
+    noise = rng.integers(0, 255, size=(480, 640, 3), dtype=np.uint8)
+    for f in frames:
+        f.rgb[:] = noise  # detail a blur must destroy
+    return frames
+
+
+def test_bystander_faces_blurred_only_when_asked(tmp_path: Path) -> None:
+    event = synthetic_event()
+    focal = synthetic_track("facing", n_frames=15, x_px=200.0)
+    other = synthetic_track("facing", n_frames=15, track_id=2, x_px=480.0)
+    face_other = (slice(80, 100), slice(465, 495))  # around the other person's nose (480, 90)
+    face_focal = (slice(80, 100), slice(185, 215))
+
+    def detail(img: np.ndarray, region: tuple[slice, slice]) -> float:
+        return float(img[region].astype(float).std())
+
+    plain = cut_clip(textured_frames(15), event, focal, tmp_path / "a.mp4", fps=FPS, others=other)
+    blurred = cut_clip(
+        textured_frames(15),
+        event,
+        focal,
+        tmp_path / "b.mp4",
+        fps=FPS,
+        others=other,
+        blur_bystanders=True,
+    )
+    _, a = decode(plain.path)
+    _, b = decode(blurred.path)
+    assert detail(a[7], face_other) > 40  # noise survives encoding when not asked
+    assert detail(b[7], face_other) < 0.3 * detail(a[7], face_other)
+    assert detail(b[7], face_focal) > 0.8 * detail(a[7], face_focal)  # the focal face stays
+
+
+def test_empty_window_is_an_error(tmp_path: Path) -> None:
+    from readtheroom.errors import StageTwoError
+
+    with pytest.raises(StageTwoError, match="no frames for event ev1"):
+        cut_clip([], synthetic_event(), synthetic_track("facing"), tmp_path / "c.mp4", fps=FPS)
+    assert not list(tmp_path.iterdir())
+
+
+def test_large_frames_are_scaled_down_with_their_box(tmp_path: Path) -> None:
+    event = synthetic_event(TriggerKind.PROXEMIC)
+    track = synthetic_track("facing", n_frames=6, x_px=400.0)  # box x 330..470, y 60..360
+    frames = synthetic_frames(6, size=(720, 1280))
+    clip = cut_clip(frames, event, track, tmp_path / "c.mp4", fps=FPS, max_side_px=640)
+    ctx, decoded = decode(clip.path)
+    assert (ctx.width, ctx.height) == (640, 360)
+    # the left edge moves to x = 165, the rows to 30..180
+    assert np.abs(decoded[0][100, 166].astype(int) - (255, 140, 0)).max() < 40
+    assert np.abs(decoded[0][100, 175].astype(int) - (255, 140, 0)).max() > 40
