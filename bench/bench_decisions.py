@@ -19,7 +19,42 @@ from readtheroom.decisions import (
     TransitionModel,
     solve_pomdp,
 )
-from readtheroom.records import Action
+from readtheroom.evaluation.policies import (
+    PersonStream,
+    Tick,
+    evaluate_streams,
+    fit_on_train,
+    format_table,
+)
+from readtheroom.records import Action, Intent, PreambleEvent, ReasoningResult, TriggerKind
+
+
+def synthetic_people(n: int, seed: int) -> list[PersonStream]:
+    """People (30 % interactants) over six 2 s ticks. A gaze preamble fires in a tick with
+    probability 0.5 for an interactant, 0.25 otherwise. Each answer is K = 5 votes, each
+    right with probability 0.7 on a preamble's clip and 0.6 on a plain tick; the action
+    prompt says Approach at >= 3/5 Interact votes, Leave at <= 1/5, else Probe."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(n):
+        inter = bool(rng.random() < 0.3)
+        ticks = []
+        for k in range(1, 7):
+            t = 2.0 * k
+            fired = rng.random() < (0.5 if inter else 0.25)
+            pre = (
+                PreambleEvent(f"s{i}-{k}", i, TriggerKind.GAZE, t - 2, t, t, 0.9) if fired else None
+            )
+            acc = 0.7 if pre else 0.6
+            p = float((rng.random(5) < (acc if inter else 1 - acc)).mean())
+            action = Action.APPROACH if p >= 0.6 else Action.LEAVE if p <= 0.2 else Action.PROBE
+            res = ReasoningResult(
+                f"s{i}-{k}", "synthetic", (), (), "", "", Intent.INCONCLUSIVE, 0.0, action, "",
+                False, p_interact=p,
+            )  # fmt: skip
+            ticks.append(Tick(t, pre, res, t))
+        out.append(PersonStream("synthetic", i, inter, 0.0, tuple(ticks)))
+    return out
 
 
 def main() -> None:
@@ -56,6 +91,9 @@ def main() -> None:
         "step_us": steps,
     }
     print(json.dumps(out, indent=2))
+    fitted = fit_on_train(synthetic_people(300, seed=0))
+    print("synthetic streams, 300 test people:")
+    print(format_table(evaluate_streams(synthetic_people(300, seed=1), fitted, Costs())))
 
 
 if __name__ == "__main__":

@@ -48,12 +48,18 @@ def main() -> None:
     ap.add_argument("--backend", default="mediapipe")
     ap.add_argument("--frames", type=int, default=150)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--people", choices=("1", "2"), help="only this clip")
+    ap.add_argument("--size", choices=("640x360", "1280x720"), help="only this size")
     args = ap.parse_args()
     backend = create_backend(args.backend)
     rows = []
     try:
         for label, clip in CLIPS.items():
+            if args.people and not label.startswith(args.people):
+                continue
             for size in SIZES:
+                if args.size and f"{size[0]}x{size[1]}" != args.size:
+                    continue
                 frames = load(REALDATA / clip, size, args.frames)
                 people: list[int] = []
 

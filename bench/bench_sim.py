@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import resource
 import shutil
 import statistics
 import tempfile
@@ -34,15 +36,22 @@ def _size_bytes(root: Path) -> int:
     return sum(p.stat().st_size for p in root.rglob("*") if p.is_file())
 
 
-def run_once(keypoints_only: bool, jobs: int) -> tuple[float, int]:
+def _cpu_s() -> float:
+    me = resource.getrusage(resource.RUSAGE_SELF)
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def run_once(keypoints_only: bool, jobs: int) -> tuple[float, float, int]:
+    """(wall s, CPU s of this process and its workers, bytes on disk) of one run."""
     from readtheroom.sim import simulate
 
     tmp = Path(tempfile.mkdtemp(prefix="bench_sim_"))
     try:
-        t0 = time.perf_counter()
+        c0, t0 = _cpu_s(), time.perf_counter()
         simulate(tmp / "cafe", keypoints_only=keypoints_only, jobs=jobs)
-        wall = time.perf_counter() - t0
-        return wall, _size_bytes(tmp / "cafe")
+        wall, cpu = time.perf_counter() - t0, _cpu_s() - c0
+        return wall, cpu, _size_bytes(tmp / "cafe")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
@@ -148,14 +157,20 @@ def main() -> None:
         print(json.dumps(realism(), indent=1))
         return
     result: dict[str, Any] = {"machine": machine(), "jobs": args.jobs}
+    # The CPU seconds matter on a shared machine: wall time on 2 idle cores is about
+    # CPU / 2 (episodes are independent; the pool keeps both workers busy).
+    result["load_average_at_start"] = round(os.getloadavg()[0], 1)
     kp = [run_once(True, args.jobs) for _ in range(args.kp_repeats)]
-    result["keypoints_only_s"] = round(statistics.median(t for t, _ in kp), 1)
-    result["keypoints_only_mb"] = round(kp[0][1] / 1e6, 1)
+    result["keypoints_only_wall_s"] = round(statistics.median(r[0] for r in kp), 1)
+    result["keypoints_only_cpu_s"] = round(statistics.median(r[1] for r in kp), 1)
+    result["keypoints_only_mb"] = round(kp[0][2] / 1e6, 1)
     if args.repeats:
         full = [run_once(False, args.jobs) for _ in range(args.repeats)]
-        result["with_bags_s"] = round(statistics.median(t for t, _ in full), 1)
-        result["with_bags_runs_s"] = [round(t, 1) for t, _ in full]
-        result["with_bags_gb"] = round(full[0][1] / 1e9, 3)
+        result["with_bags_wall_s"] = round(statistics.median(r[0] for r in full), 1)
+        result["with_bags_cpu_s"] = round(statistics.median(r[1] for r in full), 1)
+        result["with_bags_runs"] = [(round(r[0], 1), round(r[1], 1)) for r in full]
+        result["with_bags_gb"] = round(full[0][2] / 1e9, 3)
+    result["load_average_at_end"] = round(os.getloadavg()[0], 1)
     print(json.dumps(result, indent=1))
 
 

@@ -133,3 +133,21 @@ def test_decision_model_round_trip(name: str) -> None:
     assert back.policy("pomdp").decide(0.5).action in set(Action)
     with pytest.raises(DecisionError, match="version"):
         DecisionModel.from_dict({**model.to_dict(), "version": 99})
+
+
+def test_kind_calibration_is_re_expressed_under_the_bridge_prior() -> None:
+    # A gaze clip's calibrator was fitted where 20 % of clips were Interact; the bridge
+    # prior is 0.5. q = 0.5 under pi_k = 0.2 is LR = (0.5/0.2)/(0.5/0.8) = 4, which under
+    # pi = 0.5 is 4/(4 + 1) = 0.8. A kind without its own calibrator uses the pooled one.
+    from readtheroom.decisions import DecisionModel, IdentityCalibrator
+
+    ident = IdentityCalibrator().fit([0.0, 1.0], [0, 1])
+    m = DecisionModel(
+        calibrator=ident,
+        bridge_prior=0.5,
+        kind_calibrators={"gaze": ident},
+        kind_priors={"gaze": 0.2},
+    )
+    assert m.calibrate(0.5, "gaze") == pytest.approx(0.8)
+    assert m.calibrate(0.5, "tick") == pytest.approx(0.5)
+    assert m.calibrate(0.5) == pytest.approx(0.5)

@@ -301,3 +301,23 @@ def test_bad_backend_options_are_config_errors_naming_the_options() -> None:
         create_backend("precomputed", paht="kp.parquet")
     with pytest.raises(ConfigError, match=r"path=KP\.parquet"):
         create_backend("precomputed")
+
+
+def test_crop_window_pads_outside_the_image() -> None:
+    pytest.importorskip("mediapipe")
+    from readtheroom.perception.mediapipe_backend import _crop, _follow_window
+
+    img = np.arange(20 * 30 * 3, dtype=np.uint8).reshape(20, 30, 3)
+    inner = _crop(img, 5, 2, 10)
+    np.testing.assert_array_equal(inner, img[2:12, 5:15])
+    edge = _crop(img, -4, 15, 10)  # leaves the image on the left and the bottom
+    assert edge.shape == (10, 10, 3)
+    np.testing.assert_array_equal(edge[:5, 4:], img[15:20, 0:6])
+    assert (edge[5:] == 0).all() and (edge[:, :4] == 0).all()
+    # The window follows a person who moved, in capped steps, not in one jump.
+    window = np.array([0.0, 0.0, 100.0])
+    pts = np.array([[150, 40], [170, 60]], np.float32)  # far right, and much smaller
+    moved = _follow_window(window, pts, np.ones(2, np.float32))
+    centre = moved[:2] + moved[2] / 2
+    np.testing.assert_allclose(centre, [58.0, 50.0])  # 8% of the side per frame, x only
+    assert moved[2] == pytest.approx(100.0 * np.exp(-0.08))

@@ -82,13 +82,19 @@ class RecordingEngine:
     """Stand-in with the Engine's three methods: records frames, decides on a schedule.
 
     Track 1 gets Probe on its first frame and Approach at frame 10; track 2 (seen from
-    frame 5) gets Leave when the stream closes, as a drained Stage II answer would.
+    frame 5) gets Leave when the stream closes, as a drained Stage II answer would. At
+    frame 15 an answer for track 1 becomes ready in the background: only ``poll`` has it.
     """
 
     def __init__(self, fps: float) -> None:
         self.fps = fps
         self.frames: list[Frame] = []
         self.closed = False
+        self.queued: list[Decision] = []
+
+    def poll(self) -> list[Decision]:
+        ready, self.queued = self.queued, []
+        return ready
 
     def process_frame(self, frame: Frame) -> list[Decision]:
         self.frames.append(frame)
@@ -103,6 +109,8 @@ class RecordingEngine:
                     frame.t_s, 1, Action.APPROACH, "looked and waved", "e1", Intent.INTERACT, 0.2
                 )
             )
+        if frame.index == 15:
+            self.queued.append(Decision(frame.t_s, 1, Action.LEAVE, "turned away", "e3"))
         return out
 
     def annotate(self, frame: Frame) -> np.ndarray:
@@ -177,6 +185,10 @@ def replay_into_node(bag: Path, domain_id: int, engine_factory: Any, **node_opti
                     lambda r=role, b=before: getattr(stats, f"{r}_received") > b,
                     f"{message.topic} at {message.t_s:.3f} s",
                 )
+            # Answers that became ready between frames go out on the node's poll timer.
+            spin_until(
+                executor, lambda: not getattr(node._engine, "queued", None), "polled answers"
+            )
             node.finish()
             n_expected = len(node.decisions)
             spin_until(executor, lambda: len(got["decisions"]) >= n_expected, "the decisions")
@@ -237,7 +249,8 @@ def test_node_sees_the_bag_as_the_offline_reader_does(
         (1, "probe"),
         (2, "probe"),
         (1, "approach"),
-        (2, "leave"),
+        (1, "leave"),  # via poll, before the stream ended
+        (2, "leave"),  # drained by close
     ]
     t0_s = got["t0_s"]
     assert t0_s == pytest.approx(1_700_000_000.0)  # the bag's header stamps
@@ -271,7 +284,7 @@ def test_node_without_depth_and_with_a_given_rate(tmp_path: Path, ros_isolated: 
     assert all(f.depth_m is None for f in engine.frames)
     np.testing.assert_array_equal(engine.frames[3].rgb, _rgb(3))  # PNG is lossless
     assert got["images"] == []
-    assert len(got["decisions"]) == 4
+    assert len(got["decisions"]) == 5
 
 
 NODE_SCRIPT = """
@@ -342,30 +355,25 @@ def test_ctrl_c_drains_and_exits_cleanly(tmp_path: Path, ros_isolated: int) -> N
 
 
 @pytest.fixture(scope="module")
-def sim_episode(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, Path]:
-    """A simulated recording (bag + ground-truth keypoints) and a detector fitted on it."""
-    from readtheroom.sim import simulate
-    from readtheroom.stage1 import GazeShiftDetector, build_training_set
+def sim_episode(sim_bags: Path) -> tuple[Path, Path]:
+    """The shortest episode of the shared simulated deployment: its bag and keypoints."""
+    from readtheroom.formats import read_dataset
 
-    root = tmp_path_factory.mktemp("sim")
-    ds = simulate(root / "ds", days=1, episodes=2, seed=3, jobs=1)
-    train = build_training_set(ds)
-    model = root / "gaze.skops"
-    # A handful of windows: small leaves so the trees can split at all.
-    GazeShiftDetector(min_samples_leaf=1, max_iter=20).fit(train.X, train.y).save(model)
+    ds = read_dataset(sim_bags)
     ep = min(ds.episodes, key=lambda e: e.duration_s)
-    return ds.path(ep, "bag"), ds.path(ep, "keypoints"), model
+    return ds.path(ep, "bag"), ds.path(ep, "keypoints")
 
 
 def test_node_gives_the_offline_engines_decisions(
-    tmp_path: Path, ros_isolated: int, sim_episode: tuple[Path, Path, Path]
+    tmp_path: Path, ros_isolated: int, sim_episode: tuple[Path, Path], sim_model: Path
 ) -> None:
     """The real engine (precomputed keypoints, heuristic VLM) behind the node, fed a
     simulated bag over DDS, decides what the same engine decides reading the bag."""
     from readtheroom.engine import Engine, EngineConfig
     from readtheroom.recordings import open_recording
 
-    bag, keypoints, model = sim_episode
+    bag, keypoints = sim_episode
+    model = sim_model
 
     def config(name: str) -> EngineConfig:
         return EngineConfig(

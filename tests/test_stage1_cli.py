@@ -70,7 +70,10 @@ def test_detect_with_keypoints(dataset: Path, model: Path, tmp_path: Path) -> No
     ep = ds.split("test")[0]
     out = tmp_path / "events.jsonl"
     kp = ds.path(ep, "keypoints")
-    assert main(["detect", str(kp), "--model", str(model), "--keypoints", str(kp), "--out", str(out)]) == 0
+    assert (
+        main(["detect", str(kp), "--model", str(model), "--keypoints", str(kp), "--out", str(out)])
+        == 0
+    )
     rows = read_jsonl(out)
     tracks = set(read_keypoints(kp)["track_id"])
     assert all(r["track_id"] in tracks and r["kind"] in ("gaze", "proxemic") for r in rows)
@@ -89,7 +92,13 @@ def test_eval_stage1(dataset: Path, model: Path, tmp_path: Path) -> None:
         assert m[name]["main_selected"] <= m["episodes"]
     assert m["distance_only"]["calls"]["gaze"] == 0
     assert set(m["every_2s"]) == {"calls"} and set(m["every_2s"]["calls"]) == {"total"}
-    assert set(m["classifier"]) == {"val_f1", "test_f1", "test_accuracy", "test_auc", "confusion_matrix"}
+    assert set(m["classifier"]) == {
+        "val_f1",
+        "test_f1",
+        "test_accuracy",
+        "test_auc",
+        "confusion_matrix",
+    }
     assert m["episodes"] == len(read_dataset(dataset).split("test"))
     for png in ("baselines.png", "preamble_distances.png"):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -98,12 +107,25 @@ def test_eval_stage1(dataset: Path, model: Path, tmp_path: Path) -> None:
     assert per["every_2s_calls"].sum() == m["every_2s"]["calls"]["total"]
 
 
-def test_cli_bad_input(dataset: Path, model: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_cli_bad_input(
+    dataset: Path, model: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     ds = read_dataset(dataset)
     kp = read_keypoints(ds.path(ds.episodes[0], "keypoints"))
     broken = tmp_path / "broken.parquet"
     kp.drop(columns=["nose_x"]).to_parquet(broken)
-    code = main(["detect", "x.mp4", "--model", str(model), "--keypoints", str(broken), "--out", str(tmp_path / "e.jsonl")])
+    code = main(
+        [
+            "detect",
+            "x.mp4",
+            "--model",
+            str(model),
+            "--keypoints",
+            str(broken),
+            "--out",
+            str(tmp_path / "e.jsonl"),
+        ]
+    )
     err = capsys.readouterr().err
     assert code == 2 and "broken.parquet" in err and "nose_x" in err and "docs/formats.md" in err
     assert len(err.strip().splitlines()) == 1
@@ -111,10 +133,31 @@ def test_cli_bad_input(dataset: Path, model: Path, tmp_path: Path, capsys: pytes
     bad = kp.astype({"track_id": "float64"})
     bad.loc[0, "track_id"] = float("nan")
     bad.to_parquet(nan_ids)
-    code = main(["detect", "x.mp4", "--model", str(model), "--keypoints", str(nan_ids), "--out", str(tmp_path / "e.jsonl")])
+    code = main(
+        [
+            "detect",
+            "x.mp4",
+            "--model",
+            str(model),
+            "--keypoints",
+            str(nan_ids),
+            "--out",
+            str(tmp_path / "e.jsonl"),
+        ]
+    )
     err = capsys.readouterr().err
     assert code == 2 and "nan_ids.parquet" in err and "track_id" in err
-    code = main(["eval", "stage1", str(dataset), "--model", str(tmp_path / "nope.skops"), "--out", str(tmp_path / "o")])
+    code = main(
+        [
+            "eval",
+            "stage1",
+            str(dataset),
+            "--model",
+            str(tmp_path / "nope.skops"),
+            "--out",
+            str(tmp_path / "o"),
+        ]
+    )
     err = capsys.readouterr().err
     assert code == 2 and "nope.skops" in err and "readtheroom train" in err
 

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from sklearn.ensemble import HistGradientBoostingClassifier
 from sklearn.utils.estimator_checks import parametrize_with_checks
+from threadpoolctl import threadpool_limits
 
 from readtheroom.errors import NotFittedError, StageOneError
 from readtheroom.stage1 import GazeShiftDetector
@@ -39,12 +40,15 @@ def test_defaults_are_the_papers_best() -> None:
 def test_packed_forest_matches_sklearn_exactly() -> None:
     x, y = data()
     det = GazeShiftDetector(max_iter=30).fit(x, y)
-    ref = HistGradientBoostingClassifier(
-        max_iter=30, max_depth=7, min_samples_leaf=8, early_stopping=False, random_state=0
-    ).fit(x, y)
+    with threadpool_limits(1, user_api="openmp"):  # OpenMP threads thrash on a busy machine
+        ref = HistGradientBoostingClassifier(
+            max_iter=30, max_depth=7, min_samples_leaf=8, early_stopping=False, random_state=0
+        ).fit(x, y)
     xt, _ = data(500, seed=1)
-    np.testing.assert_array_equal(det.predict_proba(xt), ref.predict_proba(xt))
-    np.testing.assert_array_equal(det.score_windows(xt), ref.predict_proba(xt)[:, 1])
+    with threadpool_limits(1, user_api="openmp"):
+        expected = ref.predict_proba(xt)
+    np.testing.assert_array_equal(det.predict_proba(xt), expected)
+    np.testing.assert_array_equal(det.score_windows(xt), expected[:, 1])
     # row independence: scoring one row alone gives the same number as in a batch
     assert det.score_windows(xt[3:4])[0] == det.score_windows(xt)[3]
 

@@ -203,16 +203,22 @@ async def test_timeout_is_retried_then_gives_up_to_probe(
 
 
 @pytest.mark.parametrize("name", BACKENDS)
-async def test_malformed_body_leads_to_probe(name: str, server: FakeVLMServer, clip: Clip) -> None:
-    server.fail_next(Fault(body=b'{"candidates": [ {not json'))
+async def test_malformed_body_one_retry_then_probe(
+    name: str, server: FakeVLMServer, clip: Clip
+) -> None:
+    bad = Fault(body=b'{"candidates": [ {not json')
     backend = make(name, server)
     try:
-        result = await Reasoner(backend, strategy="single").reason(clip)
+        server.fail_next(bad)
+        recovered = await Reasoner(backend, strategy="single").reason(clip)
+        assert recovered.action is Action.APPROACH and server.count() == 1 + 2
+        server.fail_next(bad, bad)
+        failed = await Reasoner(backend, strategy="single", temperature=0.6).reason(clip)
     finally:
         await backend.aclose()
-    assert result.action is Action.PROBE and result.deferred
-    assert "unreadable reply" in result.justification
-    assert server.count() == 1  # a malformed body is not retried at the HTTP level
+    assert failed.action is Action.PROBE and failed.deferred
+    assert "unreadable reply after 1 retry" in failed.justification
+    assert server.count() == 3 + 2  # no more attempts after the retry
 
 
 @pytest.mark.parametrize("name", BACKENDS)
@@ -358,3 +364,65 @@ def test_missing_key_and_bad_options(monkeypatch: pytest.MonkeyPatch, tmp_path: 
     with pytest.raises(ConfigError, match="bad option"):
         create_backend("heuristic", temperature=3)
     assert issubclass(BackendError, StageTwoError)
+
+
+def test_cli_reason_with_gemini_over_loopback(
+    server: FakeVLMServer, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import av
+    import numpy as np
+
+    from readtheroom.cli.main import main
+    from readtheroom.formats.keypoints import write_keypoints
+
+    monkeypatch.delenv("GEMINI_API_KEY")
+    (tmp_path / "key").write_text(SECRET)
+    video = tmp_path / "rec.mp4"
+    with av.open(str(video), "w") as out:
+        s = out.add_stream("libx264", rate=15)
+        s.width, s.height, s.pix_fmt = 160, 120, "yuv420p"
+        for i in range(60):
+            out.mux(
+                s.encode(
+                    av.VideoFrame.from_ndarray(
+                        np.full((120, 160, 3), 90 + i, np.uint8), format="rgb24"
+                    )
+                )
+            )
+        out.mux(s.encode(None))
+    write_keypoints(tmp_path / "kp.parquet", synthetic_track("facing", n_frames=60, x_px=80.0))
+    event = synthetic_event(t_start_s=1.0, t_end_s=2.0)
+    (tmp_path / "ev.jsonl").write_text(json.dumps(event.to_dict()) + "\n")
+    args = [
+        "reason",
+        str(tmp_path / "ev.jsonl"),
+        "--recording",
+        str(video),
+        "--keypoints",
+        str(tmp_path / "kp.parquet"),
+        "--vlm",
+        "gemini",
+        "--strategy",
+        "critique",
+        "--out",
+        str(tmp_path / "out"),
+        "--api-key-file",
+        str(tmp_path / "key"),
+        "--base-url",
+        server.url,
+        "--thinking-budget",
+        "0",
+        "--k",
+        "3",
+    ]
+    assert main(args) == 0
+    row = json.loads((tmp_path / "out" / "calls.jsonl").read_text())
+    assert (
+        row["action"] == "approach" and len(row["analyses"]) == 3 and row["strategy"] == "critique"
+    )
+    assert server.count("analysis") == 3 and server.count("critique") == 1
+    analysis = next(r for r in server.requests if r.purpose == "analysis")
+    thinking = analysis.body["generationConfig"]["thinkingConfig"]  # proto3 JSON: either spelling
+    assert thinking.get("thinkingBudget", thinking.get("thinking_budget")) == 0
+    assert analysis.headers["x-goog-api-key"] == SECRET
+    assert SECRET not in (tmp_path / "out" / "calls.jsonl").read_text()

@@ -140,3 +140,35 @@ def test_large_frames_are_scaled_down_with_their_box(tmp_path: Path) -> None:
     # the left edge moves to x = 165, the rows to 30..180
     assert np.abs(decoded[0][100, 166].astype(int) - (255, 140, 0)).max() < 40
     assert np.abs(decoded[0][100, 175].astype(int) - (255, 140, 0)).max() > 40
+
+
+@pytest.mark.realdata
+def test_clip_from_real_footage(realdata: Path, tmp_path: Path) -> None:
+    from readtheroom.recordings import open_recording
+
+    with open_recording(realdata / "two_girls_turns.mp4") as rec:
+        fps = float(rec.fps)
+        frames = [f for f in rec.frames(start_s=1.0, end_s=2.0) if f.t_s < 2.0]
+    assert frames and frames[0].rgb.shape == (720, 1280, 3)
+    event = synthetic_event(TriggerKind.PROXEMIC, t_start_s=1.0, t_end_s=3.0)
+    n = len(frames)
+    # fixed boxes around the left girl (focal) and the right girl (bystander, no keypoints)
+    focal = synthetic_track("facing", n_frames=n, fps=fps, t0_s=frames[0].t_s, x_px=400.0)
+    other = synthetic_track(
+        "facing", n_frames=n, fps=fps, t0_s=frames[0].t_s, track_id=2, x_px=900.0
+    )
+    for c in other.columns:
+        if c.endswith("_conf"):
+            other[c] = 0.0  # no keypoints: the top of the box is blurred
+    clip = cut_clip(
+        frames, event, focal, tmp_path / "real.mp4", fps=fps, others=other, blur_bystanders=True
+    )
+    ctx, decoded = decode(clip.path)
+    assert (ctx.name, ctx.pix_fmt, ctx.width, ctx.height) == ("h264", "yuv420p", 960, 540)
+    assert len(decoded) == n
+    s = 960 / 1280
+    edge = (int(200 * s), int(330 * s) + 1)  # left edge of the focal box
+    assert np.abs(decoded[0][edge].astype(int) - (255, 140, 0)).max() < 50
+    assert top_level_boxes(Path(clip.path).read_bytes()).index("moov") < top_level_boxes(
+        Path(clip.path).read_bytes()
+    ).index("mdat")

@@ -159,7 +159,11 @@ def test_cli_reason_writes_clips_and_calls_and_resumes(
     kp = pd.concat(
         [
             synthetic_track("wave", n_frames=120, x_px=120.0),
-            synthetic_track("away", n_frames=120, track_id=2, x_px=220.0),
+            # turned away and walking off: a plain no (turned away alone, standing
+            # still, is not enough for the heuristic to leave: it probes)
+            synthetic_track(
+                "away", n_frames=120, track_id=2, x_px=220.0, distance_m=(1.2, 3.6)
+            ),
         ]
     )
     write_keypoints(tmp_path / "kp.parquet", kp, {"fps": FPS})
@@ -236,3 +240,15 @@ def test_cli_bad_input_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture
     )
     err = capsys.readouterr().err
     assert code == 2 and "e.jsonl:1" in err and len(err.strip().splitlines()) == 1
+
+
+def test_clip_context_window_and_for_event() -> None:
+    event = synthetic_event(TriggerKind.GAZE, t_start_s=5.0, t_end_s=7.0)
+    assert (ClipContext(event).t_start_s, ClipContext(event).t_end_s) == (3.0, 9.0)
+    kp = pd.concat(
+        [synthetic_track("facing", n_frames=200), synthetic_track("away", n_frames=200, track_id=2)]
+    )
+    c = ClipContext.for_event(event, kp, FPS)
+    assert set(c.focal_track["track_id"]) == {1}
+    assert c.focal_track["t_s"].min() >= 3.0 and c.focal_track["t_s"].max() < 9.0
+    assert len(c.focal_track) == 90

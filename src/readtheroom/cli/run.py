@@ -31,6 +31,12 @@ def add_engine_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--gate", dest="gate_kind", default="preamble", help="preamble | voi | both"
     )
+    parser.add_argument(
+        "--decision-model",
+        type=Path,
+        default=None,
+        help="decision_model.json from `eval policies` (calibration, sensor, transitions)",
+    )
 
 
 def config_from_args(args: Any) -> EngineConfig:
@@ -52,6 +58,7 @@ def config_from_args(args: Any) -> EngineConfig:
         blur_bystanders=args.blur_bystanders,
         policy=args.policy,
         gate_kind=args.gate_kind,
+        decision_model_path=args.decision_model,
     )
 
 

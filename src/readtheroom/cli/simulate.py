@@ -44,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
     )
     n_test = len(ds.split("test"))
     print(
-        f"{ds.root}: {len(ds.episodes)} episodes "
+        f"{ds.root}: {len(ds.episodes)} episode{'' if len(ds.episodes) == 1 else 's'} "
         f"({len(ds.episodes) - n_test} train, {n_test} test) -> {ds.root / 'dataset.json'}"
     )
     return 0

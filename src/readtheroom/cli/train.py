@@ -27,8 +27,9 @@ def register(sub: Any) -> None:
     parser.add_argument(
         "--extra-negatives",
         type=int,
-        default=0,
-        help="random preamble-free windows per positive, beyond the one just before it",
+        default=3,
+        help="random preamble-free windows per positive, beyond the one just before it "
+        "(default 3; 0: the paper's set exactly)",
     )
     parser.add_argument("--train-days", type=int, nargs="+", help="default: the train split")
     parser.add_argument("--test-days", type=int, nargs="+", help="default: the test split")

@@ -35,9 +35,11 @@ class EngineConfig:
     clip_dir: Path | None = None
     cache_path: Path | None = None
     blur_bystanders: bool = False
+    clip_preset: str = "ultrafast"  # libx264 preset: the clip must be ready as the padding ends
     recording: str = ""
     policy: str = "prompt"
     gate_kind: str = "preamble"
+    decision_model_path: Path | None = None
     ring_s: float | None = None
 
     @property

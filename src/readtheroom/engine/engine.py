@@ -8,7 +8,9 @@ to Probe with the reason. Buffers are bounded by the clip horizon, not the recor
 
 from __future__ import annotations
 
+import asyncio
 import concurrent.futures
+import functools
 import logging
 import time
 from collections import deque
@@ -19,6 +21,8 @@ from typing import Any
 import numpy as np
 
 from readtheroom.engine.config import EngineConfig
+from readtheroom.engine.live_clip import LiveClip
+from readtheroom.engine.policy import DecisionLayer, load_decision_model
 from readtheroom.engine.ring import FrameRing
 from readtheroom.engine.worker import BackgroundLoop
 from readtheroom.errors import ReadTheRoomError
@@ -32,8 +36,19 @@ from readtheroom.records import (
     PreambleEvent,
     ReasoningResult,
 )
+from readtheroom.stage2.context import in_clip
 
 log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Answer:
+    """What the background loop hands back for one event."""
+
+    clip: Clip | None
+    result: ReasoningResult | None
+    error: str | None
+    latency_s: float
 
 
 @dataclass(frozen=True)
@@ -71,23 +86,29 @@ class Engine:
         detector: Any = None,
         reasoner: Any = None,
     ) -> None:
-        from readtheroom.stage1 import GazeShiftDetector, PreambleGate
+        from readtheroom.stage1 import PreambleGate
 
         self.config = config
         self.fps = fps
-        self.detector = (
-            detector if detector is not None else GazeShiftDetector.load(config.model_path)
-        )
+        self.detector = detector if detector is not None else load_detector(config.model_path)
         self.gate = PreambleGate(self.detector, config.gate, recording=config.recording)
         self.pose = pose if pose is not None else _build_pose(config)
         self.reasoner = reasoner if reasoner is not None else build_reasoner(config)
+        self.decider = DecisionLayer(
+            config.policy,
+            config.gate_kind,
+            load_decision_model(config.decision_model_path),
+            recording=config.recording,
+        )
+        self.gated_out: list[PreambleEvent] = []
         self.clip_dir = config.clip_dir
         horizon = config.horizon_s
         self.ring = FrameRing(horizon, fps)
         self._people: deque[FramePeople] = deque(maxlen=self.ring._frames.maxlen)
         self._scores: deque[tuple[float, dict[int, float]]] = deque(maxlen=self.ring._frames.maxlen)
         self._pending: list[_Pending] = []
-        self._futures: list[tuple[_Pending, concurrent.futures.Future[Outcome]]] = []
+        self._live: dict[str, LiveClip] = {}
+        self._futures: list[tuple[_Pending, concurrent.futures.Future[Answer]]] = []
         self._known_tracks: set[int] = set()
         self._ready: list[Decision] = []
         self.outcomes: list[Outcome] = []
@@ -119,14 +140,28 @@ class Engine:
                         why="default: new person, no preamble yet",
                     )
                 )
-        for event in self.gate.update(people):
-            self.events.append(event)
-            start_s, end_s = self._clip_window(event)
-            self._pending.append(_Pending(event, start_s, end_s))
+        events = self.gate.update(people)
         self._scores.append((frame.t_s, dict(self.gate.scores)))
+        for live in self._live.values():  # clips already being encoded get this frame
+            live.feed(frame, people, self.gate.scores.get(live.event.track_id, 0.0))
+        for event in events:
+            self.events.append(event)
+            if self.decider.admit(event):
+                self._start(event)
+            else:
+                self.gated_out.append(event)
+        for tick in self.decider.due_ticks(people):
+            self.events.append(tick)
+            self._start(tick)
         self._launch_due(frame.t_s)
         self._collect()
         self.frame_times_s.append(time.perf_counter() - t0)
+        return self._take_ready()
+
+    def poll(self) -> list[Decision]:
+        """Decisions whose Stage II answer arrived since the last call, without a frame
+        (a live node polls on a timer so that an answer is not held until the next frame)."""
+        self._collect()
         return self._take_ready()
 
     def close(self, timeout_s: float = 600.0) -> list[Decision]:
@@ -135,9 +170,8 @@ class Engine:
         deadline = time.monotonic() + timeout_s
         for _pending, fut in list(self._futures):
             remaining = max(0.0, deadline - time.monotonic())
-            try:
-                fut.result(timeout=remaining)
-            except concurrent.futures.TimeoutError:
+            done, _ = concurrent.futures.wait([fut], timeout=remaining)
+            if not done:  # a crash inside the job is reported by _collect, not here
                 log.warning("Stage II still busy after %.0f s; giving up on the rest", timeout_s)
                 break
         self._collect()
@@ -150,31 +184,54 @@ class Engine:
 
         return clip_window(event, pad_s=self.config.pad_s, proxemic_s=self.config.proxemic_s)
 
+    def _start(self, event: PreambleEvent) -> None:
+        """Admit an event: start encoding its clip with the frames already in the ring."""
+        p = _Pending(event, *self._clip_window(event))
+        self._pending.append(p)
+        live = LiveClip(
+            self._clip_path(event),
+            event,
+            p.start_s,
+            p.end_s,
+            self.fps,
+            threshold=self.config.gate.threshold,
+            blur_bystanders=self.config.blur_bystanders,
+            preset=self.config.clip_preset,
+        )
+        self._live[event.event_id] = live
+        # ring, people and scores are appended together every frame: aligned by position
+        for frame, people, (_t, scores) in zip(
+            self.ring._frames, self._people, self._scores, strict=True
+        ):
+            live.feed(frame, people, scores.get(event.track_id, 0.0))
+
     def _launch_due(self, now_s: float) -> None:
-        due = [p for p in self._pending if p.end_s <= now_s + 0.5 / self.fps]
+        # the clip [start, end) is complete once the frame just before ``end`` is in
+        due = [p for p in self._pending if p.end_s <= now_s + 1.0 / self.fps]
         if not due:
             return
         self._pending = [p for p in self._pending if p not in due]
         for p in due:
-            frames = self.ring.window(p.start_s, p.end_s)
-            if not frames:
-                log.warning("event %s: no frames left for its clip", p.event.event_id)
-                continue
-            people = [fp for fp in self._people if p.start_s - 1e-6 <= fp.t_s <= p.end_s + 1e-6]
+            clip_future = self._live.pop(p.event.event_id).finish()
+            people = [fp for fp in self._people if in_clip(fp.t_s, p.start_s, p.end_s, self.fps)]
             table = table_from_observations(people)
             green = tuple(
                 t
                 for t, scores in self._scores
-                if p.start_s <= t <= p.end_s
+                if in_clip(t, p.start_s, p.end_s, self.fps)
                 and scores.get(p.event.track_id, 0.0) >= self.config.gate.threshold
             )
-            fut = self._loop.submit(self._stage_two(p, frames, table, green))
+            fut = self._loop.submit(self._stage_two(p, clip_future, table, green))
             self._futures.append((p, fut))
 
     async def _stage_two(
-        self, p: _Pending, frames: list[Frame], table: Any, green: tuple[float, ...]
-    ) -> Outcome:
-        from readtheroom.stage2 import ClipContext, cut_clip
+        self,
+        p: _Pending,
+        clip_future: concurrent.futures.Future[Clip],
+        table: Any,
+        green: tuple[float, ...],
+    ) -> Answer:
+        from readtheroom.stage2 import ClipContext
 
         t0 = time.perf_counter()
         event = p.event
@@ -187,46 +244,13 @@ class Engine:
             pad_s=self.config.pad_s,
             proxemic_s=self.config.proxemic_s,
         )
-        focal = ctx.focal_track
-        others = table[table["track_id"] != event.track_id].reset_index(drop=True)
         try:
-            out = self._clip_path(event)
-            clip = await self._loop.in_thread(
-                lambda: cut_clip(
-                    frames,
-                    event,
-                    focal,
-                    out,
-                    fps=self.fps,
-                    green_t_s=green,
-                    others=others,
-                    blur_bystanders=self.config.blur_bystanders,
-                )
-            )
+            clip = await asyncio.wrap_future(clip_future)
             result: ReasoningResult = await self.reasoner.reason(clip, ctx)
         except ReadTheRoomError as err:
-            why = f"fallback: Stage II failed ({err})"
-            log.warning("event %s: %s", event.event_id, why)
-            decision = Decision(
-                t_s=p.end_s,
-                track_id=event.track_id,
-                action=Action.PROBE,
-                why=why,
-                event_id=event.event_id,
-                latency_s=time.perf_counter() - t0,
-            )
-            return Outcome(event, clip, None, str(err), decision)
-        decision = Decision(
-            t_s=p.end_s,
-            track_id=event.track_id,
-            action=result.action,
-            why=result.justification or ("deferred: uncertain" if result.deferred else ""),
-            event_id=event.event_id,
-            intent=result.intent,
-            uncertainty=result.uncertainty,
-            latency_s=time.perf_counter() - t0,
-        )
-        return Outcome(event, clip, result, None, decision)
+            log.warning("event %s: Stage II failed: %s", event.event_id, err)
+            return Answer(clip, None, str(err), time.perf_counter() - t0)
+        return Answer(clip, result, None, time.perf_counter() - t0)
 
     def _clip_path(self, event: PreambleEvent) -> Path:
         if self.clip_dir is None:
@@ -237,31 +261,42 @@ class Engine:
         return self.clip_dir / f"{event.event_id}.mp4"
 
     def _collect(self) -> None:
-        still: list[tuple[_Pending, concurrent.futures.Future[Outcome]]] = []
+        still: list[tuple[_Pending, concurrent.futures.Future[Answer]]] = []
         for p, fut in self._futures:
             if not fut.done():
                 still.append((p, fut))
                 continue
             try:
-                outcome = fut.result()
+                answer = fut.result()
             except Exception as err:  # a bug in a backend must not kill the robot's loop
                 log.exception("event %s: Stage II crashed", p.event.event_id)
-                outcome = Outcome(
-                    p.event,
-                    None,
-                    None,
-                    repr(err),
-                    Decision(
-                        t_s=p.end_s,
-                        track_id=p.event.track_id,
-                        action=Action.PROBE,
-                        why=f"fallback: Stage II crashed ({type(err).__name__})",
-                        event_id=p.event.event_id,
-                    ),
-                )
+                answer = Answer(None, None, f"crashed: {type(err).__name__}: {err}", 0.0)
+            outcome = self._outcome(p, answer)
             self.outcomes.append(outcome)
             self._emit(outcome.decision)
         self._futures = still
+
+    def _outcome(self, p: _Pending, answer: Answer) -> Outcome:
+        """The decision for one answer, made on the frame loop's thread (the policy keeps
+        per-person state)."""
+        result = answer.result
+        if result is None:
+            choice_action, why = Action.PROBE, f"fallback: Stage II failed ({answer.error})"
+            self.decider.decide(p.event, None, p.end_s)
+        else:
+            choice = self.decider.decide(p.event, result, p.end_s)
+            choice_action, why = choice.action, choice.why
+        decision = Decision(
+            t_s=p.end_s,
+            track_id=p.event.track_id,
+            action=choice_action,
+            why=why,
+            event_id=p.event.event_id,
+            intent=None if result is None else result.intent,
+            uncertainty=None if result is None else result.uncertainty,
+            latency_s=answer.latency_s,
+        )
+        return Outcome(p.event, answer.clip, result, answer.error, decision)
 
     def _emit(self, decision: Decision) -> None:
         self.latest_action[decision.track_id] = decision.action
@@ -282,6 +317,23 @@ class Engine:
         from readtheroom.engine.overlay import draw_people
 
         return draw_people(frame.rgb, self.latest_people, self.latest_action, self.gate.scores)
+
+
+@functools.lru_cache(maxsize=4)
+def _load_detector_cached(path: str, mtime_ns: int) -> Any:
+    from readtheroom.stage1 import GazeShiftDetector
+
+    return GazeShiftDetector.load(path)
+
+
+def load_detector(path: Path) -> Any:
+    """The detector at ``path``, loaded once per file version: a batch of recordings
+    shares one model, and skops' safe loading costs about a second."""
+    try:
+        mtime = Path(path).stat().st_mtime_ns
+    except OSError:
+        mtime = 0  # let the loader raise its own one-line error
+    return _load_detector_cached(str(path), mtime)
 
 
 def _build_pose(config: EngineConfig) -> Any:

@@ -13,7 +13,8 @@ from typing import Any
 import pandas as pd
 
 from readtheroom.engine.config import EngineConfig
-from readtheroom.engine.engine import Outcome, build_reasoner
+from readtheroom.engine.engine import Outcome, build_reasoner, load_detector
+from readtheroom.engine.policy import DecisionLayer, load_decision_model
 from readtheroom.errors import ReadTheRoomError
 from readtheroom.records import Action, Decision, PreambleEvent
 
@@ -29,12 +30,23 @@ def run_batch(
 ) -> list[Outcome]:
     """Every Stage II outcome of one recording, in event order."""
     from readtheroom.recordings import open_recording
-    from readtheroom.stage1 import GazeShiftDetector, detect_events, score_frames
+    from readtheroom.stage1 import detect_events, score_frames
     from readtheroom.stage2 import ClipContext, clip_window, cut_clip
+    from readtheroom.stage2.context import in_clip
 
-    det = detector if detector is not None else GazeShiftDetector.load(config.model_path)
+    det = detector if detector is not None else load_detector(config.model_path)
     rsn = reasoner if reasoner is not None else build_reasoner(config)
-    events = detect_events(keypoints, det, config.gate, recording=config.recording)
+    layer = DecisionLayer(
+        config.policy,
+        config.gate_kind,
+        load_decision_model(config.decision_model_path),
+        recording=config.recording,
+    )
+    events = [
+        e
+        for e in detect_events(keypoints, det, config.gate, recording=config.recording)
+        if layer.admit(e)
+    ]
     scores = score_frames(keypoints, det, config.gate)
     flagged = scores[scores["p_gaze"] >= config.gate.threshold]
     outcomes: list[Outcome] = []
@@ -42,16 +54,13 @@ def run_batch(
         fps = rec.fps
         for event in events:
             start_s, end_s = clip_window(event, pad_s=config.pad_s, proxemic_s=config.proxemic_s)
-            in_window = keypoints[
-                (keypoints["t_s"] >= start_s - 1e-6) & (keypoints["t_s"] <= end_s + 1e-6)
-            ]
+            in_window = keypoints[in_clip(keypoints["t_s"], start_s, end_s, fps)]
             others = in_window[in_window["track_id"] != event.track_id].reset_index(drop=True)
             green = tuple(
                 float(t)
                 for t in flagged.loc[
                     (flagged["track_id"] == event.track_id)
-                    & (flagged["t_s"] >= start_s)
-                    & (flagged["t_s"] <= end_s),
+                    & in_clip(flagged["t_s"], start_s, end_s, fps),
                     "t_s",
                 ]
             )
@@ -70,16 +79,19 @@ def run_batch(
                     green_t_s=green,
                     others=others,
                     blur_bystanders=config.blur_bystanders,
+                    preset=config.clip_preset,
                 )
                 result = asyncio.run(rsn.reason(clip, ctx))
             except ReadTheRoomError as err:
+                layer.decide(event, None, end_s)
                 outcomes.append(_fallback(event, end_s, str(err)))
                 continue
+            choice = layer.decide(event, result, end_s)
             decision = Decision(
                 t_s=end_s,
                 track_id=event.track_id,
-                action=result.action,
-                why=result.justification,
+                action=choice.action,
+                why=choice.why,
                 event_id=event.event_id,
                 intent=result.intent,
                 uncertainty=result.uncertainty,

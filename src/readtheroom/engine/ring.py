@@ -23,9 +23,10 @@ class FrameRing:
         self._frames.append(frame)
 
     def window(self, start_s: float, end_s: float) -> list[Frame]:
-        """Frames with ``start_s <= t_s <= end_s`` still in the ring (half a frame of slack)."""
-        slack = 0.5 / self.fps
-        return [f for f in self._frames if start_s - slack <= f.t_s <= end_s + slack]
+        """Frames of the clip ``[start_s, end_s)`` still in the ring (see ``in_clip``)."""
+        from readtheroom.stage2.context import in_clip
+
+        return [f for f in self._frames if in_clip(f.t_s, start_s, end_s, self.fps)]
 
     @property
     def oldest_t_s(self) -> float | None:

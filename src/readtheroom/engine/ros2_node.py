@@ -76,7 +76,12 @@ FALLBACK_FPS = 15.0  # the paper's robot streams at 15 fps
 
 
 class StreamingEngine(Protocol):
-    """What the node needs from :class:`readtheroom.engine.Engine`."""
+    """What the node needs from :class:`readtheroom.engine.Engine`.
+
+    An engine may also have ``poll() -> list[Decision]`` (the decisions that became ready
+    without a new frame); the node then calls it ``poll_hz`` times a second, so a Stage II
+    answer goes out even while the camera is silent, not only with the next frame.
+    """
 
     def process_frame(self, frame: Frame) -> list[Decision]: ...
 
@@ -114,6 +119,7 @@ class NodeConfig:
     reliable: bool = False
     queue_depth: int = 5
     close_timeout_s: float = 120.0
+    poll_hz: float = 10.0
     node_name: str = "readtheroom"
 
     @property
@@ -219,6 +225,8 @@ class ReadTheRoomNode:
         )
         if cfg.fps is not None:
             self._start_engine(cfg.fps)
+        if cfg.poll_hz > 0:
+            self.node.create_timer(1.0 / cfg.poll_hz, self._on_timer)
         logger.info(
             "listening on %s (%s)%s; decisions on %s",
             cfg.rgb_topic,
@@ -230,11 +238,15 @@ class ReadTheRoomNode:
     # -- callbacks ------------------------------------------------------------------
     def _on_rgb(self, msg: Any) -> None:
         self.stats.rgb_received += 1
+        if self._finished:  # the engine is closed; late messages have nowhere to go
+            return
         for pair in self._pairer.add_rgb(self._stamp(msg), msg):
             self._process(pair)
 
     def _on_depth(self, msg: Any) -> None:
         self.stats.depth_received += 1
+        if self._finished:
+            return
         for pair in self._pairer.add_depth(self._stamp(msg), msg):
             self._process(pair)
 
@@ -245,6 +257,11 @@ class ReadTheRoomNode:
         if t_s == 0.0:
             t_s = self.node.get_clock().now().nanoseconds * 1e-9
         return t_s
+
+    def _on_timer(self) -> None:
+        poll = getattr(self._engine, "poll", None)
+        if poll is not None and not self._finished:
+            self._publish(poll())
 
     def _on_twist(self, msg: Any) -> None:
         self.stats.twist_received += 1

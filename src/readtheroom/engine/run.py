@@ -145,7 +145,8 @@ def _summarise(
     realtime: bool,
     after_padding: list[float],
 ) -> RunResult:
-    kinds = Counter(e.kind.value for e in engine.events)
+    # calls are the events that reached Stage II (the gate may turn Stage I events away)
+    kinds = Counter(o.event.kind.value for o in engine.outcomes)
     actions = Counter(d.action.value for d in engine.decisions if d.event_id is not None)
     requests = sum(
         sum(1 for c in o.result.calls if not c.cached) for o in engine.outcomes if o.result
@@ -160,7 +161,8 @@ def _summarise(
         calls={
             "gaze": kinds.get("gaze", 0),
             "proxemic": kinds.get("proxemic", 0),
-            "total": len(engine.events),
+            "total": len(engine.outcomes),
+            "gated_out": len(engine.gated_out),
         },
         decisions={a: actions.get(a, 0) for a in ("approach", "leave", "probe")},
         vlm_requests=requests,

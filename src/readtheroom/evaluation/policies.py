@@ -318,8 +318,9 @@ def calibration_report(
     p_raw, y, kinds = _answers(test, with_kinds=True)
     if p_raw.size == 0:
         return {**fitted.calibration, "test_clips": 0}
-    # Each answer calibrated by its kind's calibrator, as a probability of that kind's clips.
-    q = np.array(
+    q = fitted.model.calibrator.calibrate(p_raw)  # the pooled calibrator: P(I | any clip)
+    # Each answer by its kind's calibrator, as a probability among that kind's clips.
+    q_kind = np.array(
         [_kind_q(fitted.model, float(v), str(k)) for v, k in zip(p_raw, kinds, strict=True)]
     )
     report = {
@@ -328,8 +329,11 @@ def calibration_report(
         "test_interact_rate": float(y.mean()),
         "ece_raw": expected_calibration_error(p_raw, y),
         "ece_calibrated": expected_calibration_error(q, y),
+        "ece_calibrated_by_kind": expected_calibration_error(q_kind, y),
         "brier_raw": brier_score(p_raw, y),
         "brier_calibrated": brier_score(q, y),
+        "brier_calibrated_by_kind": brier_score(q_kind, y),
+        "test_clips_by_kind": {str(k): int((kinds == k).sum()) for k in sorted(set(kinds))},
     }
     if out_dir is not None:
         reliability_diagram(
@@ -337,6 +341,7 @@ def calibration_report(
             {
                 "raw (vote fraction)": (p_raw, y),
                 f"calibrated ({fitted.calibration.get('calibrator', '?')})": (q, y),
+                "calibrated per clip kind": (q_kind, y),
             },
             title="Stage II P(Interact), held-out test clips",
         )

@@ -250,7 +250,7 @@ def evaluate_stage1(
         )
     test_days = sorted({e.day for e in episodes})
     try:
-        windows = build_training_set(ds, cfg, days=test_days)
+        windows = build_training_set(ds, cfg, days=test_days)  # the paper's pairs only
         clf = classifier_metrics(detector, windows)
     except Exception as err:  # no usable annotated windows: report, do not fail
         log.warning("classifier metrics unavailable on days %s: %s", test_days, err)

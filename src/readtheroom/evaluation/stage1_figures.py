@@ -13,8 +13,8 @@ import numpy as np
 
 from readtheroom.atomic import write_bytes
 from readtheroom.formats.keypoints import keypoint_arrays, read_keypoints
-from readtheroom.formats.manifest import Dataset
-from readtheroom.records import TriggerKind
+from readtheroom.formats.manifest import Dataset, EpisodeEntry
+from readtheroom.records import PreambleEvent, TriggerKind
 from readtheroom.stage1.config import GateConfig
 from readtheroom.stage1.detector import GazeShiftDetector
 from readtheroom.stage1.features import HEAD_FEATURE_NAMES, N_HEAD, head_pixel_features
@@ -67,7 +67,10 @@ def plot_baselines(metrics: dict[str, Any], path: str | os.PathLike[str]) -> Pat
     )
     ax.set_xticks(x, labels)
     ax.set_ylabel("people / episodes")
-    ax.legend(fontsize=8, loc="upper left")
+    ax.legend(fontsize=8, loc="lower right")
+    ax.set_ylim(
+        0, max(gt, *(metrics[n][k] for n in ("gate", "distance_only") for k in keys)) * 1.15
+    )
     ax.set_title(f"Stage I vs distance-only ({metrics['episodes']} test episodes)", fontsize=10)
     calls = [
         metrics["gate"]["calls"]["total"],
@@ -102,6 +105,25 @@ def plot_preamble_distances(distances_m: list[float], path: str | os.PathLike[st
     return _save(fig, path)
 
 
+def _velocities(
+    dataset: Dataset, episode: EpisodeEntry, event: PreambleEvent, cfg: GateConfig
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Grid frames and per-frame velocities of the seven features, 2 s around an event."""
+    kp = read_keypoints(dataset.path(episode, "keypoints"))
+    kp = kp[kp["track_id"] == event.track_id]
+    xy, conf = keypoint_arrays(kp)
+    px = head_pixel_features(xy, conf, cfg.min_conf)
+    ks, grid = resample_track(kp["t_s"].to_numpy(dtype=np.float64), px, cfg.fps, cfg.max_gap_s)
+    t = ks / cfg.fps
+    m = (t >= event.t_start_s - 2.0) & (t <= event.t_end_s + 2.0)
+    if m.sum() < 3 or np.isnan(grid[m, N_HEAD]).all():
+        return None
+    seg = grid[m]
+    feats = seg[:, :N_HEAD].copy()
+    feats[:, :6] /= float(np.nanmedian(seg[:, N_HEAD]))
+    return ks[m][1:], np.diff(feats, axis=0)
+
+
 def plot_glance(
     result: Stage1Result,
     dataset: Dataset,
@@ -112,33 +134,26 @@ def plot_glance(
     """Velocity signals around the best-scored gaze event of a true interactant."""
     cfg = config or GateConfig(fps=detector.fps, window_s=detector.window_s)
     by_ep = {e.episode_id: e for e in dataset.episodes}
-    best = None
-    for ev in result.events.get("gate", []):
-        ep = by_ep.get(ev.recording)
-        if ev.kind is not TriggerKind.GAZE or ep is None:
+    candidates = [
+        ev
+        for ev in result.events.get("gate", [])
+        if ev.kind is TriggerKind.GAZE
+        and ev.recording in by_ep
+        and any(p.person_id == ev.track_id and p.interactant for p in by_ep[ev.recording].people)
+    ]
+    # Of the ten best-scored glances, show the one with the fewest missing samples.
+    best: tuple[float, float, PreambleEvent, np.ndarray, np.ndarray] | None = None
+    for ev in sorted(candidates, key=lambda e: -e.score)[:10]:
+        signal = _velocities(dataset, by_ep[ev.recording], ev, cfg)
+        if signal is None:
             continue
-        if not any(p.person_id == ev.track_id and p.interactant for p in ep.people):
-            continue
-        if best is None or ev.score > best.score:
-            best = ev
+        frames, vel = signal
+        complete = float(np.isfinite(vel).mean())
+        if best is None or (complete, ev.score) > best[:2]:
+            best = (complete, ev.score, ev, frames, vel)
     if best is None:
         return None
-    kp = read_keypoints(dataset.path(by_ep[best.recording], "keypoints"))
-    kp = kp[kp["track_id"] == best.track_id]
-    xy, conf = keypoint_arrays(kp)
-    px = head_pixel_features(xy, conf, cfg.min_conf)
-    ks, grid = resample_track(kp["t_s"].to_numpy(dtype=np.float64), px, cfg.fps, cfg.max_gap_s)
-    lo, hi = best.t_start_s - 2.0, best.t_end_s + 2.0
-    t = ks / cfg.fps
-    m = (t >= lo) & (t <= hi)
-    if m.sum() < 3:
-        return None
-    seg = grid[m]
-    scale = float(np.nanmedian(seg[:, N_HEAD]))
-    feats = seg[:, :N_HEAD].copy()
-    feats[:, :6] /= scale
-    vel = np.diff(feats, axis=0)
-    frames = ks[m][1:]
+    _, _, event, frames, vel = best
     fig = _figure(8.0, 4.0)
     ax = fig.subplots()
     styles = {
@@ -153,15 +168,15 @@ def plot_glance(
     for i, name in enumerate(HEAD_FEATURE_NAMES):
         colour, ls = styles[name]
         ax.plot(frames, vel[:, i], color=colour, ls=ls, lw=1.2, label=name.replace("_", " "))
-    k0, k1 = best.t_start_s * cfg.fps, best.t_end_s * cfg.fps
+    k0, k1 = event.t_start_s * cfg.fps, event.t_end_s * cfg.fps
     ax.axvspan(
-        k0, k1, color="tab:green", alpha=0.12, label=f"detected window (p = {best.score:.2f})"
+        k0, k1, color="tab:green", alpha=0.12, label=f"detected window (p = {event.score:.2f})"
     )
     ax.axhline(0, color="grey", lw=0.6)
     ax.set_xlabel(f"frame ({cfg.fps:g} fps grid)")
     ax.set_ylabel("velocity (torso lengths / frame)")
     ax.set_title(
-        f"Velocity signals of a detected glance: {best.recording}, person {best.track_id}",
+        f"Velocity signals of a detected glance: {event.recording}, person {event.track_id}",
         fontsize=10,
     )
     ax.legend(fontsize=7, ncol=2, loc="upper left")

@@ -118,6 +118,24 @@ def keypoint_arrays(df: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
     return xy, conf
 
 
+def row_of(p: PersonObservation) -> dict[str, float]:
+    """One person as a row of the keypoints table (a dict keyed by column name), without
+    building a DataFrame: what per-frame drawing code needs."""
+    row: dict[str, float] = {
+        "track_id": float(p.track_id),
+        "bbox_x1": p.bbox_xyxy_px[0],
+        "bbox_y1": p.bbox_xyxy_px[1],
+        "bbox_x2": p.bbox_xyxy_px[2],
+        "bbox_y2": p.bbox_xyxy_px[3],
+        "distance_m": p.distance_m,
+    }
+    for k, name in enumerate(COCO17):
+        row[f"{name}_x"] = float(p.keypoints_xy_px[k, 0])
+        row[f"{name}_y"] = float(p.keypoints_xy_px[k, 1])
+        row[f"{name}_conf"] = float(p.keypoint_conf[k])
+    return row
+
+
 def table_from_observations(frames: Iterable[FramePeople]) -> pd.DataFrame:
     """Flatten perception output into the keypoints table."""
     rows: list[list[float]] = []

@@ -13,6 +13,7 @@ from typing import Any, Protocol
 import pandas as pd
 from tqdm import tqdm
 
+from readtheroom.errors import ConfigError
 from readtheroom.formats import table_from_observations
 from readtheroom.records import Frame, FramePeople
 
@@ -65,19 +66,24 @@ def extract_keypoints(
             stack.callback(pose.close)
         else:
             if options:
-                raise TypeError("backend options are only accepted with a backend name")
+                raise ConfigError(
+                    f"extract_keypoints: options {sorted(options)} given with a backend "
+                    "instance; pass them when creating the backend"
+                )
             pose = backend
             pose.reset()
         total = _frame_total(rec, start_s, end_s)
         results: list[FramePeople] = []
         width = height = 0
-        bar = tqdm(
-            rec.frames(start_s=start_s, end_s=end_s),
-            total=total,
-            disable=not progress,
-            file=sys.stderr,
-            unit="frame",
-            desc=f"keypoints ({pose.name})",
+        bar = stack.enter_context(
+            tqdm(
+                rec.frames(start_s=start_s, end_s=end_s),
+                total=total,
+                disable=not progress,
+                file=sys.stderr,
+                unit="frame",
+                desc=f"keypoints ({pose.name})",
+            )
         )
         for frame in bar:
             width, height = frame.width_px, frame.height_px

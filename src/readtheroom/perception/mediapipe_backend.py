@@ -48,6 +48,7 @@ _WINDOW_SCALE = 1.6  # crop side / landmark extent
 _FACE_TO_WINDOW = 6.0  # crop side / face size, for a person seen only by the face detector
 _MAX_STEP = 0.08  # largest window move per frame, as a fraction of its side
 _HYSTERESIS = 0.12  # the window moves only once it is this far (fraction of side) off
+_MIN_IOU_STEP = 0.3  # a follower's skeleton overlapping its last one less than this is lost
 _COOLDOWN = 30  # frames a face with no body found is not tried again
 
 
@@ -253,6 +254,12 @@ class MediaPipeBackend:
         xy = np.array([[m.x, m.y] for m in marks], dtype=np.float32) * n
         xy += np.array([round(x0), round(y0)], dtype=np.float32)
         vis = np.array([m.visibility or 0.0 for m in marks], dtype=np.float32)
+        if f.xy_px is not None and iou_matrix(_extent(xy), _extent(f.xy_px))[0, 0] < _MIN_IOU_STEP:
+            # A skeleton that jumps between frames is the tracker clinging to something
+            # else (the person walked out or was covered), not the person.
+            f.misses += 1
+            f.xy_px = f.vis = None
+            return f.misses <= 1
         f.xy_px, f.vis, f.misses = xy, vis, 0
         f.window = _follow_window(f.window, xy, vis)
         return True

@@ -22,7 +22,7 @@ FX_PX = 265.0
 FY_PX = 265.0
 CX_PX = WIDTH_PX / 2
 CY_PX = HEIGHT_PX / 2
-CAMERA_TILT_RAD = np.deg2rad(12.0)  # tilted up so standing heads stay in view up close
+CAMERA_TILT_RAD = np.deg2rad(12.0)  # up a little: standing heads in view, seated torsos too
 HEAD_RADIUS_M = 0.095
 
 # head frame offsets (forward, left, up)

@@ -10,6 +10,7 @@ not simulated again. The bag is written into a temporary folder and renamed into
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import logging
@@ -42,23 +43,39 @@ ANNOTATIONS = "annotations.csv"
 BAG = "bag"
 
 
-def digest(plan: EpisodePlan, cfg: SimConfig) -> str:
-    """What the episode's files depend on (never the job count or the storage choice
-    for keypoints; the bag's own options are checked through its presence)."""
+@functools.cache
+def code_digest() -> str:
+    """Hash of the simulator's own source: a dataset written by other code is stale."""
+    h = hashlib.sha256()
+    for f in sorted(Path(__file__).parent.glob("*.py")):
+        h.update(f.name.encode() + f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def digest(plan: EpisodePlan) -> str:
+    """What the episode's keypoints and annotations depend on: its plan and the code."""
     raw = json.dumps(
-        {"version": SIM_VERSION, "plan": asdict(plan), "depth": (cfg.depth_scale, cfg.depth_every)},
+        {"version": SIM_VERSION, "code": code_digest(), "plan": asdict(plan)},
         sort_keys=True,
         default=str,
     )
     return hashlib.sha256(raw.encode()).hexdigest()[:16]
 
 
-def _stored_digest(path: Path) -> str | None:
+def bag_digest(cfg: SimConfig) -> str | None:
+    """The bag options (None: no bag was written)."""
+    if cfg.keypoints_only:
+        return None
+    return f"{cfg.storage}:{cfg.depth_scale}:{cfg.depth_every}:{cfg.jpeg_quality}"
+
+
+def _stored(path: Path) -> dict[str, object]:
     try:
         meta = pq.read_schema(path).metadata or {}
-        return str(json.loads(meta[b"readtheroom"]).get("sim_digest"))
+        raw = json.loads(meta[b"readtheroom"])
+        return raw if isinstance(raw, dict) else {}
     except (OSError, KeyError, ValueError):
-        return None
+        return {}
 
 
 def _read_json(path: Path) -> object:
@@ -72,9 +89,12 @@ def is_complete(root: Path, plan: EpisodePlan, cfg: SimConfig) -> bool:
     ep = root / plan.episode_id
     if not (ep / ANNOTATIONS).is_file():
         return False
-    if not cfg.keypoints_only and not (ep / BAG / "metadata.yaml").is_file():
+    stored = _stored(ep / KEYPOINTS)
+    if stored.get("sim_digest") != digest(plan):
         return False
-    return _stored_digest(ep / KEYPOINTS) == digest(plan, cfg)
+    if cfg.keypoints_only:
+        return True  # a bag written before may stay; it is simply not listed
+    return (ep / BAG / "metadata.yaml").is_file() and stored.get("bag_digest") == bag_digest(cfg)
 
 
 def entry(plan: EpisodePlan, cfg: SimConfig) -> EpisodeEntry:
@@ -124,7 +144,8 @@ def write_episode(root: Path, plan: EpisodePlan, cfg: SimConfig) -> EpisodeEntry
         "source": "simulator",
         "episode_id": plan.episode_id,
         "sim_version": SIM_VERSION,
-        "sim_digest": digest(plan, cfg),
+        "sim_digest": digest(plan),
+        "bag_digest": bag_digest(cfg),
     }
     write_keypoints(ep_dir / KEYPOINTS, sim.keypoints, meta)
     return entry(plan, cfg)

@@ -28,11 +28,11 @@ EARS = [KP["left_ear"], KP["right_ear"]]
 BODY = list(range(5, 17))
 # Jitter scales, fractions of the apparent head width (body: of the shoulder width),
 # calibrated against mediapipe Pose on the real clips (docs/simulator.md).
-FACE_JITTER = 0.004
-EAR_JITTER = 0.007
-BODY_JITTER = 0.004
+FACE_JITTER = 0.0025
+EAR_JITTER = 0.0035
+BODY_JITTER = 0.003
 SHARED_JITTER = 0.004
-PIXEL_FLOOR_PX = 0.2
+PIXEL_FLOOR_PX = 0.03
 
 
 @dataclass(frozen=True, slots=True)
@@ -96,7 +96,7 @@ def add_noise(pr: Projected, rng: np.random.Generator) -> NoisyKeypoints:
     conf[:, EARS] = 0.93 * _sigmoid(5.0 - 8.0 * ear_occ) + rng.normal(0, 0.04, (n, 2))
     conf[:, BODY] = 0.9 + rng.normal(0, 0.03, (n, len(BODY)))
     p_drop = np.zeros((n, 17))
-    p_drop[:, EARS] = 0.01 + 0.3 * ear_occ**2
+    p_drop[:, EARS] = 0.002 + 0.05 * ear_occ**2
     p_drop[:, FACE] = 0.003 + 0.2 * np.clip(-face, 0, 1)
     p_drop[:, BODY] = 0.004
     dropped = _sticky(rng, p_drop, 0.6)

@@ -31,9 +31,11 @@ PAPER_SINGLE = 43
 PAPER_DISPOSAL = 42
 DURATION_MIN_S = 2.0
 DURATION_MAX_S = 31.0
-# Gaze-shift preamble distance: roughly normal around 1.2-1.3 m (paper appendix).
-GAZE_DISTANCE_MEAN_M = 1.3
-GAZE_DISTANCE_SD_M = 0.45
+# Gaze-shift preamble distance: roughly normal around 1.2 m (paper appendix); the realized
+# distances come out a little higher (mean ~1.3 m): companions who notice because a friend
+# looked, and walkers, add some farther ones.
+GAZE_DISTANCE_MEAN_M = 1.2
+GAZE_DISTANCE_SD_M = 0.42
 GAZE_DISTANCE_OUTLIER_M = 4.0
 
 

@@ -153,7 +153,7 @@ def simulate_timeline(plan: EpisodePlan, rng: np.random.Generator) -> Timeline:
                 phase = "drive"
         if phase == "drive":
             v_goal, w_goal = 0.3, 0.1 * turn_sign
-        # acceleration limits of a small base (0.5 m/s^2, 1.5 rad/s^2)
+        # a small base: accelerates at 0.5 m/s^2, brakes at 1 m/s^2, turns at most 0.9 rad/s
         v_now += float(np.clip(v_goal - v_now, -0.5 * dt * 2, 0.5 * dt))
         w_now = float(np.clip(w_goal, -0.9, 0.9))
         cmd_v[i], cmd_w[i] = v_now, w_now

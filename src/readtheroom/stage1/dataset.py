@@ -2,7 +2,9 @@
 
 Positives are the annotated 2 s intervals whose preamble is ``gaze-shift``; negatives
 are the 2 s just before each positive (the paper's balancing rule), and, optionally,
-``extra_negatives`` more random intervals without a preamble per positive. The window
+``extra_negatives`` more random intervals without a preamble per positive (the same
+person's resting, busy or already-facing moments; ``rows.source`` says which rule
+picked each window: ``preamble``, ``before`` or ``extra``). The window
 of an interval is the one ending at its ``t_end_s`` on the detector's grid. Intervals
 whose window is invalid (the person was not tracked, or too much is missing) are left
 out and counted.
@@ -44,8 +46,11 @@ class TrainingSet:
     def __len__(self) -> int:
         return len(self.y)
 
-    def select(self, days: Collection[int]) -> TrainingSet:
+    def select(self, days: Collection[int], extra: bool = True) -> TrainingSet:
+        """The windows of ``days``; ``extra=False`` keeps only the paper's pairs."""
         m = np.isin(self.day, list(days))
+        if not extra:
+            m &= (self.rows["source"] != "extra").to_numpy()
         return TrainingSet(self.X[m], self.y[m], self.day[m], self.rows[m].reset_index(drop=True))
 
 
@@ -87,7 +92,7 @@ def build_training_set(
     rng = np.random.default_rng(seed)
     xs: list[F64] = []
     labels: list[int] = []
-    meta: list[tuple[str, int, float, float, int, int]] = []
+    meta: list[tuple[str, int, float, float, int, int, str]] = []
     skipped = 0
     by_episode = {eid: g for eid, g in ann.groupby("episode_id", sort=False)}
     for e in episodes:
@@ -99,12 +104,12 @@ def build_training_set(
             g = g.sort_values("t_start_s")
             pos = g[g["preamble"] == GAZE]
             gaze_starts = set(np.round(pos["t_start_s"].to_numpy(), 3))
-            picks: list[tuple[float, float, int]] = []
+            picks: list[tuple[float, float, int, str]] = []
             for a, b in zip(pos["t_start_s"], pos["t_end_s"], strict=True):
-                picks.append((float(a), float(b), 1))
+                picks.append((float(a), float(b), 1, "preamble"))
                 before = round(float(a) - cfg.window_s, 3)
                 if before >= 0.0 and before not in gaze_starts:
-                    picks.append((before, float(a), 0))
+                    picks.append((before, float(a), 0, "before"))
             if extra_negatives:
                 quiet = g[(g["preamble"] == "none") & (g["t_start_s"] >= 0.0)]
                 taken = {round(p[0], 3) for p in picks}
@@ -112,16 +117,16 @@ def build_training_set(
                 n = min(len(quiet), extra_negatives * len(pos))
                 for i in rng.choice(len(quiet), size=n, replace=False):
                     r = quiet.iloc[int(i)]
-                    picks.append((float(r["t_start_s"]), float(r["t_end_s"]), 0))
+                    picks.append((float(r["t_start_s"]), float(r["t_end_s"]), 0, "extra"))
             tw = tracks.get(int(str(pid)))
-            for a, b, label in picks:
+            for a, b, label, source in picks:
                 row = None if tw is None else window_at(tw, b, cfg.fps)
                 if tw is None or row is None or np.isnan(tw.X[row]).all():
                     skipped += 1
                     continue
                 xs.append(tw.X[row])
                 labels.append(label)
-                meta.append((e.episode_id, int(str(pid)), a, b, label, e.day))
+                meta.append((e.episode_id, int(str(pid)), a, b, label, e.day, source))
     if skipped:
         log.info("training set: %d annotated interval(s) had no valid window, left out", skipped)
     x = np.vstack(xs) if xs else np.zeros((0, N_FEATURES))
@@ -133,7 +138,8 @@ def build_training_set(
             "annotations' preamble column"
         )
     table = pd.DataFrame(
-        meta, columns=["episode_id", "person_id", "t_start_s", "t_end_s", "label", "day"]
+        meta,
+        columns=["episode_id", "person_id", "t_start_s", "t_end_s", "label", "day", "source"],
     )
     return TrainingSet(
         X=x,

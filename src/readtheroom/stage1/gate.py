@@ -319,20 +319,19 @@ class PreambleGate:
             if ok.any():
                 probs[np.asarray(full)[ok]] = self.detector.score_windows(x[ok])
         events: list[PreambleEvent] = []
-        for j, (tr, tid, _i, k, _t0, _v0) in enumerate(new):
-            p = float(probs[j])
+        fps = cfg.fps
+        # Plain floats for the per-row rules: numpy scalars cost more than the rules.
+        for (tr, tid, _i, k, _t0, _v0), p, ex, md, dist in zip(
+            new,
+            probs.tolist(),
+            excluded.tolist(),
+            mean_d.tolist(),
+            rows[:, N_PX].tolist(),
+            strict=True,
+        ):
             if p == p:
                 self.scores[tid] = p
-            ev = tr.state.step(
-                float(k / cfg.fps),
-                p,
-                bool(excluded[j]),
-                float(rows[j, N_PX]),
-                float(mean_d[j]),
-                tid,
-                cfg,
-                self.recording,
-            )
+            ev = tr.state.step(k / fps, p, ex, dist, md, tid, cfg, self.recording)
             if ev is not None:
                 events.append(ev)
         return events

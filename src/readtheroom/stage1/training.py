@@ -36,6 +36,12 @@ LARGE_GRID: dict[str, list[Any]] = {
     "max_iter": [50, 100, 200],
     "min_samples_leaf": [4, 8, 20],
 }
+# Beyond the paper's "2 s before each preamble" negatives, this many random preamble-free
+# windows of the same person per positive. With the paper's rule alone the detector
+# learns "still head = gaze shift" (the 2 s before a preamble are busy ones) and fires on
+# people who simply face the robot; see docs/stage1.md. 0 gives the paper's set exactly.
+DEFAULT_EXTRA_NEGATIVES = 3
+
 # For tests and smoke runs only.
 TINY_GRID: dict[str, list[Any]] = {
     "learning_rate": [0.1],
@@ -97,7 +103,7 @@ def train_detector(
     train_days: Collection[int] | None = None,
     test_days: Collection[int] | None = None,
     folds: int = 5,
-    extra_negatives: int = 0,
+    extra_negatives: int = DEFAULT_EXTRA_NEGATIVES,
     n_jobs: int | None = None,
     seed: int = 0,
 ) -> TrainResult:
@@ -115,7 +121,9 @@ def train_detector(
     full = build_training_set(
         ds, cfg, days=set(tr_days) | set(te_days), extra_negatives=extra_negatives, seed=seed
     )
-    train, test = full.select(tr_days), full.select(te_days)
+    # The test windows follow the paper's protocol whatever the training used: each
+    # preamble and the 2 s before it, so the classifier figures stay comparable.
+    train, test = full.select(tr_days), full.select(te_days, extra=False)
     if len(np.unique(train.y)) < 2 or min(np.bincount(train.y)) < folds:
         raise StageOneError(
             f"{ds.root}: training days {tr_days} give {len(train)} window(s) "
@@ -140,6 +148,7 @@ def train_detector(
         "folds": folds,
         "n_train": len(train),
         "train_positives": int(train.y.sum()),
+        "extra_negatives": extra_negatives,
         "test_positives": int(test.y.sum()),
         "skipped_intervals": full.skipped,
         "train_days": tr_days,

@@ -9,13 +9,15 @@ focal person gets one (set-of-marks prompting: one referent per video).
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import logging
 import os
 import tempfile
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from fractions import Fraction
 from pathlib import Path
+from typing import Any, cast
 
 import av
 import cv2
@@ -54,7 +56,7 @@ def _at(
 
 
 def face_box(
-    row: pd.Series, width_px: int, height_px: int, scale: float = 1.0
+    row: Mapping[str, Any], width_px: int, height_px: int, scale: float = 1.0
 ) -> tuple[int, int, int, int] | None:
     """A square around the head keypoints (or the top of the bbox when none are seen), in
     the pixels of an image ``scale`` times the keypoints' frame."""
@@ -92,7 +94,7 @@ def blur_region(img: ImageArray, box: tuple[int, int, int, int]) -> None:
 
 
 def draw_box(
-    img: ImageArray, row: pd.Series, rgb: tuple[int, int, int], scale: float = 1.0
+    img: ImageArray, row: Mapping[str, Any], rgb: tuple[int, int, int], scale: float = 1.0
 ) -> None:
     x1, y1, x2, y2 = (float(row[c]) * scale for c in ("bbox_x1", "bbox_y1", "bbox_x2", "bbox_y2"))
     if not all(np.isfinite(v) for v in (x1, y1, x2, y2)):
@@ -105,6 +107,125 @@ def _even(img: ImageArray) -> ImageArray:
     """yuv420p needs even width and height: drop a last odd row / column."""
     h, w = img.shape[:2]
     return img[: h - h % 2, : w - w % 2]
+
+
+class ClipEncoder:
+    """An event's clip encoded frame by frame, as the frames arrive.
+
+    The streaming engine feeds it while the clip's padding is still being recorded, so the
+    clip is ready the moment its last frame is in; :func:`cut_clip` is the batch form.
+    Written to a temporary file beside ``out_path`` and renamed on :meth:`close`.
+    """
+
+    def __init__(
+        self,
+        out_path: str | os.PathLike[str],
+        event: PreambleEvent,
+        *,
+        fps: float,
+        blur_bystanders: bool = False,
+        max_side_px: int | None = 960,
+        crf: int = 23,
+        preset: str = "veryfast",
+    ) -> None:
+        self.out = Path(out_path)
+        self.out.parent.mkdir(parents=True, exist_ok=True)
+        self.event, self.fps = event, fps
+        self.blur_bystanders, self.max_side_px = blur_bystanders, max_side_px
+        self.crf, self.preset = crf, preset
+        self.colour = BOX_RGB[event.kind]
+        self.rate = Fraction(fps).limit_denominator(1001)
+        fd, tmp_name = tempfile.mkstemp(
+            prefix=f".{self.out.name}.", suffix=".mp4", dir=self.out.parent
+        )
+        os.close(fd)
+        self.tmp = Path(tmp_name)
+        self.container = av.open(
+            str(self.tmp), "w", format="mp4", options={"movflags": "+faststart"}
+        )
+        self.stream: av.VideoStream | None = None
+        self.first_t: float | None = None
+        self.last_t = 0.0
+        self.n = 0
+
+    def add(
+        self,
+        frame: Frame,
+        focal: Mapping[str, Any] | None,
+        others: Iterable[Mapping[str, Any]] = (),
+        flagged: bool = False,
+    ) -> None:
+        """Annotate and encode one frame: the focal person's row (or None when not seen;
+        keypoints-Parquet column names, e.g. ``bbox_x1`` and ``nose_x``), everyone else's
+        rows (faces blurred on request), green when ``flagged``."""
+        img = np.array(frame.rgb, dtype=np.uint8, copy=True)
+        side = max(img.shape[:2])
+        mx = self.max_side_px
+        scale = 1.0 if not mx or side <= mx else mx / side
+        if scale < 1.0:
+            size = (round(img.shape[1] * scale), round(img.shape[0] * scale))
+            img = np.asarray(cv2.resize(img, size, interpolation=cv2.INTER_AREA), np.uint8)
+        h, w = img.shape[:2]
+        if self.blur_bystanders:
+            for row in others:
+                if int(row["track_id"]) == self.event.track_id:
+                    continue
+                box = face_box(row, w, h, scale)
+                if box is not None:
+                    blur_region(img, box)
+        if focal is not None:
+            draw_box(img, focal, GREEN if flagged else self.colour, scale)
+        img = _even(img)
+        if self.stream is None:
+            self.stream = self.container.add_stream("libx264", rate=self.rate)
+            self.stream.width, self.stream.height = img.shape[1], img.shape[0]
+            self.stream.pix_fmt = "yuv420p"
+            self.stream.options = {"crf": str(self.crf), "preset": self.preset}
+        elif (img.shape[1], img.shape[0]) != (self.stream.width, self.stream.height):
+            raise StageTwoError(
+                f"{self.out}: frame {frame.index} is {img.shape[1]}x{img.shape[0]}, "
+                f"the clip is {self.stream.width}x{self.stream.height}; frames must share one size"
+            )
+        vf = av.VideoFrame.from_ndarray(img, format="rgb24")
+        vf.pts = self.n
+        vf.time_base = 1 / self.rate
+        self.container.mux(self.stream.encode(vf))
+        self.first_t = frame.t_s if self.first_t is None else self.first_t
+        self.last_t = frame.t_s
+        self.n += 1
+
+    def close(self) -> Clip:
+        """Finish the file and return its record (``media_sha256`` of the bytes)."""
+        try:
+            if self.stream is None:
+                raise StageTwoError(
+                    f"{self.out}: no frames for event {self.event.event_id} in its window; "
+                    "check the event times against the recording"
+                )
+            self.container.mux(self.stream.encode(None))
+            self.container.close()
+            data = self.tmp.read_bytes()
+            self.tmp.chmod(0o644)  # mkstemp makes 0600; clips are meant to be viewed and served
+            self.tmp.replace(self.out)
+        except BaseException:
+            self.abort()
+            raise
+        assert self.first_t is not None
+        log.debug("clip %s: %d frames, %d bytes", self.out, self.n, len(data))
+        return Clip(
+            event_id=self.event.event_id,
+            path=str(self.out),
+            kind=self.event.kind,
+            t_start_s=self.first_t,
+            t_end_s=self.last_t + 1.0 / self.fps,
+            fps=self.fps,
+            media_sha256=hashlib.sha256(data).hexdigest(),
+        )
+
+    def abort(self) -> None:
+        with contextlib.suppress(Exception):
+            self.container.close()
+        self.tmp.unlink(missing_ok=True)
 
 
 def cut_clip(
@@ -130,82 +251,33 @@ def cut_clip(
     a frame on two cores. Written atomically;
     ``Clip.media_sha256`` is the hash of the file's bytes.
     """
-    out = Path(out_path)
-    out.parent.mkdir(parents=True, exist_ok=True)
     tol_s = 0.5 / fps
     focal_t, focal_g = _rows_by_time(focal_track)
     other_t, other_g = _rows_by_time(others if blur_bystanders else None)
     greens = np.sort(np.asarray(list(green_t_s), dtype=np.float64))
-    colour = BOX_RGB[event.kind]
-    rate = Fraction(fps).limit_denominator(1001)
-
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".mp4", dir=out.parent)
-    os.close(fd)
-    tmp = Path(tmp_name)
-    first_t: float | None = None
-    last_t = 0.0
-    n = 0
-    try:
-        with av.open(str(tmp), "w", format="mp4", options={"movflags": "+faststart"}) as container:
-            stream: av.VideoStream | None = None
-            for frame in frames:
-                img = np.array(frame.rgb, dtype=np.uint8, copy=True)
-                side = max(img.shape[:2])
-                scale = 1.0 if not max_side_px or side <= max_side_px else max_side_px / side
-                if scale < 1.0:
-                    size = (round(img.shape[1] * scale), round(img.shape[0] * scale))
-                    img = np.asarray(cv2.resize(img, size, interpolation=cv2.INTER_AREA), np.uint8)
-                h, w = img.shape[:2]
-                if blur_bystanders:
-                    rows = _at(other_t, other_g, frame.t_s, tol_s)
-                    for _, row in (rows if rows is not None else pd.DataFrame()).iterrows():
-                        if int(row["track_id"]) == event.track_id:
-                            continue
-                        box = face_box(row, w, h, scale)
-                        if box is not None:
-                            blur_region(img, box)
-                focal = _at(focal_t, focal_g, frame.t_s, tol_s)
-                if focal is not None:
-                    flagged = len(greens) > 0 and float(np.min(np.abs(greens - frame.t_s))) <= tol_s
-                    draw_box(img, focal.iloc[0], GREEN if flagged else colour, scale)
-                img = _even(img)
-                if stream is None:
-                    stream = container.add_stream("libx264", rate=rate)
-                    stream.width, stream.height = img.shape[1], img.shape[0]
-                    stream.pix_fmt = "yuv420p"
-                    stream.options = {"crf": str(crf), "preset": preset}
-                elif (img.shape[1], img.shape[0]) != (stream.width, stream.height):
-                    raise StageTwoError(
-                        f"{out}: frame {frame.index} is {img.shape[1]}x{img.shape[0]}, "
-                        f"the clip is {stream.width}x{stream.height}; frames must share one size"
-                    )
-                vf = av.VideoFrame.from_ndarray(img, format="rgb24")
-                vf.pts = n
-                vf.time_base = 1 / rate
-                container.mux(stream.encode(vf))
-                first_t = frame.t_s if first_t is None else first_t
-                last_t = frame.t_s
-                n += 1
-            if stream is None:
-                raise StageTwoError(
-                    f"{out}: no frames for event {event.event_id} in its window; "
-                    "check the event times against the recording"
-                )
-            container.mux(stream.encode(None))
-        data = tmp.read_bytes()
-        tmp.chmod(0o644)  # mkstemp makes 0600; clips are meant to be viewed and served
-        tmp.replace(out)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    assert first_t is not None
-    log.debug("clip %s: %d frames, %d bytes", out, n, len(data))
-    return Clip(
-        event_id=event.event_id,
-        path=str(out),
-        kind=event.kind,
-        t_start_s=first_t,
-        t_end_s=last_t + 1.0 / fps,
+    enc = ClipEncoder(
+        out_path,
+        event,
         fps=fps,
-        media_sha256=hashlib.sha256(data).hexdigest(),
+        blur_bystanders=blur_bystanders,
+        max_side_px=max_side_px,
+        crf=crf,
+        preset=preset,
     )
+    try:
+        for frame in frames:
+            focal = _at(focal_t, focal_g, frame.t_s, tol_s)
+            others_now = _at(other_t, other_g, frame.t_s, tol_s)
+            flagged = len(greens) > 0 and float(np.min(np.abs(greens - frame.t_s))) <= tol_s
+            enc.add(
+                frame,
+                None if focal is None else cast(dict[str, Any], focal.iloc[0].to_dict()),
+                ()
+                if others_now is None
+                else cast(list[dict[str, Any]], others_now.to_dict("records")),
+                flagged,
+            )
+    except BaseException:
+        enc.abort()
+        raise
+    return enc.close()

@@ -4,7 +4,9 @@ keypoint track (bbox, keypoints, distance per frame) and the flagged frames. The
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import pandas as pd
 
@@ -25,20 +27,40 @@ def clip_window(
     return max(0.0, start), end
 
 
-@dataclass(frozen=True)
+def in_clip(t_s: Any, start_s: float, end_s: float, fps: float) -> Any:
+    """Whether ``t_s`` (a float, an array or a Series) lies in the clip ``[start_s, end_s)``.
+
+    Frame times read from a bag and keypoint times read from a Parquet file of the same
+    recording differ in the last bits; a quarter-frame tolerance makes every path (the
+    streaming engine, the batch path, the CLI) pick the same frames."""
+    tol = 0.25 / fps
+    return (t_s >= start_s - tol) & (t_s < end_s - tol)
+
+
+@dataclass(frozen=True, eq=False)
 class ClipContext:
     """The event and the focal track over the clip window.
 
     ``focal_track`` rows follow the keypoints Parquet schema (readtheroom.formats.keypoints)
     and carry ``distance_m``; ``green_t_s`` are the frames the gaze detector flagged.
+    ``t_start_s`` / ``t_end_s`` default to the event's :func:`clip_window`; clip-relative
+    times (the ``[mm:ss]`` of the analyses) count from ``t_start_s``.
     """
 
     event: PreambleEvent
     focal_track: pd.DataFrame = field(default_factory=empty_table)
     fps: float = 15.0
     green_t_s: tuple[float, ...] = ()
-    t_start_s: float = 0.0
-    t_end_s: float = 0.0
+    t_start_s: float = float("nan")
+    t_end_s: float = float("nan")
+
+    def __post_init__(self) -> None:
+        if math.isnan(self.t_start_s) or math.isnan(self.t_end_s):
+            start, end = clip_window(self.event)
+            if math.isnan(self.t_start_s):
+                object.__setattr__(self, "t_start_s", start)
+            if math.isnan(self.t_end_s):
+                object.__setattr__(self, "t_end_s", end)
 
     @classmethod
     def for_event(
@@ -54,9 +76,7 @@ class ClipContext:
         """The context of ``event`` cut from a whole recording's keypoints table."""
         start, end = clip_window(event, pad_s=pad_s, proxemic_s=proxemic_s)
         rows = keypoints[
-            (keypoints["track_id"] == event.track_id)
-            & (keypoints["t_s"] >= start - 1e-6)
-            & (keypoints["t_s"] < end)
+            (keypoints["track_id"] == event.track_id) & in_clip(keypoints["t_s"], start, end, fps)
         ]
         return cls(event, rows.reset_index(drop=True), fps, green_t_s, start, end)
 

@@ -149,21 +149,33 @@ class RetryPolicy:
         return base * (1.0 + self.jitter * self.rng.random())
 
 
+class MalformedReplyError(Exception):
+    """A reply the SDK could not read (bad JSON, missing fields): retried once."""
+
+
 async def with_retries(call: Callable[[], Awaitable[T]], policy: RetryPolicy, what: str) -> T:
-    """Run ``call``; on :class:`TransientError` wait and try again, up to ``policy.attempts``."""
-    for attempt in range(policy.attempts):
+    """Run ``call``; on :class:`TransientError` wait and try again, up to
+    ``policy.attempts``; a :class:`MalformedReplyError` is asked again once."""
+    attempt = 0
+    malformed = 0
+    while True:
         try:
             return await call()
+        except MalformedReplyError as err:
+            malformed += 1
+            if malformed > 1:
+                raise BackendError(f"{what}: unreadable reply after 1 retry ({err})") from err
+            log.warning("%s: unreadable reply (%s); asking again", what, err)
         except TransientError as err:
-            if attempt + 1 >= policy.attempts:
+            attempt += 1
+            if attempt >= policy.attempts:
                 raise BackendError(
                     f"{what}: still failing after {policy.attempts} attempts ({err}); "
                     "check the server, or raise --retries"
                 ) from err
-            wait = policy.delay_s(attempt)
-            log.warning("%s: %s; retry %d in %.2f s", what, err, attempt + 1, wait)
+            wait = policy.delay_s(attempt - 1)
+            log.warning("%s: %s; retry %d in %.2f s", what, err, attempt, wait)
             await asyncio.sleep(wait)
-    raise AssertionError("unreachable")  # pragma: no cover
 
 
 async def gather_samples(

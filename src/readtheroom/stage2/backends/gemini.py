@@ -20,6 +20,7 @@ from typing import Any
 from readtheroom.errors import BackendError, ConfigError
 from readtheroom.stage2.backends.base import (
     VLM_BACKENDS,
+    MalformedReplyError,
     RetryPolicy,
     TransientError,
     VLMReply,
@@ -142,9 +143,7 @@ class GeminiBackend:
                         for n in ("Timeout", "Connect", "RemoteProtocol", "ReadError")
                     ):
                         raise TransientError(type(err).__name__) from err
-                    raise BackendError(
-                        f"{what}: unreadable reply ({type(err).__name__}: {self._scrub(err)})"
-                    ) from err
+                    raise MalformedReplyError(f"{type(err).__name__}: {self._scrub(err)}") from err
 
         t0 = time.perf_counter()
         response = await with_retries(call, self.policy, what)

@@ -33,10 +33,10 @@ def _mmss(t_s: float) -> str:
     return f"{t // 60:02d}:{t % 60:02d}"
 
 
-def _verdict(score: float) -> Intent:
-    if score > 0.5:
+def _verdict(logit: float, margin: float) -> Intent:
+    if logit > margin:
         return Intent.INTERACT
-    if score < -0.5:
+    if logit < -margin:
         return Intent.NO_INTENT
     return Intent.INCONCLUSIVE
 
@@ -46,23 +46,35 @@ _ANSWER = {
     Intent.NO_INTENT: "showing no intent to interact with the robot",
     Intent.INCONCLUSIVE: "showing no clear signal either way; the intent is unclear",
 }
-_PRIOR = -0.3  # with no cue at all, people in the paper's data mostly did not engage
 
 
 @VLM_BACKENDS.register("heuristic")
 class HeuristicBackend:
-    """Keypoint-cue reasoner. ``noise`` is the per-sample spread of the evidence score;
-    the request's seed makes the samples reproducible."""
+    """Keypoint-cue reasoner (readtheroom.stage2.cues). Each sample reads the cue logit
+    with Gaussian noise of sd ``noise`` (a VLM at temperature > 0 weighs the same clip
+    differently from sample to sample), shifted by ``offset``, and says Interact above
+    ``margin``, No Intent below ``-margin``, Inconclusive between: clear clips come out
+    unanimous, borderline ones split, so u_SC means something. ``noise``, ``margin`` and
+    ``offset`` were tuned for action accuracy on the simulator's train split
+    (bench/bench_heuristic.py). The request's seed makes the samples reproducible."""
 
     name = "heuristic"
 
-    def __init__(self, model: str = "keypoint-cues-v1", noise: float = 0.8) -> None:
+    def __init__(
+        self,
+        model: str = "keypoint-cues-v2",
+        noise: float = 0.5,
+        margin: float = 1.0,
+        offset: float = 1.0,
+    ) -> None:
         self.model = model
         self.noise = noise
+        self.margin = margin
+        self.offset = offset
 
     @property
     def options_key(self) -> str:
-        return f"noise={self.noise}"
+        return f"noise={self.noise};margin={self.margin};offset={self.offset}"
 
     async def aclose(self) -> None:
         return None
@@ -112,12 +124,14 @@ class HeuristicBackend:
             if rng.random() < (0.65 if subtle else 0.92):
                 shift = float(rng.choice([-1.0, 0.0, 0.0, 0.0, 1.0]))
                 kept.append(Cue(max(0.0, cue.t_s + shift), cue.t_end_s, cue.text, cue.weight))
-        score = _PRIOR + sum(c.weight for c in kept) + float(rng.normal(0.0, self.noise))
-        intent = _verdict(score)
-        if kept:
-            lead = max(kept, key=lambda c: abs(c.weight)).text
+        score = summary.score + self.offset + float(rng.normal(0.0, self.noise))
+        intent = _verdict(score, self.margin) if summary.vector_seen else Intent.INCONCLUSIVE
+        if kept and summary.vector_seen:
+            # the cue that speaks most for the verdict reached
+            sign = {Intent.INTERACT: 1.0, Intent.NO_INTENT: -1.0}.get(intent, 0.0)
+            lead = max(kept, key=lambda c: sign * c.weight if sign else abs(c.weight)).text
             answer = f"The person's body language: {lead}, {_ANSWER[intent]}."
-        elif summary.visible_fraction == 0.0:
+        elif not summary.vector_seen:
             answer = f"The person in the box is hardly visible, {_ANSWER[Intent.INCONCLUSIVE]}."
             intent = Intent.INCONCLUSIVE
         else:
@@ -204,8 +218,11 @@ class HeuristicBackend:
 
     def _critique(self, request: VLMRequest) -> str:
         summary = self._summary(request)
-        truth = _PRIOR + summary.score
-        overall = _verdict(truth)
+        overall = (
+            _verdict(summary.score + self.offset, self.margin)
+            if summary.vector_seen
+            else Intent.INCONCLUSIVE
+        )
         seen = {c.text for c in summary.cues}
         try:
             disputed = parse_contradictions(request.contradictions)

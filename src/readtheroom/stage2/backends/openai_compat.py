@@ -24,6 +24,7 @@ import cv2
 from readtheroom.errors import BackendError, ConfigError
 from readtheroom.stage2.backends.base import (
     VLM_BACKENDS,
+    MalformedReplyError,
     RetryPolicy,
     TransientError,
     VLMReply,
@@ -173,9 +174,7 @@ class OpenAIBackend:
                 except (openai.APITimeoutError, openai.APIConnectionError) as err:
                     raise TransientError(type(err).__name__) from err
                 except Exception as err:
-                    raise BackendError(
-                        f"{what}: unreadable reply ({type(err).__name__}: {self._scrub(err)})"
-                    ) from err
+                    raise MalformedReplyError(f"{type(err).__name__}: {self._scrub(err)}") from err
 
         t0 = time.perf_counter()
         response = await with_retries(call, self.policy, what)

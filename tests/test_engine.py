@@ -1,0 +1,173 @@
+"""The streaming engine and `readtheroom run` on simulated bags."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from readtheroom.atomic import read_jsonl
+from readtheroom.cli.main import main
+from readtheroom.engine import Engine, EngineConfig, FrameRing
+from readtheroom.engine.offline import run_batch
+from readtheroom.engine.run import run_many, run_recording
+from readtheroom.formats import read_dataset, read_keypoints
+from readtheroom.records import Action, Frame, Intent, ReasoningResult
+
+
+def _episodes(root: Path):
+    ds = read_dataset(root)
+    return ds, [e for e in ds.episodes if "bag" in e.files]
+
+
+def _config(model: Path, ds, ep) -> EngineConfig:
+    return EngineConfig(
+        model_path=model,
+        keypoints_path=ds.path(ep, "keypoints"),
+        vlm="heuristic",
+        strategy="consistency",
+        recording=ep.episode_id,
+    )
+
+
+def test_streaming_engine_equals_batch(sim_bags, sim_model, tmp_path):
+    ds, episodes = _episodes(sim_bags)
+    streamed, batched = set(), set()
+    for ep in episodes:
+        cfg = _config(sim_model, ds, ep)
+        run_recording(ds.path(ep, "bag"), cfg, tmp_path / "stream" / ep.episode_id)
+        rows = read_jsonl(tmp_path / "stream" / ep.episode_id / "decisions.jsonl")
+        streamed |= {
+            (r["event_id"], r["track_id"], r["action"], round(r["t_s"], 3))
+            for r in rows
+            if r["event_id"]
+        }
+        kp = read_keypoints(ds.path(ep, "keypoints"))
+        for o in run_batch(ds.path(ep, "bag"), kp, cfg, tmp_path / "batch" / ep.episode_id):
+            d = o.decision
+            batched.add((d.event_id, d.track_id, d.action.value, round(d.t_s, 3)))
+    assert streamed, "the simulated episodes should trigger at least one Stage II decision"
+    assert streamed == batched
+
+
+class _BlockedReasoner:
+    """A VLM that does not answer until the test says so."""
+
+    def __init__(self) -> None:
+        self.release = threading.Event()
+        self.asked = threading.Event()
+
+    async def reason(self, clip, ctx) -> ReasoningResult:
+        self.asked.set()
+        await asyncio.to_thread(self.release.wait, 60)
+        return ReasoningResult(
+            event_id=ctx.event.event_id,
+            strategy="blocked",
+            analyses=(),
+            analysis_intents=(),
+            synthesis="",
+            contradictions="",
+            intent=Intent.INTERACT,
+            uncertainty=0.0,
+            action=Action.APPROACH,
+            justification="released",
+            deferred=False,
+        )
+
+
+def test_slow_vlm_does_not_hold_the_frame_loop(sim_bags, sim_model):
+    from readtheroom.recordings import open_recording
+
+    ds, episodes = _episodes(sim_bags)
+    reasoner = _BlockedReasoner()
+    for ep in episodes:
+        cfg = _config(sim_model, ds, ep)
+        with open_recording(ds.path(ep, "bag")) as rec:
+            engine = Engine(cfg, rec.fps, reasoner=reasoner)
+            n = 0
+            for frame in rec.frames():
+                ready = engine.process_frame(frame)
+                # while the VLM is blocked, only the default Probe decisions come out
+                assert all(d.event_id is None and d.action is Action.PROBE for d in ready)
+                n += 1
+            in_flight = engine.busy
+            assert n == rec.frame_count or rec.frame_count is None
+        if in_flight:
+            # every frame went through while the VLM had not answered (it is blocked)
+            engine._launch_due(float("inf"))  # clips still waiting for padding past the end
+            assert reasoner.asked.wait(30), "Stage II was never asked"
+            assert not any(d.event_id for d in engine.decisions)
+            reasoner.release.set()
+            late = engine.close(timeout_s=30)
+            assert late and all(d.action is Action.APPROACH and "released" in d.why for d in late)
+            return
+        engine.close()
+    pytest.fail("no episode triggered Stage II")
+
+
+def test_ring_stays_bounded():
+    ring = FrameRing(horizon_s=2.0, fps=15.0)
+    rgb = np.zeros((4, 4, 3), np.uint8)
+    for i in range(1000):
+        ring.push(Frame(index=i, t_s=i / 15.0, rgb=rgb))
+    assert len(ring) <= 2 * 15 + 2
+    window = ring.window(999 / 15.0 - 1.0, 999 / 15.0)
+    assert [f.index for f in window] == list(range(984, 999))  # [start, end)
+
+
+def test_batch_reports_a_bad_recording_and_goes_on(sim_bags, sim_model, tmp_path):
+    ds, episodes = _episodes(sim_bags)
+    ep = episodes[0]
+    bogus = tmp_path / "broken_bag"
+    bogus.mkdir()
+    (bogus / "metadata.yaml").write_text("not: a bag\n")
+    errors = []
+    items = [
+        ("broken", bogus, _config(sim_model, ds, ep)),
+        (ep.episode_id, ds.path(ep, "bag"), _config(sim_model, ds, ep)),
+    ]
+    batch = run_many(items, tmp_path / "run", on_error=lambda n, m: errors.append(n))
+    assert errors == ["broken"] and list(batch.failures) == ["broken"]
+    assert (tmp_path / "run" / ep.episode_id / "summary.json").is_file()
+    # resumable: the finished recording is not run again
+    again = run_many(items[1:], tmp_path / "run")
+    assert again.skipped == [ep.episode_id]
+
+
+def test_cli_run_writes_the_run_directory(sim_bags, sim_model, tmp_path, capsys):
+    ds, episodes = _episodes(sim_bags)
+    ep = episodes[0]
+    out = tmp_path / "run"
+    code = main(
+        [
+            "run",
+            str(ds.path(ep, "bag")),
+            "--model",
+            str(sim_model),
+            "--keypoints",
+            str(ds.path(ep, "keypoints")),
+            "--out",
+            str(out),
+            "--no-progress",
+        ]
+    )
+    assert code == 0
+    for name in ("events.jsonl", "calls.jsonl", "decisions.jsonl", "summary.json", "report.html"):
+        assert (out / name).is_file(), name
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["frames"] > 0 and set(summary["calls"]) == {"gaze", "proxemic", "total", "gated_out"}
+    decisions = read_jsonl(out / "decisions.jsonl")
+    assert decisions and all(d["action"] in {"approach", "leave", "probe"} for d in decisions)
+    assert "api_key" not in (out / "calls.jsonl").read_text().lower()
+
+
+def test_cli_run_bad_path_is_one_line(tmp_path, sim_model, capsys):
+    code = main(
+        ["run", str(tmp_path / "nothing"), "--model", str(sim_model), "--out", str(tmp_path / "o")]
+    )
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "nothing" in err[0]
