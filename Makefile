@@ -4,14 +4,14 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint typecheck unit bench test-browser clean
+.PHONY: demo test lint typecheck unit bench test-browser browser-deps clean
 
 $(STAMP): pyproject.toml Makefile
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	# mediapipe 0.10.14 ships its .tflite models; --no-deps keeps jax (unused) out.
 	$(PY) -m pip install --quiet --no-deps mediapipe==0.10.14
-	$(PY) -m pip install --quiet -e '.[dev,ros2]'
+	$(PY) -m pip install --quiet -e '.[dev,ros2,browser]'
 	touch $(STAMP)
 
 lint: $(STAMP)
@@ -24,7 +24,7 @@ typecheck: $(STAMP)
 unit: $(STAMP)
 	$(VENV)/bin/pytest -q
 
-test: lint typecheck unit
+test: lint typecheck browser-deps unit
 
 demo: $(STAMP)
 	$(VENV)/bin/readtheroom demo --out demo_out
@@ -35,12 +35,15 @@ bench: $(STAMP)
 clean:
 	rm -rf $(VENV) demo_out .mypy_cache .ruff_cache .pytest_cache
 
-# The review page in a real browser: Debian's chromium driven by Playwright's Python
-# package (never `playwright install`: its browser download fails here). apt runs only
-# when /usr/bin/chromium is missing.
-test-browser: $(STAMP)
-	test -x /usr/bin/chromium || { \
-	  if [ "$$(id -u)" = 0 ]; then SUDO=; else SUDO=sudo; fi; \
-	  $$SUDO apt-get update && $$SUDO apt-get install -y chromium chromium-driver; }
-	$(PY) -c "import playwright" 2>/dev/null || $(PY) -m pip install --quiet -e '.[browser]'
+# The review page is tested in a real browser: Debian's chromium driven by Playwright's
+# Python package (never `playwright install`: its browser download fails here). apt runs
+# only when /usr/bin/chromium is missing; without root or sudo the browser test skips
+# and says why.
+browser-deps:
+	@test -x /usr/bin/chromium || { \
+	  if [ "$$(id -u)" = 0 ]; then SUDO=; elif command -v sudo >/dev/null; then SUDO=sudo; else \
+	    echo "make: no root or sudo to install chromium; the browser test will skip"; exit 0; fi; \
+	  $$SUDO apt-get update -qq && $$SUDO apt-get install -y -qq chromium chromium-driver >/dev/null; }
+
+test-browser: $(STAMP) browser-deps
 	$(VENV)/bin/pytest -q -m browser

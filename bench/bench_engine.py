@@ -18,6 +18,7 @@ import json
 import statistics
 import tempfile
 import time
+from fractions import Fraction
 from pathlib import Path
 
 from bench.common import machine, peak_rss_mb_of
@@ -76,8 +77,10 @@ def mediapipe_speed(data: Path, model: Path, root: Path, repeats: int) -> dict[s
         for i, frame in enumerate(inp.decode(stream_in)):
             if i * 15.0 / src_fps < kept:  # resample to the robot camera's 15 fps
                 continue
-            small_frame = frame.reformat(640, 360, "yuv420p")
+            rgb = frame.to_ndarray(width=640, height=360, format="rgb24")
+            small_frame = av.VideoFrame.from_ndarray(rgb, format="rgb24")
             small_frame.pts = kept
+            small_frame.time_base = Fraction(1, 15)
             kept += 1
             for packet in stream.encode(small_frame):
                 out.mux(packet)
@@ -127,15 +130,13 @@ def looped(data: Path, root: Path, minutes: float) -> tuple[Path, Path]:
 
 
 RSS_CODE = """
-import json, resource, sys
+import json, sys
 from pathlib import Path
 from readtheroom.engine import EngineConfig
 from readtheroom.engine.run import run_recording
 cfg = EngineConfig(model_path=Path({model!r}), keypoints_path=Path({kp!r}), recording="long")
 res = run_recording(Path({bag!r}), cfg, Path({out!r}))
-# the child's own peak (RUSAGE_SELF): the parent's other children must not count
-peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-print(json.dumps({{"duration_s": res.duration_s, "speed_x": res.speed_x, "peak_rss_mb": peak}}))
+print(json.dumps({{"duration_s": res.duration_s, "speed_x": res.speed_x}}))
 """
 
 
@@ -146,8 +147,8 @@ def memory(data: Path, model: Path, root: Path, long_min: float) -> dict[str, di
         code = RSS_CODE.format(
             model=str(model), kp=str(kp), bag=str(bag), out=str(root / f"rss{minutes:g}")
         )
-        _, info = peak_rss_mb_of(code)
-        out[f"{minutes:g}min"] = info
+        rss, info = peak_rss_mb_of(code)
+        out[f"{minutes:g}min"] = {"peak_rss_mb": rss, **info}
     return out
 
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import os
 import platform
-import resource
 import statistics
 import subprocess
 import sys
@@ -14,7 +13,9 @@ from collections.abc import Callable
 from typing import Any
 
 
-def median_time(fn: Callable[[], object], repeats: int = 5, warmup: int = 1) -> tuple[float, list[float]]:
+def median_time(
+    fn: Callable[[], object], repeats: int = 5, warmup: int = 1
+) -> tuple[float, list[float]]:
     """Median wall time of ``fn`` over ``repeats`` runs (after ``warmup`` runs)."""
     for _ in range(warmup):
         fn()
@@ -26,16 +27,29 @@ def median_time(fn: Callable[[], object], repeats: int = 5, warmup: int = 1) -> 
     return statistics.median(times), times
 
 
+_HWM = (
+    "\nimport sys as _s\n"
+    "print('__VMHWM_KB__', [l for l in open('/proc/self/status') if l.startswith('VmHWM:')]"
+    "[0].split()[1], file=_s.stderr)\n"
+)
+
+
 def peak_rss_mb_of(code: str, env: dict[str, str] | None = None) -> tuple[float, Any]:
     """Run ``code`` in a fresh interpreter; return its peak RSS in MB and the JSON it
-    printed last (the code should ``print(json.dumps(...))``)."""
+    printed last (the code should ``print(json.dumps(...))``).
+
+    The peak is the child's own high-water mark (``VmHWM``), read by the child itself:
+    ``ru_maxrss`` of children would also count the parent's size at fork and earlier
+    children."""
     full = {**os.environ, **(env or {})}
     proc = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, check=True, env=full
+        [sys.executable, "-c", code + _HWM], capture_output=True, text=True, check=True, env=full
     )
-    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    hwm_kb = next(
+        int(line.split()[1]) for line in proc.stderr.splitlines() if line.startswith("__VMHWM_KB__")
+    )
     last = proc.stdout.strip().splitlines()[-1] if proc.stdout.strip() else "null"
-    return usage.ru_maxrss / 1024.0, json.loads(last)
+    return hwm_kb / 1024.0, json.loads(last)
 
 
 def machine() -> str:

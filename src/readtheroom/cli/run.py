@@ -5,9 +5,10 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from readtheroom.engine.config import EngineConfig
+if TYPE_CHECKING:
+    from readtheroom.engine.config import EngineConfig
 
 
 def add_engine_arguments(parser: argparse.ArgumentParser) -> None:
@@ -40,6 +41,8 @@ def add_engine_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def config_from_args(args: Any) -> EngineConfig:
+    from readtheroom.engine.config import EngineConfig
+
     vlm_options: dict[str, Any] = {}
     if args.vlm_model:
         vlm_options["model"] = args.vlm_model

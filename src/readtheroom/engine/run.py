@@ -64,8 +64,10 @@ def run_recording(
     realtime: bool = False,
     progress: bool = False,
     engine_factory: Callable[[EngineConfig, float], Engine] | None = None,
+    report: bool = True,
 ) -> RunResult:
-    """Run the streaming engine over one recording and write its run directory."""
+    """Run the streaming engine over one recording and write its run directory
+    (``report=False`` leaves report.html to the caller: a batch writes one for all)."""
     from readtheroom.recordings import open_recording
 
     out = Path(out_dir)
@@ -99,7 +101,7 @@ def run_recording(
         wall = time.perf_counter() - wall0
     duration = last_t + 1.0 / fps if n else 0.0
     result = _summarise(engine, name, out, duration, n, wall, realtime, after_padding)
-    _write_outputs(engine, result, out)
+    _write_outputs(engine, result, out, report)
     return result
 
 
@@ -191,13 +193,14 @@ def outcome_row(outcome: Outcome, out: Path) -> dict[str, Any]:
     return row
 
 
-def _write_outputs(engine: Engine, result: RunResult, out: Path) -> None:
+def _write_outputs(engine: Engine, result: RunResult, out: Path, report: bool) -> None:
     write_jsonl(out / "events.jsonl", (e.to_dict() for e in engine.events))
     write_jsonl(out / "calls.jsonl", (outcome_row(o, out) for o in engine.outcomes))
     write_jsonl(out / "decisions.jsonl", (d.to_dict() for d in engine.decisions))
-    from readtheroom.engine.report import write_report
+    if report:
+        from readtheroom.engine.report import write_report
 
-    write_report(out)
+        write_report(out)
     # summary.json last: its presence marks the recording as done (resume).
     write_json(out / "summary.json", result.to_dict())
 
@@ -260,6 +263,7 @@ def run_many(
                     sub,
                     realtime=realtime,
                     progress=progress,
+                    report=False,  # one report.html for the whole batch, below
                 )
             )
         except ReadTheRoomError as err:

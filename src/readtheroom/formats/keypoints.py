@@ -137,23 +137,27 @@ def row_of(p: PersonObservation) -> dict[str, float]:
 
 
 def table_from_observations(frames: Iterable[FramePeople]) -> pd.DataFrame:
-    """Flatten perception output into the keypoints table."""
-    rows: list[list[float]] = []
-    for fp in frames:
-        for p in fp.people:
-            row: list[float] = [fp.frame_index, fp.t_s, p.track_id, *p.bbox_xyxy_px, p.distance_m]
-            for k in range(len(COCO17)):
-                row.extend(
-                    (
-                        float(p.keypoints_xy_px[k, 0]),
-                        float(p.keypoints_xy_px[k, 1]),
-                        float(p.keypoint_conf[k]),
-                    )
-                )
-            rows.append(row)
-    if not rows:
+    """Flatten perception output into the keypoints table (columns filled as arrays with
+    their final dtypes: the engine calls this per clip)."""
+    people = [(fp, p) for fp in frames for p in fp.people]
+    if not people:
         return empty_table()
-    return _coerce(pd.DataFrame(rows, columns=list(KEYPOINT_COLUMNS)))
+    n = len(people)
+    xy = np.stack([p.keypoints_xy_px for _, p in people]).astype(np.float32, copy=False)
+    conf = np.stack([p.keypoint_conf for _, p in people]).astype(np.float32, copy=False)
+    bbox = np.array([p.bbox_xyxy_px for _, p in people], dtype=np.float32).reshape(n, 4)
+    cols: dict[str, np.ndarray] = {
+        "frame": np.array([fp.frame_index for fp, _ in people], dtype=np.int64),
+        "t_s": np.array([fp.t_s for fp, _ in people], dtype=np.float64),
+        "track_id": np.array([p.track_id for _, p in people], dtype=np.int64),
+        **{c: bbox[:, i] for i, c in enumerate(BBOX_COLUMNS)},
+        "distance_m": np.array([p.distance_m for _, p in people], dtype=np.float32),
+    }
+    for k, name in enumerate(COCO17):
+        cols[f"{name}_x"] = xy[:, k, 0]
+        cols[f"{name}_y"] = xy[:, k, 1]
+        cols[f"{name}_conf"] = conf[:, k]
+    return pd.DataFrame({c: cols[c] for c in KEYPOINT_COLUMNS})
 
 
 def observations_from_table(df: pd.DataFrame) -> list[FramePeople]:

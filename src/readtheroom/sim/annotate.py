@@ -1,8 +1,10 @@
 """Expert-style annotations: the ground truth at 2 s intervals, two annotators who
 sometimes disagree, and the merge by the earlier decision timing (the paper's rule).
 
-The truth comes from the timeline's events: the interval holding the gaze-shift onset
-(or, for unaware people, the robot's entry into 1.2 m) carries the preamble; the one
+The truth comes from the timeline's events: the interval in which the gaze shift's head
+turn is half done (its peak speed: where an annotator sees the turn, so a turn starting
+just before an interval's end is labelled in the next one, where most of it happens; or,
+for unaware people, the robot's entry into 1.2 m) carries the preamble; the one
 holding the cue carries the cue, its signal and the decision, which stays for the rest
 of the episode; every interval before it is ``probe``. Each annotator shifts the
 decision timing by one interval now and then (more often for unaware people, whose
@@ -13,6 +15,7 @@ cue; the rates give a decision-timing kappa near the paper's 0.81.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 import numpy as np
 import pandas as pd
@@ -56,9 +59,15 @@ def _index(t_s: float, spans: list[tuple[float, float]]) -> int | None:
     return None
 
 
-def truth_rows(plan: EpisodePlan, p: PersonPlan, ev: PersonEvents) -> list[dict[str, object]]:
+def truth_rows(
+    plan: EpisodePlan, p: PersonPlan, ev: PersonEvents, t_turn_s: float = math.nan
+) -> list[dict[str, object]]:
+    """``t_turn_s``: when the gaze-shift turn is half done (default: its onset)."""
     spans = intervals(plan.duration_s)
-    pre_t = ev.t_entry_s if p.intent == "unaware" else ev.t_gaze_s
+    seen = t_turn_s if math.isfinite(t_turn_s) else ev.t_gaze_s
+    pre_t = ev.t_entry_s if p.intent == "unaware" else seen
+    if _index(pre_t, spans) is None and math.isfinite(ev.t_gaze_s):
+        pre_t = ev.t_gaze_s  # a turn still going when the episode ends
     i_pre = _index(pre_t, spans)
     i_cue = _index(ev.t_cue_s, spans)
     rows: list[dict[str, object]] = []
@@ -91,7 +100,10 @@ def truth_rows(plan: EpisodePlan, p: PersonPlan, ev: PersonEvents) -> list[dict[
 
 
 def _annotator(
-    rows: list[dict[str, object]], name: str, unaware: bool, rng: np.random.Generator
+    rows: list[dict[str, object]],
+    name: str,
+    unaware: bool,
+    rng: np.random.Generator,
 ) -> list[dict[str, object]]:
     out = [{**r, "annotator": name} for r in rows]
     decided = [i for i, r in enumerate(out) if r["decision"] != "probe"]
@@ -107,13 +119,23 @@ def _annotator(
     return out
 
 
-def annotate(plan: EpisodePlan, tl: Timeline, rng: np.random.Generator) -> pd.DataFrame:
-    """Rows of annotators ``a`` and ``b`` and the ``merged`` rows, for every interactant."""
+def annotate(
+    plan: EpisodePlan,
+    tl: Timeline,
+    rng: np.random.Generator,
+    turn_s: Mapping[int, float] | None = None,
+) -> pd.DataFrame:
+    """Rows of annotators ``a`` and ``b`` and the ``merged`` rows, for every interactant.
+
+    ``turn_s``: person id -> when that person's gaze-shift turn is half done (seconds).
+    """
     rows: list[dict[str, object]] = []
     for p in plan.people:
         if not p.interactant:
             continue
-        truth = truth_rows(plan, p, tl.events[p.person_id])
+        truth = truth_rows(
+            plan, p, tl.events[p.person_id], (turn_s or {}).get(p.person_id, math.nan)
+        )
         rows += _annotator(truth, "a", p.intent == "unaware", rng)
         rows += _annotator(truth, "b", p.intent == "unaware", rng)
     df = pd.DataFrame(rows, columns=list(ANNOTATION_COLUMNS))

@@ -38,6 +38,8 @@ class PersonMotion:
     arms: np.ndarray  # (T, 2 arms [left, right], 2 joints [elbow, wrist], 3 [fwd, out, up])
     gait_phase: np.ndarray  # (T,) radians, 0 when not walking
     events: PersonEvents
+    # when the gaze shift's head turn is half done (its peak speed): what annotators see
+    t_gaze_turn_s: float = math.nan
 
 
 def minimum_jerk(tau: np.ndarray) -> np.ndarray:
@@ -61,6 +63,7 @@ class _Segment:
     pitch: np.ndarray | float
     peak_dps: float
     max_s: float = 1.5  # big turns go faster rather than last longer (main sequence)
+    dur_s: float = 0.0  # set by _compose: how long the move took
 
 
 def _compose(segments: list[_Segment], t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -83,6 +86,7 @@ def _compose(segments: list[_Segment], t: np.ndarray) -> tuple[np.ndarray, np.nd
         dy = _wrap(ty - y0)
         amp = max(abs(float(dy[0])), abs(float(tp[0] - p0)))
         dur = min(seg.max_s, max(0.2, 1.875 * amp / (seg.peak_dps * DEG)))
+        seg.dur_s = dur
         s = minimum_jerk((t[i0:i1] - t[i0]) / dur)
         yaw[i0:i1] = y0 + dy * s
         pitch[i0:i1] = p0 + (tp - p0) * s
@@ -150,11 +154,15 @@ def build_motion(
     t_busy_end = ev.t_gaze_s if np.isfinite(ev.t_gaze_s) else t[-1] + 1
     segs += _distractions(plan, t, body, to_robot, companions_xy, xy, t_busy_end, rng)
     home = _Segment(0.0, rel(float(rng.uniform(-0.08, 0.08))), base_pitch, 0.0)
+    gaze: _Segment | None = None
     if np.isfinite(ev.t_gaze_s):
         tg = ev.t_gaze_s
         segs = [s for s in segs if s.t0_s < tg - 0.05]
-        segs.append(_Segment(tg, to_robot, pitch_robot, float(rng.uniform(60, 220)), 0.9))
-        hold = float(rng.uniform(0.5, 1.5))
+        # log-uniform 60-220 deg/s: unhurried turns (the real clips' 60 deg/s) as often as
+        # quick ones
+        gaze = _Segment(tg, to_robot, pitch_robot, float(np.exp(rng.uniform(4.09, 5.39))), 1.0)
+        segs.append(gaze)
+        hold = float(rng.uniform(0.3, 1.2))  # the paper's glance: 0.7 s between the two peaks
         tc = ev.t_cue_s if np.isfinite(cue_t) else t[-1] + 1
         if plan.intent == "donot":
             back = min(tg + hold, tc - 0.1)
@@ -171,7 +179,9 @@ def build_motion(
             segs.append(_Segment(back, home.yaw, base_pitch, float(rng.uniform(80, 200))))
             segs.append(_Segment(max(back + 0.5, tc - 0.8), to_robot, pitch_robot, 150.0))
     yaw, pitch = _compose(segs, t)
-    busy = np.where(np.abs(_wrap(yaw - to_robot)) < 0.25, 0.4, 1.0)
+    t_turn = gaze.t0_s + 0.5 * gaze.dur_s if gaze is not None else math.nan
+    # some people fidget more than others (the real clips: 1-2.5x from person to person)
+    busy = np.where(np.abs(_wrap(yaw - to_robot)) < 0.25, 0.4, 1.0) * _fidget(rng)
     yaw = yaw + 2.2 * DEG * busy * _smooth_noise(rng, n, 4.0)
     pitch = pitch + 2.0 * DEG * busy * _smooth_noise(rng, n, 3.0)
     if plan.activity in ("laptop", "phone"):
@@ -184,7 +194,11 @@ def build_motion(
     if plan.walking or np.isfinite(ev.t_leave_s):
         speed = np.hypot(*np.gradient(xy, axis=0).T) * FPS
         gait = np.cumsum(2 * np.pi * 1.8 * np.clip(speed / 1.0, 0, 1.3) / FPS)
-    return PersonMotion(plan, xy, body, yaw, pitch, roll, lean, arms, gait, ev)
+    return PersonMotion(plan, xy, body, yaw, pitch, roll, lean, arms, gait, ev, t_turn)
+
+
+def _fidget(rng: np.random.Generator) -> float:
+    return float(np.clip(np.exp(rng.normal(0.0, 0.4)), 0.5, 2.5))
 
 
 def _ffill(a: np.ndarray, first: float) -> np.ndarray:
@@ -198,6 +212,10 @@ def _ffill(a: np.ndarray, first: float) -> np.ndarray:
     return out
 
 
+_GAPS_S = {"talk": (1.5, 4.0), "idle": (2.5, 6.0), "walk": (3.0, 8.0)}
+_P_NOD = {"talk": 0.25, "walk": 0.3}  # else half of the moves are slow nods
+
+
 def _distractions(
     plan: PersonPlan,
     t: np.ndarray,
@@ -209,20 +227,33 @@ def _distractions(
     rng: np.random.Generator,
 ) -> list[_Segment]:
     """Head turns for other reasons (hard negatives): talking to a companion, looking
-    around the room, a short look up from the laptop, a look aside while walking."""
+    around the room, a short look up from the laptop, a look aside while walking; and
+    slow nods (the head drifting down to the screen or up from it, sitting back), which
+    real footage is full of and which are no gaze shift."""
     out: list[_Segment] = []
     base_pitch = _activity_pitch(plan.activity, plan.seated)
-    ts = float(rng.uniform(0.3, 2.5))
+    act = plan.activity
+    # Seconds between one turn's return and the next turn. People in a cafe mostly rest
+    # on their activity (the paper's negatives are "resting state" clips): a laptop user
+    # moves every 4-10 s, a talker looks at the friend for seconds at a time.
+    gap = _GAPS_S.get(act, (4.0, 10.0))
+    ts = float(rng.uniform(0.3, gap[1]))
     end = min(float(t[-1]), until_s - 0.3)
     while ts < end:
-        act = plan.activity
-        if act == "talk" and companions_xy:
+        back_dps = 80.0
+        if rng.random() < _P_NOD.get(act, 0.5):
+            nod = float(rng.uniform(0.2, 0.45)) * float(rng.choice((-1, 1)))
+            yaw = body + float(rng.uniform(-0.12, 0.12))
+            back_dps = float(rng.uniform(15, 50))
+            out.append(_Segment(ts, yaw, base_pitch + nod, back_dps, 2.0))
+            hold = float(rng.uniform(1.0, 4.0))
+        elif act == "talk" and companions_xy:
             c = companions_xy[int(rng.integers(len(companions_xy)))]
             d = c - xy
             out.append(
                 _Segment(ts, np.arctan2(d[:, 1], d[:, 0]), -0.05, float(rng.uniform(60, 150)))
             )
-            hold = float(rng.uniform(1.0, 3.5))
+            hold = float(rng.uniform(1.5, 5.0))
         else:
             r = float(rng.uniform(0.5, 1.2)) * float(rng.choice((-1, 1)))
             target = body + (r if act in ("idle", "talk") else 0.45 * r)
@@ -234,8 +265,8 @@ def _distractions(
             hold = float(rng.uniform(0.6, 2.0))
         back_t = ts + hold
         if back_t < end:
-            out.append(_Segment(back_t, body + float(rng.uniform(-0.1, 0.1)), base_pitch, 80.0))
-        gap = {"talk": (1.0, 3.0), "idle": (1.5, 4.0), "walk": (2.0, 5.0)}.get(act, (3.0, 8.0))
+            back = body + float(rng.uniform(-0.1, 0.1))
+            out.append(_Segment(back_t, back, base_pitch, back_dps, 2.0))
         ts = back_t + float(rng.uniform(*gap))
     return out
 

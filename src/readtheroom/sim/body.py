@@ -68,8 +68,9 @@ def skeleton(m: PersonMotion) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndar
     j = np.zeros((n, 17, 3))
     lean = m.lean_rad
     if m.plan.seated:
+        # the same trunk as standing: hips on the seat, head centre near 1.16 m (behaviour)
         hip_z = 0.47 * s
-        torso_len, neck = 0.30 * s, 0.13 * s
+        torso_len, neck = 0.29 * 1.7 * s, 0.115 * 1.7 * s
         j[:, KP["left_knee"]] = at(0.45 * s, 0.11 * s, 0.50 * s)
         j[:, KP["right_knee"]] = at(0.45 * s, -0.11 * s, 0.50 * s)
         j[:, KP["left_ankle"]] = at(0.47 * s, 0.12 * s, 0.08)

@@ -75,5 +75,6 @@ def simulate_episode(plan: EpisodePlan) -> SimulatedEpisode:
     projected = tuple(project(m, tl) for m in motions)
     noisy = [add_noise(pr, r_noise) for pr in projected]
     table = keypoint_table(plan, projected, noisy)
-    ann = annotate(plan, tl, r_annot)
+    turns = {m.plan.person_id: m.t_gaze_turn_s for m in motions}
+    ann = annotate(plan, tl, r_annot, turns)
     return SimulatedEpisode(plan, tl, tuple(motions), projected, table, ann)

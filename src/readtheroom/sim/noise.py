@@ -79,13 +79,18 @@ def add_noise(pr: Projected, rng: np.random.Generator) -> NoisyKeypoints:
     sigma[:, BODY] = BODY_JITTER * b
     # small people: the estimator's error does not shrink below about 0.2 px
     sigma = np.sqrt(sigma**2 + PIXEL_FLOOR_PX**2)
+    # how well the estimator does on this person (clothes, light, blur) varies: mediapipe's
+    # resting jitter is 1-2.5x from one real person to the next
+    sigma = sigma * float(np.clip(np.exp(rng.normal(0.0, 0.35)), 0.6, 2.5))
     white = rng.normal(size=xy.shape)
     short = ar1(rng, xy.shape, 0.75)
     drift = ar1(rng, xy.shape, 0.995)
     shared = ar1(rng, (n, 1, 2), 0.8)
     xy += sigma * (0.8 * white + 1.0 * short) + 0.5 * sigma * drift + SHARED_JITTER * h * shared
-    # spurious jumps: ears mostly, eyes rarely
-    for cols, p, size in ((EARS, 0.006, 0.6), (FACE, 0.001, 0.25)):
+    # spurious jumps: ears mostly, and mostly when self-occluded (the paper's "abrupt,
+    # spurious changes"); eyes rarely
+    p_jump = np.concatenate([0.0005 + 0.015 * ear_occ, np.full((n, 3), 0.0005)], 1)
+    for cols, p, size in ((EARS, p_jump[:, :2], 0.4), (FACE, p_jump[:, 2:], 0.25)):
         starts = rng.random((n, len(cols))) < p
         for ti, ci in zip(*np.nonzero(starts), strict=True):
             span = int(rng.integers(1, 4))

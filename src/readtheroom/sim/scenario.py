@@ -37,6 +37,10 @@ DURATION_MAX_S = 31.0
 GAZE_DISTANCE_MEAN_M = 1.2
 GAZE_DISTANCE_SD_M = 0.42
 GAZE_DISTANCE_OUTLIER_M = 4.0
+# Share of seated people facing within 20 deg of the robot's path. 0.25 (small, slow
+# gaze turns) took Stage I's test F1 to 0.55 with the detector firing on slow nods of
+# real footage: such turns are not separable from nods in the paper's 21 features.
+NEAR_FACING = 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -207,7 +211,12 @@ def _people(
     bearing = math.pi / 2 + float(rng.uniform(-0.25, 0.25))
     # Torso facing relative to the direction toward the robot: rarely straight at it,
     # so gaze shifts involve a yaw turn (plus a pitch-up when working on a laptop).
-    rel = float(rng.choice((-1.0, 1.0)) * rng.uniform(0.35, 1.7))
+    # A share NEAR_FACING could sit nearly facing the robot's path (gaze shift = a small
+    # turn); off, see the constant. The draw stays so a seed keeps its dataset.
+    near = rng.random() < NEAR_FACING
+    rel = float(
+        rng.choice((-1.0, 1.0)) * (rng.uniform(0.1, 0.35) if near else rng.uniform(0.35, 1.7))
+    )
     toward_robot = bearing + math.pi
     walking = not seated
     speed = float(rng.uniform(0.2, 0.45)) if walking else 0.0

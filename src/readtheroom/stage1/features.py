@@ -34,8 +34,6 @@ gate and a batch pass see the same numbers.
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 import numpy.typing as npt
 
@@ -183,6 +181,19 @@ def fill_gaps(windows: npt.ArrayLike) -> tuple[F64, npt.NDArray[np.bool_]]:
     return filled, valid
 
 
+def _nanmedian_rows(a: F64) -> F64:
+    """``np.nanmedian(a, axis=1)`` for a 2-D array, the same numbers without numpy's
+    masked-array path for short rows (about 1 ms a call, on the gate's per-frame path)."""
+    s = np.sort(a, axis=1)  # NaNs sort last
+    n = np.sum(~np.isnan(a), axis=1)
+    out = np.full(a.shape[0], np.nan)
+    ok = n > 0
+    rows = np.nonzero(ok)[0]
+    lo, hi = (n[ok] - 1) // 2, n[ok] // 2
+    out[ok] = (s[rows, lo] + s[rows, hi]) / 2.0
+    return out
+
+
 def window_features(
     windows: npt.ArrayLike, min_valid_frac: float = 0.5, min_features: int = 3
 ) -> F64:
@@ -208,12 +219,8 @@ def window_features(
     if w.shape[2] == N_HEAD + 1:
         torso = w[:, :, N_HEAD]
         no_scale = np.asarray(np.isnan(torso).all(axis=1), dtype=bool)
-        if np.isnan(torso).any():
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN rows: see below
-                scale = np.nanmedian(torso, axis=1)
-        else:
-            scale = np.median(torso, axis=1)
+        # all-NaN rows give NaN: see below
+        scale = _nanmedian_rows(torso) if np.isnan(torso).any() else np.median(torso, axis=1)
         w = w[:, :, :N_HEAD].copy()
         w[:, :, :6] /= scale[:, None, None]
     filled, valid = fill_gaps(w)

@@ -113,6 +113,25 @@ def estimate_cost_usd(
     return (tokens_in * price[0] + tokens_out * price[1]) / 1e6
 
 
+def split_usage(
+    texts: list[str],
+    n: int,
+    latency_s: float,
+    tokens_in: int | None,
+    tokens_out: int | None,
+    model: str,
+    prices: tuple[float, float] | None,
+) -> list[VLMReply]:
+    """One reply per sample text; a request that returned several samples (``n`` or
+    ``candidate_count``) shares its token counts and cost evenly among them."""
+    if not texts and n == 1:
+        texts = [""]  # a blocked or empty reply: the parser will say so
+    share_in = None if tokens_in is None else tokens_in // max(1, len(texts))
+    share_out = None if tokens_out is None else tokens_out // max(1, len(texts))
+    cost = estimate_cost_usd(model, share_in, share_out, prices)
+    return [VLMReply(t, latency_s, share_in, share_out, cost) for t in texts]
+
+
 def read_api_key(env_vars: tuple[str, ...], key_file: str | os.PathLike[str] | None) -> str | None:
     """The API key from ``key_file`` if given, else the first set variable of ``env_vars``."""
     if key_file is not None:

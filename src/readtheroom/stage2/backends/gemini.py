@@ -25,9 +25,9 @@ from readtheroom.stage2.backends.base import (
     TransientError,
     VLMReply,
     VLMRequest,
-    estimate_cost_usd,
     gather_samples,
     read_api_key,
+    split_usage,
     with_retries,
 )
 
@@ -157,12 +157,7 @@ class GeminiBackend:
         for cand in (response.candidates or [])[:n]:
             parts = cand.content.parts if cand.content and cand.content.parts else []
             texts.append("".join(p.text for p in parts if p.text and not p.thought))
-        if not texts and n == 1:
-            texts = [""]  # a blocked or empty reply: the parser will say so
-        share_in = None if tin is None else tin // max(1, len(texts))
-        share_out = None if tout is None else tout // max(1, len(texts))
-        cost = estimate_cost_usd(self.model, share_in, share_out, self.prices)
-        return [VLMReply(t, latency, share_in, share_out, cost) for t in texts]
+        return split_usage(texts, n, latency, tin, tout, self.model, self.prices)
 
     async def generate(self, request: VLMRequest) -> list[VLMReply]:
         return await gather_samples(

@@ -29,9 +29,9 @@ from readtheroom.stage2.backends.base import (
     TransientError,
     VLMReply,
     VLMRequest,
-    estimate_cost_usd,
     gather_samples,
     read_api_key,
+    split_usage,
     with_retries,
 )
 
@@ -185,15 +185,10 @@ class OpenAIBackend:
                 f"{what}: reply has no choices; is this an OpenAI-compatible server?"
             )
         texts = [(c.message.content or "") for c in choices[:n]]
-        if not texts and n == 1:
-            texts = [""]  # an empty reply: the parser will say so
         usage = getattr(response, "usage", None)
         tin = getattr(usage, "prompt_tokens", None)
         tout = getattr(usage, "completion_tokens", None)
-        share_in = None if tin is None else tin // max(1, len(texts))
-        share_out = None if tout is None else tout // max(1, len(texts))
-        cost = estimate_cost_usd(self.model, share_in, share_out, self.prices)
-        return [VLMReply(t, latency, share_in, share_out, cost) for t in texts]
+        return split_usage(texts, n, latency, tin, tout, self.model, self.prices)
 
     async def generate(self, request: VLMRequest) -> list[VLMReply]:
         return await gather_samples(
