@@ -159,7 +159,12 @@ def test_cli_run_writes_the_run_directory(sim_bags, sim_model, tmp_path, capsys)
     for name in ("events.jsonl", "calls.jsonl", "decisions.jsonl", "summary.json", "report.html"):
         assert (out / name).is_file(), name
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["frames"] > 0 and set(summary["calls"]) == {"gaze", "proxemic", "total", "gated_out"}
+    assert summary["frames"] > 0 and set(summary["calls"]) == {
+        "gaze",
+        "proxemic",
+        "total",
+        "gated_out",
+    }
     decisions = read_jsonl(out / "decisions.jsonl")
     assert decisions and all(d["action"] in {"approach", "leave", "probe"} for d in decisions)
     assert "api_key" not in (out / "calls.jsonl").read_text().lower()
@@ -171,3 +176,28 @@ def test_cli_run_bad_path_is_one_line(tmp_path, sim_model, capsys):
     )
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "nothing" in err[0]
+
+
+@pytest.mark.parametrize(
+    ("policy", "gate"), [("threshold", "preamble"), ("pomdp", "voi"), ("prompt", "both")]
+)
+def test_cost_aware_policies_and_gates_run_in_the_engine(
+    sim_bags, sim_model, tmp_path, policy, gate
+):
+    import dataclasses
+
+    ds, episodes = _episodes(sim_bags)
+    ep = episodes[0]
+    cfg = dataclasses.replace(_config(sim_model, ds, ep), policy=policy, gate_kind=gate)
+    result = run_recording(ds.path(ep, "bag"), cfg, tmp_path / "run")
+    rows = read_jsonl(tmp_path / "run" / "decisions.jsonl")
+    staged = [r for r in rows if r["event_id"]]
+    assert result.calls["total"] == len(staged)
+    assert all(r["action"] in {"approach", "leave", "probe"} for r in rows)
+    if gate == "voi":  # the value-of-information gate may call without a preamble
+        assert all(
+            "-tick-" in r["event_id"] or "gaze" in r["event_id"] or "proxemic" in r["event_id"]
+            for r in staged
+        )
+    if policy != "prompt":  # the cost-aware policies explain themselves by belief, not the prompt
+        assert not any(r["why"].startswith("action prompt") for r in staged)

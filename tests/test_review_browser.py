@@ -6,6 +6,7 @@ keyboard, reloads, finds them saved, annotates intervals, and saves docs/review.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -27,7 +28,9 @@ ARGS = [
     "--disable-sync",
     "--disable-quic",
 ]
-SCREENSHOT = Path(__file__).resolve().parents[1] / "docs" / "review.png"
+# docs/review.png is refreshed only on request (READTHEROOM_SCREENSHOT=1), so that a test
+# run never rewrites a tracked file; otherwise the screenshot goes to a temporary folder.
+DOCS_SCREENSHOT = Path(__file__).resolve().parents[1] / "docs" / "review.png"
 
 
 @pytest.fixture
@@ -63,7 +66,7 @@ def _video(page, prop):
     return page.evaluate(f"document.getElementById('clip').{prop}")
 
 
-def test_play_review_reload_screenshot(browser_page):
+def test_play_review_reload_screenshot(browser_page, tmp_path):
     page, _srv, root = browser_page
     # H.264 playability: Debian builds chromium with its system ffmpeg; if a build lacked
     # the H.264 decoder, canPlayType would be "" and the clip would raise MediaError 4.
@@ -111,9 +114,13 @@ def test_play_review_reload_screenshot(browser_page):
     page.keyboard.press(" ")
     page.wait_for_function("document.getElementById('clip').currentTime > 0.8", timeout=10_000)
     page.keyboard.press(" ")  # pause on a frame for the screenshot
-    SCREENSHOT.parent.mkdir(exist_ok=True)
-    page.screenshot(path=str(SCREENSHOT))
-    assert SCREENSHOT.stat().st_size > 10_000
+    shot = (
+        DOCS_SCREENSHOT
+        if os.environ.get("READTHEROOM_SCREENSHOT") == "1"
+        else tmp_path / "review.png"
+    )
+    page.screenshot(path=str(shot))
+    assert shot.stat().st_size > 10_000  # a rendered page, not an empty image
 
 
 def test_annotate_tab_saves_interval_labels(browser_page):

@@ -101,7 +101,8 @@ def add_noise(pr: Projected, rng: np.random.Generator) -> NoisyKeypoints:
     conf[:, EARS] = 0.93 * _sigmoid(5.0 - 8.0 * ear_occ) + rng.normal(0, 0.04, (n, 2))
     conf[:, BODY] = 0.9 + rng.normal(0, 0.03, (n, len(BODY)))
     p_drop = np.zeros((n, 17))
-    p_drop[:, EARS] = 0.002 + 0.05 * ear_occ**2
+    # an ear behind the head is not reported; one in view almost always is
+    p_drop[:, EARS] = 0.002 + np.clip(ear_occ - 0.5, 0, None) ** 2
     p_drop[:, FACE] = 0.003 + 0.2 * np.clip(-face, 0, 1)
     p_drop[:, BODY] = 0.004
     dropped = _sticky(rng, p_drop, 0.6)

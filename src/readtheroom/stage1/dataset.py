@@ -119,10 +119,15 @@ def build_training_set(
                     r = quiet.iloc[int(i)]
                     picks.append((float(r["t_start_s"]), float(r["t_end_s"]), 0, "extra"))
             tw = tracks.get(int(str(pid)))
+            lost: set[float] = set()  # preambles without a valid window
             for a, b, label, source in picks:
                 row = None if tw is None else window_at(tw, b, cfg.fps)
-                if tw is None or row is None or np.isnan(tw.X[row]).all():
+                # the balancing rule pairs each negative with its positive: none alone
+                orphan = source == "before" and round(b, 3) in lost
+                if tw is None or row is None or np.isnan(tw.X[row]).all() or orphan:
                     skipped += 1
+                    if source == "preamble":
+                        lost.add(round(a, 3))
                     continue
                 xs.append(tw.X[row])
                 labels.append(label)
