@@ -161,9 +161,7 @@ def test_cli_reason_writes_clips_and_calls_and_resumes(
             synthetic_track("wave", n_frames=120, x_px=120.0),
             # turned away and walking off: a plain no (turned away alone, standing
             # still, is not enough for the heuristic to leave: it probes)
-            synthetic_track(
-                "away", n_frames=120, track_id=2, x_px=220.0, distance_m=(1.2, 3.6)
-            ),
+            synthetic_track("away", n_frames=120, track_id=2, x_px=220.0, distance_m=(1.2, 3.6)),
         ]
     )
     write_keypoints(tmp_path / "kp.parquet", kp, {"fps": FPS})
