@@ -155,7 +155,9 @@ def tiny_dataset(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     from readtheroom.stage1 import GazeShiftDetector, build_training_set
 
     root = tmp_path_factory.mktemp("policies_sim")
-    ds = simulate(root / "sim", keypoints_only=True, seed=1, episodes=10, days=5)
+    # 30 episodes: calibration is judged on the test days' clips, which 10 episodes
+    # leave too few of for an ECE to mean anything
+    ds = simulate(root / "sim", keypoints_only=True, seed=1, episodes=30, days=5)
     ts = build_training_set(ds)
     model = root / "gaze.skops"
     GazeShiftDetector(max_iter=30).fit(ts.X, ts.y).save(model)

@@ -16,11 +16,15 @@ pytestmark = pytest.mark.slow
 def test_stage2_metrics_on_simulated_run(tmp_path, capsys):
     ds, run = tmp_path / "ds", tmp_path / "run"
     assert (
-        main(["simulate", "--out", str(ds), "--days", "1", "--episodes", "1", "--seed", "5"]) == 0
+        main(["simulate", "--out", str(ds), "--days", "1", "--episodes", "3", "--seed", "5"]) == 0
     )
-    ep = json.loads((ds / "dataset.json").read_text())["episodes"][0]["episode_id"]
-    ann = read_annotations(ds / ep / "annotations.csv")
-    merged = ann[ann["annotator"] == "merged"]
+    # the first episode with an annotated preamble (not every probe meets one)
+    for entry in json.loads((ds / "dataset.json").read_text())["episodes"]:
+        ep = entry["episode_id"]
+        ann = read_annotations(ds / ep / "annotations.csv")
+        merged = ann[ann["annotator"] == "merged"]
+        if (merged["preamble"] != "none").any():
+            break
     # Stage I stand-in with known timing: one event per annotated preamble interval
     events = []
     for _, r in merged[merged["preamble"] != "none"].iterrows():
