@@ -201,3 +201,30 @@ def test_cost_aware_policies_and_gates_run_in_the_engine(
         )
     if policy != "prompt":  # the cost-aware policies explain themselves by belief, not the prompt
         assert not any(r["why"].startswith("action prompt") for r in staged)
+
+
+@pytest.mark.parametrize("vlm", ["gemini", "openai"])
+def test_run_with_a_real_sdk_over_loopback_http(sim_bags, sim_model, tmp_path, monkeypatch, vlm):
+    """`run --vlm gemini|openai`: the official SDK, real HTTP to the package's fake server
+    on 127.0.0.1; the answers drive the decisions and the key never reaches an output."""
+    from readtheroom.stage2.testing.loopback import FakeVLMServer
+
+    ds, episodes = _episodes(sim_bags)
+    ep = episodes[0]
+    secret = "sk-test-DO-NOT-LEAK-1234"
+    monkeypatch.setenv("GEMINI_API_KEY" if vlm == "gemini" else "OPENAI_API_KEY", secret)
+    out = tmp_path / "run"
+    with FakeVLMServer() as server:
+        url = server.url if vlm == "gemini" else server.openai_base_url
+        argv = ["run", str(ds.path(ep, "bag")), "--model", str(sim_model)]
+        argv += ["--keypoints", str(ds.path(ep, "keypoints")), "--vlm", vlm, "--base-url", url]
+        argv += ["--out", str(out), "--no-progress"]
+        assert main(argv) == 0
+        requests = server.count()
+    calls = read_jsonl(out / "calls.jsonl")
+    assert calls and requests >= 5 * len(calls)  # K=5 analyses per event, then synthesis
+    # the fake server's canned analyses say Interact, unanimously
+    assert all(c["intent"] == "Interact" and c["action"] == "approach" for c in calls)
+    for path in out.rglob("*"):
+        if path.is_file():
+            assert secret.encode() not in path.read_bytes(), path

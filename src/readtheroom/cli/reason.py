@@ -33,6 +33,12 @@ def register(sub: Any) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--cache", help="response cache (default OUT/cache.sqlite)")
     p.add_argument("--no-cache", action="store_true")
+    add_vlm_arguments(p)
+    p.set_defaults(func=run)
+
+
+def add_vlm_arguments(p: argparse.ArgumentParser) -> None:
+    """The remote backends' options (shared with ``run`` and ``ros2 run``)."""
     p.add_argument("--api-key-file", help="file holding the API key (else the environment)")
     p.add_argument("--base-url", help="server URL (else GOOGLE_GEMINI_BASE_URL / OPENAI_BASE_URL)")
     p.add_argument(
@@ -47,7 +53,6 @@ def register(sub: Any) -> None:
     p.add_argument("--thinking-budget", type=int, help="gemini thinking budget (tokens)")
     p.add_argument("--timeout-s", type=float, help="per-request timeout")
     p.add_argument("--retries", type=int, help="retries after 429 / 5xx / timeout")
-    p.set_defaults(func=run)
 
 
 def backend_options(args: argparse.Namespace, cache: Any) -> dict[str, Any]:

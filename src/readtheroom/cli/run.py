@@ -7,6 +7,8 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from readtheroom.cli.reason import add_vlm_arguments, backend_options
+
 if TYPE_CHECKING:
     from readtheroom.engine.config import EngineConfig
 
@@ -19,6 +21,7 @@ def add_engine_arguments(parser: argparse.ArgumentParser) -> None:
     pose.add_argument("--keypoints", type=Path, default=None, help="precomputed keypoints Parquet")
     parser.add_argument("--vlm", default="heuristic", help="VLM backend (default: heuristic)")
     parser.add_argument("--vlm-model", default=None, help="model name for the VLM backend")
+    add_vlm_arguments(parser)
     parser.add_argument("--strategy", default="consistency", help="consistency | critique | single")
     parser.add_argument("--prompts", default="paper", help="prompt set name or folder")
     parser.add_argument("--k", type=int, default=5, help="samples per analysis (paper: 5)")
@@ -43,9 +46,10 @@ def add_engine_arguments(parser: argparse.ArgumentParser) -> None:
 def config_from_args(args: Any) -> EngineConfig:
     from readtheroom.engine.config import EngineConfig
 
-    vlm_options: dict[str, Any] = {}
-    if args.vlm_model:
-        vlm_options["model"] = args.vlm_model
+    # the same backend options as `reason` (its --model is our --vlm-model); the replay
+    # backend gets its cache from the engine
+    as_reason = argparse.Namespace(**{**vars(args), "model": args.vlm_model})
+    vlm_options = {k: v for k, v in backend_options(as_reason, None).items() if k != "cache"}
     return EngineConfig(
         model_path=args.model,
         pose=args.pose or "mediapipe",

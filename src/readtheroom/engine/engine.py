@@ -349,8 +349,11 @@ def build_reasoner(config: EngineConfig) -> Any:
     from readtheroom.stage2 import Reasoner, ResponseCache
     from readtheroom.stage2 import create_backend as create_vlm
 
-    backend = create_vlm(config.vlm, **config.vlm_options)
     cache = ResponseCache(config.cache_path) if config.cache_path is not None else None
+    options = dict(config.vlm_options)
+    if config.vlm == "replay":  # answers from the cache alone
+        options.setdefault("cache", cache)
+    backend = create_vlm(config.vlm, **options)
     return Reasoner(
         backend,
         strategy=config.strategy,
