@@ -26,7 +26,7 @@ from typing import Any
 import pandas as pd
 
 from readtheroom.errors import EvaluationError
-from readtheroom.formats.annotations import CUES, DECISIONS, PREAMBLES, SIGNALS
+from readtheroom.formats.annotations import ANNOTATION_COLUMNS, CUES, DECISIONS, PREAMBLES, SIGNALS
 
 VERDICTS_DB = "verdicts.sqlite"
 ACTION_VERDICTS = ("right", "wrong", "ambiguous")
@@ -197,15 +197,4 @@ class VerdictStore:
         with self._lock, self._connect() as db:
             rows = db.execute(q + " ORDER BY recording, person_id, annotator, t_start_s", args)
             data = rows.fetchall()
-        cols = [
-            "episode_id",
-            "person_id",
-            "annotator",
-            "t_start_s",
-            "t_end_s",
-            "preamble",
-            "cue",
-            "signal",
-            "decision",
-        ]
-        return pd.DataFrame(data, columns=cols)
+        return pd.DataFrame(data, columns=list(ANNOTATION_COLUMNS))
