@@ -104,8 +104,8 @@ class Engine:
         self.clip_dir = config.clip_dir
         horizon = config.horizon_s
         self.ring = FrameRing(horizon, fps)
-        self._people: deque[FramePeople] = deque(maxlen=self.ring._frames.maxlen)
-        self._scores: deque[tuple[float, dict[int, float]]] = deque(maxlen=self.ring._frames.maxlen)
+        self._people: deque[FramePeople] = deque(maxlen=self.ring.maxlen)
+        self._scores: deque[tuple[float, dict[int, float]]] = deque(maxlen=self.ring.maxlen)
         self._pending: list[_Pending] = []
         self._live: dict[str, LiveClip] = {}
         self._futures: list[tuple[_Pending, concurrent.futures.Future[Answer]]] = []
@@ -118,7 +118,6 @@ class Engine:
         self.latest_action: dict[int, Action] = {}
         self.frame_times_s: list[float] = []
         self._loop = BackgroundLoop()
-        self._last_t_s = 0.0
 
     # -- the frame loop -------------------------------------------------------------
     def process_frame(self, frame: Frame, people: FramePeople | None = None) -> list[Decision]:
@@ -128,7 +127,6 @@ class Engine:
             people = self.pose.process(frame)
         self.latest_people = people
         self._people.append(people)
-        self._last_t_s = frame.t_s
         for person in people.people:
             if person.track_id not in self._known_tracks:
                 self._known_tracks.add(person.track_id)
@@ -200,9 +198,7 @@ class Engine:
         )
         self._live[event.event_id] = live
         # ring, people and scores are appended together every frame: aligned by position
-        for frame, people, (_t, scores) in zip(
-            self.ring._frames, self._people, self._scores, strict=True
-        ):
+        for frame, people, (_t, scores) in zip(self.ring, self._people, self._scores, strict=True):
             live.feed(frame, people, scores.get(event.track_id, 0.0))
 
     def _launch_due(self, now_s: float) -> None:

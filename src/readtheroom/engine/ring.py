@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Iterator
 
 from readtheroom.records import Frame
 
@@ -27,6 +28,13 @@ class FrameRing:
         from readtheroom.stage2.context import in_clip
 
         return [f for f in self._frames if in_clip(f.t_s, start_s, end_s, self.fps)]
+
+    @property
+    def maxlen(self) -> int:
+        return self._frames.maxlen or 0
+
+    def __iter__(self) -> Iterator[Frame]:
+        return iter(self._frames)
 
     @property
     def oldest_t_s(self) -> float | None:
