@@ -6,8 +6,11 @@ import argparse
 from typing import Any
 
 from readtheroom.errors import ConfigError
-from readtheroom.formats import write_keypoints
-from readtheroom.perception import DEFAULT_BACKEND, POSE_BACKENDS, extract_keypoints
+
+# Named here rather than imported: the perception package (scipy, mediapipe glue) loads
+# only when the command runs, so `readtheroom --help` stays quick.
+DEFAULT_BACKEND = "mediapipe"
+BACKENDS = "mediapipe, precomputed, rtmlib, ultralytics, zed"
 
 
 def register(sub: Any) -> None:
@@ -21,7 +24,7 @@ def register(sub: Any) -> None:
     parser.add_argument(
         "--backend",
         default=DEFAULT_BACKEND,
-        help=f"pose backend: {', '.join(POSE_BACKENDS.names())} (default: {DEFAULT_BACKEND})",
+        help=f"pose backend: {BACKENDS} (default: {DEFAULT_BACKEND})",
     )
     parser.add_argument("--out", required=True, help="output .parquet path")
     parser.add_argument("--start", type=float, default=None, metavar="S", help="start time, s")
@@ -61,6 +64,9 @@ def parse_options(items: list[str]) -> dict[str, object]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from readtheroom.formats import write_keypoints
+    from readtheroom.perception import extract_keypoints
+
     options = parse_options(args.option)
     df = extract_keypoints(
         args.recording,
