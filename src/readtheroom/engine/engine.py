@@ -273,26 +273,8 @@ class Engine:
         self._futures = still
 
     def _outcome(self, p: _Pending, answer: Answer) -> Outcome:
-        """The decision for one answer, made on the frame loop's thread (the policy keeps
-        per-person state)."""
-        result = answer.result
-        if result is None:
-            choice_action, why = Action.PROBE, f"fallback: Stage II failed ({answer.error})"
-            self.decider.decide(p.event, None, p.end_s)
-        else:
-            choice = self.decider.decide(p.event, result, p.end_s)
-            choice_action, why = choice.action, choice.why
-        decision = Decision(
-            t_s=p.end_s,
-            track_id=p.event.track_id,
-            action=choice_action,
-            why=why,
-            event_id=p.event.event_id,
-            intent=None if result is None else result.intent,
-            uncertainty=None if result is None else result.uncertainty,
-            latency_s=answer.latency_s,
-        )
-        return Outcome(p.event, answer.clip, result, answer.error, decision)
+        # on the frame loop's thread: the decision layer keeps per-person state
+        return decide_outcome(self.decider, p.event, p.end_s, answer)
 
     def _emit(self, decision: Decision) -> None:
         self.latest_action[decision.track_id] = decision.action
@@ -313,6 +295,30 @@ class Engine:
         from readtheroom.engine.overlay import draw_people
 
         return draw_people(frame.rgb, self.latest_people, self.latest_action, self.gate.scores)
+
+
+def decide_outcome(
+    layer: DecisionLayer, event: PreambleEvent, t_s: float, answer: Answer
+) -> Outcome:
+    """The decision for one Stage II answer (streaming and batch paths alike): the
+    policy's choice, or Probe with the reason when Stage II failed."""
+    result = answer.result
+    choice = layer.decide(event, result, t_s)
+    if result is None:
+        action, why = Action.PROBE, f"fallback: Stage II failed ({answer.error})"
+    else:
+        action, why = choice.action, choice.why
+    decision = Decision(
+        t_s=t_s,
+        track_id=event.track_id,
+        action=action,
+        why=why,
+        event_id=event.event_id,
+        intent=None if result is None else result.intent,
+        uncertainty=None if result is None else result.uncertainty,
+        latency_s=answer.latency_s,
+    )
+    return Outcome(event, answer.clip, result, answer.error, decision)
 
 
 @functools.lru_cache(maxsize=4)

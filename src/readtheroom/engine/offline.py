@@ -7,16 +7,22 @@ suite checks it); evaluation uses it where frame-by-frame streaming adds nothing
 from __future__ import annotations
 
 import asyncio
+import time
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
 from readtheroom.engine.config import EngineConfig
-from readtheroom.engine.engine import Outcome, build_reasoner, load_detector
+from readtheroom.engine.engine import (
+    Answer,
+    Outcome,
+    build_reasoner,
+    decide_outcome,
+    load_detector,
+)
 from readtheroom.engine.policy import DecisionLayer, load_decision_model
 from readtheroom.errors import ReadTheRoomError
-from readtheroom.records import Action, Decision, PreambleEvent
 
 
 def run_batch(
@@ -69,6 +75,8 @@ def run_batch(
             )
             frames = list(rec.frames(start_s=start_s, end_s=end_s))
             out_dir.mkdir(parents=True, exist_ok=True)
+            t0 = time.perf_counter()
+            clip = None
             try:
                 clip = cut_clip(
                     frames,
@@ -82,30 +90,8 @@ def run_batch(
                     preset=config.clip_preset,
                 )
                 result = asyncio.run(rsn.reason(clip, ctx))
+                answer = Answer(clip, result, None, time.perf_counter() - t0)
             except ReadTheRoomError as err:
-                layer.decide(event, None, end_s)
-                outcomes.append(_fallback(event, end_s, str(err)))
-                continue
-            choice = layer.decide(event, result, end_s)
-            decision = Decision(
-                t_s=end_s,
-                track_id=event.track_id,
-                action=choice.action,
-                why=choice.why,
-                event_id=event.event_id,
-                intent=result.intent,
-                uncertainty=result.uncertainty,
-            )
-            outcomes.append(Outcome(event, clip, result, None, decision))
+                answer = Answer(clip, None, str(err), time.perf_counter() - t0)
+            outcomes.append(decide_outcome(layer, event, end_s, answer))
     return outcomes
-
-
-def _fallback(event: PreambleEvent, t_s: float, error: str) -> Outcome:
-    decision = Decision(
-        t_s=t_s,
-        track_id=event.track_id,
-        action=Action.PROBE,
-        why=f"fallback: Stage II failed ({error})",
-        event_id=event.event_id,
-    )
-    return Outcome(event, None, None, error, decision)
