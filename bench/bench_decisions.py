@@ -19,6 +19,8 @@ from readtheroom.decisions import (
     TransitionModel,
     solve_pomdp,
 )
+from readtheroom.decisions.pomdp import solve_regime_pomdp
+from readtheroom.decisions.voi import clip_kind
 from readtheroom.evaluation.policies import (
     PersonStream,
     Tick,
@@ -52,7 +54,7 @@ def synthetic_people(n: int, seed: int) -> list[PersonStream]:
                 f"s{i}-{k}", "synthetic", (), (), "", "", Intent.INCONCLUSIVE, 0.0, action, "",
                 False, p_interact=p,
             )  # fmt: skip
-            ticks.append(Tick(t, pre, res, t))
+            ticks.append(Tick(t, pre, res, t, clip_kind(pre)))
         out.append(PersonStream("synthetic", i, inter, 0.0, tuple(ticks)))
     return out
 
@@ -61,6 +63,12 @@ def main() -> None:
     costs, sensor, trans = Costs(), SensorModel.symmetric(0.8), TransitionModel()
     solve_s, _ = median_time(lambda: solve_pomdp(costs, sensor, trans), repeats=7)
     solve_fine_s, _ = median_time(lambda: solve_pomdp(costs, sensor, trans, n_grid=2001), repeats=5)
+    regime_s, _ = median_time(
+        lambda: solve_regime_pomdp(
+            costs, SensorModel.symmetric(0.7), sensor, (0.3, 0.25), 4.0, trans, p_depart=0.2
+        ),
+        repeats=7,
+    )
     policies = {
         n: POLICIES.create(n, costs=costs, sensor=sensor, transitions=trans)
         for n in POLICIES.names()
@@ -88,6 +96,7 @@ def main() -> None:
         "machine": machine(),
         "pomdp_solve_ms_grid201": solve_s * 1e3,
         "pomdp_solve_ms_grid2001": solve_fine_s * 1e3,
+        "regime_pomdp_solve_ms_grid201": regime_s * 1e3,
         "step_us": steps,
     }
     print(json.dumps(out, indent=2))

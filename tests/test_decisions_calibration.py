@@ -16,7 +16,7 @@ from readtheroom.decisions import (
     reliability_diagram,
 )
 from readtheroom.decisions.calibration import logit
-from readtheroom.errors import DecisionError, NotFittedError
+from readtheroom.errors import ConfigError, DecisionError, NotFittedError
 
 
 def _overconfident(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -93,6 +93,20 @@ def test_choose_calibrator_uses_cross_validation() -> None:
     assert choose_calibrator(votes, y).calibrator.calibrate([0.0, 1.0]).shape == (2,)
 
 
+def test_choose_calibrator_folds_by_group() -> None:
+    # 60 people, each seen in 5 clips with the same answer and label: random folds put a
+    # person's copies on both sides, which flatters the flexible isotonic map; folds by
+    # person do not.
+    raw, y = _overconfident(60, seed=8)
+    raw5, y5 = np.repeat(raw, 5), np.repeat(y, 5)
+    person = np.repeat(np.arange(60), 5)
+    leaky = choose_calibrator(raw5, y5, candidates=("isotonic",))
+    fair = choose_calibrator(raw5, y5, candidates=("isotonic",), groups=person)
+    assert leaky.cv_brier["isotonic"] < fair.cv_brier["isotonic"]
+    with pytest.raises(ConfigError, match="groups"):
+        choose_calibrator(raw5, y5, groups=person[:10])
+
+
 def test_reliability_diagram_png(tmp_path: Path) -> None:
     raw, y = _overconfident(500, seed=6)
     cal = CALIBRATORS.create("platt").fit(raw, y)
@@ -119,8 +133,18 @@ def test_decision_model_round_trip(name: str) -> None:
         transitions=TransitionModel(),
         preamble_lr={TriggerKind.GAZE: 2.5},
         p_depart=0.2,
+        kind_sensors={"preamble": SensorModel.symmetric(0.7), "followup": SensorModel.fit(raw, y)},
+        preamble_rate=(0.3, 0.2),
+        followup_s=6.0,
     )
     back = DecisionModel.from_dict(json.loads(json.dumps(model.to_dict())))
+    assert back.preamble_rate == (0.3, 0.2) and back.followup_s == 6.0
+    assert np.allclose(
+        back.kind_sensors["followup"].likelihood, model.kind_sensors["followup"].likelihood
+    )
+    # A file written before the follow-up kind existed still loads, as a one-regime model.
+    old = {k: v for k, v in model.to_dict().items() if k not in ("preamble_rate", "followup_s")}
+    assert DecisionModel.from_dict(old).preamble_rate is None
     grid = np.linspace(0, 1, 41)
     assert np.allclose(back.calibrator.calibrate(grid), model.calibrator.calibrate(grid))
     assert np.allclose(back.sensor.likelihood, model.sensor.likelihood)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -14,6 +15,7 @@ from readtheroom.decisions import (
     SensorModel,
     TransitionModel,
 )
+from readtheroom.decisions.voi import FOLLOWUP, TICK
 from readtheroom.evaluation.policies import (
     Fitted,
     PersonStream,
@@ -112,6 +114,44 @@ def test_replay_by_hand() -> None:
     assert both.vlm_calls <= paper.vlm_calls
 
 
+def test_follow_up_clips_are_where_the_gates_spend() -> None:
+    # C wants to interact: a cold tick at 2 s, a gaze shift at 4 s whose answer is weak
+    # (0.45), a follow-up clip at 6 s whose answer is strong (0.9). Sensors by kind: a cold
+    # tick is useless, gaze and follow-up clips the 80 % sensor; prior 0.3.
+    # threshold/both (unit costs): 2 s: cold, no call; b = 0.3 -> Probe. 4 s: gaze LR 3
+    #   moves 0.3 to 0.5625, EVOI 0.214 > 0.02: call; b = 0.135 / 0.52 = 0.26 -> Probe
+    #   (U_A -0.48, U_L -0.26). 6 s: follow-up, EVOI(0.26) = 0.077: call;
+    #   b = 0.2336 / 0.3076 = 0.76 -> Approach. Two calls, a hit.
+    # threshold/voi: the same calls (the cold tick is worth nothing under its sensor).
+    # threshold/preamble: one call at 4 s, Probe, and C is left undecided: a miss.
+    c = PersonStream(
+        "ep",
+        3,
+        True,
+        0.0,
+        (
+            Tick(2.0, None, _answer(0.9, Action.APPROACH), 2.0, TICK),
+            Tick(4.0, _pre(TriggerKind.GAZE, 4.0), _answer(0.45, Action.PROBE), 4.0, "gaze"),
+            Tick(6.0, None, _answer(0.9, Action.APPROACH), 6.0, FOLLOWUP),
+        ),
+    )
+    s80, useless = SensorModel.symmetric(0.8), SensorModel.symmetric(0.5)
+    fitted = Fitted(
+        replace(
+            FITTED.model,
+            kind_sensors={TICK: useless, "gaze": s80, FOLLOWUP: s80},
+            sensor=useless,
+            prior_interact=0.3,
+        )
+    )
+    rows = evaluate_streams([c], fitted, UNIT, policies=("threshold",))
+    by = {r.gate: r for r in rows}
+    assert (by["both"].vlm_calls, by["both"].misses, by["both"].approached) == (2, 0, 1)
+    assert by["both"].mean_time_to_decision_s == pytest.approx(6.0)
+    assert (by["voi"].vlm_calls, by["voi"].misses) == (2, 0)
+    assert (by["preamble"].vlm_calls, by["preamble"].misses, by["preamble"].undecided) == (1, 1, 1)
+
+
 def test_an_interactant_never_approached_is_a_miss() -> None:
     quiet = PersonStream("ep", 3, True, 0.0, (Tick(2.0, None, _answer(0.9, Action.APPROACH), 2.0),))
     row = evaluate_streams([quiet], FITTED, UNIT, policies=("prompt",), gates=("preamble",))[0]
@@ -131,6 +171,11 @@ def test_fit_and_outputs(tmp_path: Path) -> None:
     rows = evaluate_streams([A, B], fitted, UNIT)
     report = calibration_report(fitted, [A, B], tmp_path)
     assert report["test_clips"] == 4 and "ece_calibrated" in report
+    # The belief's log loss by evidence weight is reported, and the model keeps w = 1.
+    losses = fitted.calibration["belief_log_loss_by_evidence_weight"]
+    assert set(losses) == {"0.2", "0.3", "0.4", "0.5", "0.6", "0.7", "0.8", "0.9", "1"}
+    assert fitted.model.evidence_weight == 1.0
+    assert losses[f"{fitted.calibration['evidence_weight_by_log_loss']:g}"] == min(losses.values())
     write_outputs(tmp_path, rows, report, {"test_people": 2})
     table = json.loads((tmp_path / "policies.json").read_text())
     assert len(table) == 9 and table[0]["policy"] == "prompt" and table[0]["gate"] == "preamble"
@@ -181,10 +226,6 @@ def test_eval_policies_cli_end_to_end(
     for r in rows:
         assert r["people"] == n and 0.0 <= r["accuracy"] <= 1.0
         assert r["intrusions"] + r["misses"] == round(n * (1 - r["accuracy"]))
-    # both never calls more than the preamble gate it filters.
-    by = {(r["policy"], r["gate"]): r for r in rows}
-    for pol in ("prompt", "threshold", "pomdp"):
-        assert by[pol, "both"]["vlm_calls"] <= by[pol, "preamble"]["vlm_calls"]
     cal = json.loads((out / "calibration.json").read_text())
     assert cal["test_clips"] > 0 and cal["ece_calibrated"] < cal["ece_raw"]
     for png in ("policies.png", "reliability.png"):

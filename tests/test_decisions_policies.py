@@ -15,7 +15,8 @@ from readtheroom.decisions import (
     expected_value_of_information,
     solve_pomdp,
 )
-from readtheroom.decisions.voi import Gate
+from readtheroom.decisions.pomdp import solve_regime_pomdp
+from readtheroom.decisions.voi import FOLLOWUP, FOLLOWUP_S, TICK, Gate, clip_kind
 from readtheroom.errors import ConfigError
 from readtheroom.records import Action, Intent, PreambleEvent, ReasoningResult, TriggerKind
 
@@ -213,3 +214,133 @@ def test_sensor_fit_and_bins() -> None:
     assert list(SensorModel.bin_of([0.0, 0.5, 1.0], s.edges)) == [0, 1, 1]
     with pytest.raises(ConfigError, match="distribution"):
         SensorModel(np.array([[0.5, 0.6], [0.5, 0.5]]), np.array([0, 0.5, 1.0]))
+
+
+def test_clip_kind() -> None:
+    gaze = _event(TriggerKind.GAZE)
+    assert clip_kind(gaze, 10.0, 9.0) == "gaze"  # a preamble's clip is its own kind
+    assert clip_kind(None, 10.0, 7.0) == FOLLOWUP  # 3 s after a preamble
+    assert clip_kind(None, 10.0, 10.0 - FOLLOWUP_S) == FOLLOWUP  # the window is closed
+    assert clip_kind(None, 10.0, 10.0 - FOLLOWUP_S - 0.1) == TICK
+    assert clip_kind(None, 10.0, None) == TICK and clip_kind(None) == TICK
+    assert clip_kind(None, 10.0, 12.0) == TICK  # a preamble after the clip says nothing
+
+
+def test_gates_by_kind() -> None:
+    # Sensors by kind: a cold tick is useless, a follow-up clip is the 80 % sensor.
+    kinds = {TICK: USELESS, FOLLOWUP: SensorModel.symmetric(0.8)}
+    voi = GATES.create("voi", costs=UNIT, sensor=USELESS, sensors=kinds)
+    both = GATES.create("both", costs=UNIT, sensor=USELESS, sensors=kinds)
+    # At b = 0.5 the 80 % sensor is worth 0.275 (test_voi_by_hand), the useless one 0.
+    assert voi.should_call(0.5, None, 2.0, FOLLOWUP) and not voi.should_call(0.5, None, 2.0, TICK)
+    assert voi.expected_gain(0.5, None, TICK) == 0.0
+    # both: a follow-up clip is called on the same test as voi; a cold one never.
+    assert both.expected_gain(0.5, None, FOLLOWUP) == pytest.approx(0.275)
+    for b in (0.2, 0.5, 0.8):
+        assert not both.should_call(b, None, 2.0, TICK)
+
+
+def _regime(
+    rate: tuple[float, float],
+    pre: SensorModel,
+    fu: SensorModel,
+    steps: float = 1e9,
+    costs: Costs | None = None,
+):  # type: ignore[no-untyped-def]
+    c = costs or Costs(r_hit=1.0, c_intrude=1.0, c_miss=1.0, c_probe=0.1, c_vlm=0.0)
+    return solve_regime_pomdp(c, pre, fu, rate, steps, TransitionModel.static(), gamma=1.0)
+
+
+def test_regime_pomdp_by_hand() -> None:
+    # No preamble ever comes (rate 0): waiting in the cold costs c_probe and brings nothing,
+    # so the cold policy is the threshold rule (Leave below tau* = 1/3, Approach above).
+    # After a preamble (hot, the window never closing), a perfect follow-up sensor gives
+    # the one-regime perfect-sensor case: Leave [0, 0.05], Probe (0.05, 0.9), Approach.
+    sol = _regime((0.0, 0.0), USELESS, PERFECT, costs=UNIT)
+    (a0, _, hi0), (a1, lo1, _) = sol.cold.regions()
+    assert (a0, a1) == (Action.LEAVE, Action.APPROACH) and hi0 < 1 / 3 <= lo1 + 1e-9
+    sol = _regime((0.0, 0.0), USELESS, PERFECT)
+    hot = solve_pomdp(
+        Costs(r_hit=1.0, c_intrude=1.0, c_miss=1.0, c_probe=0.1, c_vlm=0.0),
+        PERFECT,
+        TransitionModel.static(),
+        gamma=1.0,
+        n_grid=201,
+    )
+    assert np.allclose(sol.hot.values, hot.values, atol=1e-9)
+    # A preamble that fires for interactants only (rates 1 and 0) is itself a perfect
+    # sensor, even with useless answers: one cold step reveals s, so
+    # Q_probe(b) = -0.1 + b * V_hot(1) + (1 - b) * V_cold(0) = -0.1 + b.
+    sol = _regime((1.0, 0.0), USELESS, USELESS)
+    assert sol.cold.q_at(0.5)[2] == pytest.approx(0.4)
+    assert sol.cold.action_at(0.5) is Action.PROBE and sol.cold.action_at(0.95) is Action.APPROACH
+    # A preamble that fires for everyone is no evidence; it buys the preamble's answer,
+    # here perfect: the same -0.1 + b.
+    sol = _regime((1.0, 1.0), PERFECT, USELESS)
+    assert sol.cold.q_at(0.3)[2] == pytest.approx(0.2)
+
+
+def test_regime_pomdp_window_closing_and_fixed_point() -> None:
+    fu, pre = SensorModel.symmetric(0.85), SensorModel.symmetric(0.7)
+    c = Costs()
+    long = solve_regime_pomdp(c, pre, fu, (0.3, 0.2), 1e9, TransitionModel(), gamma=0.95)
+    short = solve_regime_pomdp(c, pre, fu, (0.3, 0.2), 1.0, TransitionModel(), gamma=0.95)
+    for sol in (long, short):
+        assert sol.hot.residual < 1e-9
+        assert np.allclose(sol.hot.values, sol.hot.q_values.max(axis=1), atol=1e-8)
+        assert np.allclose(sol.cold.values, sol.cold.q_values.max(axis=1), atol=1e-8)
+        assert np.all(sol.hot.values >= sol.cold.values - 1e-9)  # answers on tap are worth more
+    # A window that stays open longer is never worth less.
+    assert np.all(long.hot.values >= short.hot.values - 1e-9)
+    with pytest.raises(ConfigError, match="followup_steps"):
+        solve_regime_pomdp(c, pre, fu, (0.3, 0.2), 0.5)
+    with pytest.raises(ConfigError, match="preamble_rate"):
+        solve_regime_pomdp(c, pre, fu, (1.3, 0.2), 4.0)
+
+
+def test_pomdp_policy_uses_the_regime() -> None:
+    # No preambles in the cold and a perfect follow-up sensor: at b = 0.5 (unit costs,
+    # tau* = 1/3) the cold policy approaches, while after a preamble probing is worth more:
+    # -0.07 + b = 0.43 > U_A = 0.
+    pol = POLICIES.create(
+        "pomdp",
+        costs=UNIT,
+        transitions=TransitionModel.static(),
+        sensors={"preamble": USELESS, FOLLOWUP: PERFECT},
+        preamble_rate=(0.0, 0.0),
+    )
+    assert pol.decide(0.5).action is Action.APPROACH
+    choice = pol.decide(0.5, after_preamble=True)
+    assert choice.action is Action.PROBE and "after a preamble" in choice.why
+
+
+def test_voi_horizon_by_hand() -> None:
+    # Unit costs, 80 % sensor, b = 0.9: one answer cannot change Approach (0.973 or 0.692,
+    # both above 0.475), and U_A is linear, so the one-step gain is 0. Two can: after a
+    # "no" (P 0.26) at 0.692 a second answer is worth buying,
+    # -0.02 + 0.6152 * U_A(0.9) + 0.3848 * U_P(0.36) = 0.45292 > U_A(0.692) = 0.384, so
+    # gain_2 = 0.74 * 0.946 + 0.26 * 0.45292 - 0.8 = 0.0178.
+    s = SensorModel.symmetric(0.8)
+    assert expected_value_of_information(0.9, UNIT, s, horizon=1) == pytest.approx(0.0, abs=1e-12)
+    assert expected_value_of_information(0.9, UNIT, s, horizon=2) == pytest.approx(0.0178)
+    gains = [
+        expected_value_of_information(b, UNIT, s, horizon=h) for h in (1, 2, 3) for b in (0.2, 0.9)
+    ]
+    assert gains[0] <= gains[2] <= gains[4] and gains[1] <= gains[3] <= gains[5]
+    voi = GATES.create("voi", costs=UNIT, sensor=s, horizon=2)
+    assert voi.should_call(0.9, None, 2.0) is False  # 0.0178 < c_vlm = 0.02
+    with pytest.raises(ConfigError, match="horizon"):
+        GATES.create("voi", horizon=0)
+
+
+def test_evidence_weight_tempers_the_update() -> None:
+    from readtheroom.decisions.belief import BayesBridge
+
+    # q = 0.8 under pi = 0.5 is LR 4; with w = 0.5 it counts as LR 2: 0.5 -> 2/3.
+    assert BayesBridge(0.5, evidence_weight=0.5).update(0.5, 0.8) == pytest.approx(2 / 3)
+    assert BayesBridge(0.5).update(0.5, 0.8) == pytest.approx(0.8)
+    # The sensor's what-if posteriors temper the same way; its predictive does not change.
+    p_obs, post = SensorModel.symmetric(0.8).tempered(0.5).posteriors(np.array([0.5]))
+    assert p_obs[0] == pytest.approx([0.5, 0.5]) and post[0] == pytest.approx([1 / 3, 2 / 3])
+    with pytest.raises(ConfigError, match="evidence_weight"):
+        BayesBridge(0.5, evidence_weight=1.5)

@@ -228,3 +228,51 @@ def test_run_with_a_real_sdk_over_loopback_http(sim_bags, sim_model, tmp_path, m
     for path in out.rglob("*"):
         if path.is_file():
             assert secret.encode() not in path.read_bytes(), path
+
+
+def test_engine_with_a_fitted_decision_model(sim_bags, sim_model, tmp_path):
+    """A decision_model.json as `eval policies` writes it (per-kind sensors, preamble rates):
+    the regime-aware POMDP and the follow-up gate run in the engine."""
+    import dataclasses
+
+    from readtheroom.decisions import DecisionModel, SensorModel, TransitionModel
+
+    model = DecisionModel(
+        prior_interact=0.35,
+        bridge_prior=0.45,
+        sensor=SensorModel.symmetric(0.6),
+        transitions=TransitionModel(),
+        kind_sensors={
+            "tick": SensorModel.symmetric(0.5),
+            "gaze": SensorModel.symmetric(0.75),
+            "proxemic": SensorModel.symmetric(0.6),
+            "followup": SensorModel.symmetric(0.8),
+            "preamble": SensorModel.symmetric(0.7),
+        },
+        preamble_rate=(0.28, 0.26),
+        p_depart=0.2,
+    )
+    path = tmp_path / "decision_model.json"
+    path.write_text(json.dumps(model.to_dict()))
+    ds, episodes = _episodes(sim_bags)
+    ep = episodes[0]
+    cfg = dataclasses.replace(
+        _config(sim_model, ds, ep), policy="pomdp", gate_kind="both", decision_model_path=path
+    )
+    result = run_recording(ds.path(ep, "bag"), cfg, tmp_path / "run")
+    rows = read_jsonl(tmp_path / "run" / "decisions.jsonl")
+    staged = [r for r in rows if r["event_id"]]
+    assert result.calls["total"] == len(staged)
+    # The cold regime or the follow-up one: every staged decision says which it used.
+    assert all("cold" in r["why"] or "after a preamble" in r["why"] for r in staged)
+    # A plain clip is only ever asked for in a preamble's follow-up window.
+    events = read_jsonl(tmp_path / "run" / "events.jsonl")
+    assert any("-tick-" in e["event_id"] for e in events)  # this episode has one
+    triggers = {}
+    for e in events:
+        if "-tick-" not in e["event_id"]:
+            triggers.setdefault(e["track_id"], []).append(e["t_trigger_s"])
+    for e in events:
+        if "-tick-" in e["event_id"]:
+            before = [t for t in triggers.get(e["track_id"], []) if t <= e["t_end_s"]]
+            assert before and e["t_end_s"] - max(before) <= model.followup_s

@@ -23,14 +23,20 @@ def register(sub: Any) -> None:
     parser.add_argument(
         "--strategy", default="consistency", help="Stage II strategy (consistency | critique)"
     )
-    for name, default, what in (
-        ("r-hit", 0.5, "reward of approaching an interactant"),
-        ("c-intrude", 1.0, "cost of approaching a person without intent"),
-        ("c-miss", 0.5, "cost of leaving an interactant"),
-        ("c-probe", 0.05, "cost of one 2 s probe step"),
-        ("c-vlm", 0.02, "cost of one Stage II call"),
+    from readtheroom.decisions.costs import Costs  # numpy only: keeps --help quick
+
+    defaults = Costs()
+    for name, what in (
+        ("r_hit", "reward of approaching an interactant"),
+        ("c_intrude", "cost of approaching a person without intent"),
+        ("c_miss", "cost of leaving an interactant"),
+        ("c_probe", "cost of one 2 s probe step"),
+        ("c_vlm", "cost of one Stage II call"),
     ):
-        parser.add_argument(f"--{name}", type=float, default=default, help=f"{what} ({default})")
+        default = getattr(defaults, name)
+        parser.add_argument(
+            f"--{name.replace('_', '-')}", type=float, default=default, help=f"{what} ({default})"
+        )
     parser.set_defaults(func=run)
 
 

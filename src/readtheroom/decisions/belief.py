@@ -11,8 +11,12 @@ person gets a recursive Bayes filter over ``s in {Interact, Not}``:
   closed form, so the prediction works for any elapsed time:
   ``p(t + n * step) = p_inf + (1 - lose - gain)^n * (p(t) - p_inf)``,
   ``p_inf = gain / (lose + gain)``.
-- **Update** ``b'(s) ∝ Z(o | s) * sum_s0 T(s | s0, a) b(s0)``: predict to the answer's
-  time, then correct.
+- **Update** ``b'(s) ∝ Z(o | s)^w * sum_s0 T(s | s0, a) b(s0)``: predict to the answer's
+  time, then correct. ``w`` (``evidence_weight``, 1 by default) tempers each answer: the
+  answers about one person are not independent given the state (the same look is seen by
+  two overlapping clips, one person's manner colours every clip), and multiplying them
+  as if they were makes the belief overconfident. ``eval policies`` fits ``w`` on the
+  train split (the prequential log loss of the belief, docs/decisions.md).
 
 Everything is pure computation: no I/O, no clocks; the caller passes ``t_s``.
 """
@@ -43,11 +47,16 @@ class BayesBridge:
     """``Z(o | s) ∝ q(s | o) / pi(s)``: turns a calibrated posterior into a likelihood."""
 
     prior_interact: float = 0.5  # pi(Interact) of the data the calibrator was fitted on
+    evidence_weight: float = 1.0  # w in Z^w: 1 = answers independent given the state
 
     def __post_init__(self) -> None:
         if not 0.0 < self.prior_interact < 1.0:
             raise ConfigError(
                 f"BayesBridge.prior_interact = {self.prior_interact}; need 0 < pi < 1"
+            )
+        if not 0.0 < self.evidence_weight <= 1.0:
+            raise ConfigError(
+                f"BayesBridge.evidence_weight = {self.evidence_weight}; need 0 < w <= 1"
             )
 
     def likelihood_ratio(self, q_interact: float) -> float:
@@ -59,7 +68,7 @@ class BayesBridge:
     def update(self, belief_interact: float, q_interact: float) -> float:
         """Posterior P(I) after one answer, from belief ``b`` and calibrated ``q``."""
         b = _check_p("belief_interact", belief_interact)
-        lr = self.likelihood_ratio(q_interact)
+        lr = self.likelihood_ratio(q_interact) ** self.evidence_weight
         post = b * lr / (b * lr + (1.0 - b))
         return float(np.clip(post, P_MIN, 1.0 - P_MIN))
 

@@ -25,7 +25,7 @@ from scipy.optimize import minimize_scalar
 from sklearn.base import BaseEstimator, ClassifierMixin, clone
 from sklearn.isotonic import IsotonicRegression
 from sklearn.linear_model import LogisticRegression
-from sklearn.model_selection import StratifiedKFold
+from sklearn.model_selection import StratifiedGroupKFold, StratifiedKFold
 
 from readtheroom.atomic import write_bytes
 from readtheroom.errors import ConfigError, DecisionError, NotFittedError
@@ -227,24 +227,43 @@ def choose_calibrator(
     candidates: Sequence[str] = ("temperature", "platt", "isotonic"),
     n_splits: int = 5,
     seed: int = 0,
+    groups: npt.ArrayLike | None = None,
 ) -> CalibrationChoice:
-    """Pick the candidate with the lowest K-fold Brier score, then refit it on all data."""
+    """Pick the candidate with the lowest K-fold Brier score, then refit it on all data.
+
+    ``groups`` (one label per answer, e.g. the recording day) keeps each group within one
+    fold: answers from one day or one person are not independent, and a calibrator that
+    must carry over to new days should be chosen on days it has not seen.
+    """
     p = as_probabilities(p_raw, "p_raw")
     labels = _labels(y, p.size)
+    group_of = None if groups is None else np.asarray(groups).ravel()
+    if group_of is not None and group_of.shape != labels.shape:
+        raise ConfigError(
+            f"choose_calibrator: {group_of.size} groups for {labels.size} answers; one each"
+        )
     if not candidates:
         raise ConfigError(f"choose_calibrator: no candidates; known: {CALIBRATORS.names()}")
     protos = {name: CALIBRATORS.create(name) for name in candidates}
     n_minor = int(min(labels.sum(), labels.size - labels.sum()))
     k = min(n_splits, n_minor)
+    if group_of is not None:
+        k = min(k, len(set(group_of.tolist())))
     scores: dict[str, float] = {}
     eces: dict[str, float] = {}
     for name, proto in protos.items():
         if k < 2:  # too few of one class to split: score in-sample
             oof = clone(proto).fit(p, labels).calibrate(p)
         else:
-            folds = StratifiedKFold(n_splits=k, shuffle=True, random_state=seed)
+            folds = (
+                StratifiedKFold(n_splits=k, shuffle=True, random_state=seed).split(p, labels)
+                if group_of is None
+                else StratifiedGroupKFold(n_splits=k, shuffle=True, random_state=seed).split(
+                    p, labels, group_of
+                )
+            )
             oof = np.empty_like(p)
-            for tr, te in folds.split(p, labels):
+            for tr, te in folds:
                 oof[te] = clone(proto).fit(p[tr], labels[tr]).calibrate(p[te])
         scores[name] = brier_score(oof, labels)
         eces[name] = expected_calibration_error(oof, labels)

@@ -26,9 +26,9 @@ from readtheroom.decisions.calibration import (
 from readtheroom.decisions.costs import Costs
 from readtheroom.decisions.policies import POLICIES, Policy
 from readtheroom.decisions.sensor import SensorModel
-from readtheroom.decisions.voi import DEFAULT_PREAMBLE_LR, GATES, Gate
+from readtheroom.decisions.voi import DEFAULT_PREAMBLE_LR, FOLLOWUP_S, GATES, Gate, clip_kind
 from readtheroom.errors import DecisionError
-from readtheroom.records import Action, TriggerKind
+from readtheroom.records import Action, PreambleEvent, TriggerKind
 
 VERSION = 1
 
@@ -56,6 +56,11 @@ class DecisionModel:
     kind_calibrators: Mapping[str, _Calibrator] = field(default_factory=dict)
     kind_priors: Mapping[str, float] = field(default_factory=dict)
     kind_sensors: Mapping[str, SensorModel] = field(default_factory=dict)
+    # Per 2 s step, P(a preamble fires | I) and P(... | N): the regime-aware POMDP's chance
+    # that waiting in the cold brings an informative moment. ``None``: not fitted.
+    preamble_rate: tuple[float, float] | None = None
+    followup_s: float = FOLLOWUP_S  # how long after a preamble a plain clip is a follow-up
+    evidence_weight: float = 1.0  # BayesBridge's w: how much one answer counts (fitted)
 
     def calibrate(self, p_raw: float, kind: str | None = None) -> float:
         """Calibrated P(I | clip), expressed under ``bridge_prior`` for the belief filter.
@@ -72,18 +77,26 @@ class DecisionModel:
         return pi * lr / (pi * lr + 1.0 - pi)
 
     def new_filter(self) -> BeliefFilter:
-        return BeliefFilter(self.prior_interact, self.transitions, BayesBridge(self.bridge_prior))
+        bridge = BayesBridge(self.bridge_prior, self.evidence_weight)
+        return BeliefFilter(self.prior_interact, self.transitions, bridge)
 
     def policy(self, name: str, costs: Costs | None = None) -> Policy:
         return POLICIES.create(
             name, costs=costs or Costs(), sensor=self.sensor, transitions=self.transitions,
-            p_depart=self.p_depart,
+            p_depart=self.p_depart, sensors=self.kind_sensors, preamble_rate=self.preamble_rate,
+            followup_s=self.followup_s,
         )  # fmt: skip
 
-    def gate(self, name: str, costs: Costs | None = None) -> Gate:
+    def clip_kind(
+        self, preamble: PreambleEvent | None, t_s: float, t_last_preamble_s: float | None
+    ) -> str:
+        """The sensor kind of a clip ending at ``t_s`` (``decisions.voi.clip_kind``)."""
+        return clip_kind(preamble, t_s, t_last_preamble_s, self.followup_s)
+
+    def gate(self, name: str, costs: Costs | None = None, horizon: int = 1) -> Gate:
         return GATES.create(
             name, costs=costs or Costs(), sensor=self.sensor, sensors=self.kind_sensors,
-            preamble_lr=self.preamble_lr,
+            preamble_lr=self.preamble_lr, horizon=horizon,
         )  # fmt: skip
 
     # -- plain-dict form ------------------------------------------------------------
@@ -93,10 +106,7 @@ class DecisionModel:
             "calibrator": calibrator_to_dict(self.calibrator),
             "prior_interact": self.prior_interact,
             "bridge_prior": self.bridge_prior,
-            "sensor": {
-                "likelihood": self.sensor.likelihood.tolist(),
-                "edges": self.sensor.edges.tolist(),
-            },
+            "sensor": _sensor_dict(self.sensor),
             "transitions": {
                 "step_s": self.transitions.step_s,
                 "lose": {_akey(a): v for a, v in self.transitions.lose.items()},
@@ -109,6 +119,9 @@ class DecisionModel:
             },
             "kind_priors": dict(self.kind_priors),
             "kind_sensors": {k: _sensor_dict(v) for k, v in self.kind_sensors.items()},
+            "preamble_rate": None if self.preamble_rate is None else list(self.preamble_rate),
+            "followup_s": self.followup_s,
+            "evidence_weight": self.evidence_weight,
         }
 
     @classmethod
@@ -124,9 +137,7 @@ class DecisionModel:
                 calibrator=calibrator_from_dict(d["calibrator"]),
                 prior_interact=float(d["prior_interact"]),
                 bridge_prior=float(d["bridge_prior"]),
-                sensor=SensorModel(
-                    np.asarray(d["sensor"]["likelihood"]), np.asarray(d["sensor"]["edges"])
-                ),
+                sensor=_sensor(d["sensor"]),
                 transitions=TransitionModel(
                     step_s=float(t["step_s"]),
                     lose={_action(k): float(v) for k, v in t["lose"].items()},
@@ -140,6 +151,9 @@ class DecisionModel:
                 },
                 kind_priors={str(k): float(v) for k, v in d.get("kind_priors", {}).items()},
                 kind_sensors={str(k): _sensor(v) for k, v in d.get("kind_sensors", {}).items()},
+                preamble_rate=_rate_pair(d.get("preamble_rate")),
+                followup_s=float(d.get("followup_s", FOLLOWUP_S)),
+                evidence_weight=float(d.get("evidence_weight", 1.0)),
             )
         except (KeyError, TypeError, ValueError) as err:
             raise DecisionError(
@@ -147,12 +161,27 @@ class DecisionModel:
             ) from err
 
 
+def _rate_pair(v: Any) -> tuple[float, float] | None:
+    if v is None:
+        return None
+    rho_i, rho_n = (float(x) for x in v)
+    return rho_i, rho_n
+
+
 def _sensor_dict(s: SensorModel) -> dict[str, Any]:
-    return {"likelihood": s.likelihood.tolist(), "edges": s.edges.tolist()}
+    return {
+        "likelihood": s.likelihood.tolist(),
+        "edges": s.edges.tolist(),
+        "evidence_weight": s.evidence_weight,
+    }
 
 
 def _sensor(d: Mapping[str, Any]) -> SensorModel:
-    return SensorModel(np.asarray(d["likelihood"], float), np.asarray(d["edges"], float))
+    return SensorModel(
+        np.asarray(d["likelihood"], float),
+        np.asarray(d["edges"], float),
+        float(d.get("evidence_weight", 1.0)),
+    )
 
 
 def _akey(a: Action | None) -> str:

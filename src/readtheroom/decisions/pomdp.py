@@ -110,3 +110,104 @@ def solve_pomdp(
     cont = backup(values)
     q_values = np.column_stack([terminal, cont])
     return PomdpSolution(grid, values, q_values, iterations, residual)
+
+
+@dataclass(frozen=True)
+class RegimeSolution:
+    """The regime-aware POMDP's solution: one :class:`PomdpSolution` per regime.
+
+    ``cold``: no recent preamble; waiting costs ``c_probe`` and may bring one.
+    ``hot``: within the follow-up window of a preamble; waiting buys a follow-up answer.
+    """
+
+    cold: PomdpSolution
+    hot: PomdpSolution
+
+    def for_regime(self, hot: bool) -> PomdpSolution:
+        return self.hot if hot else self.cold
+
+
+def solve_regime_pomdp(
+    costs: Costs,
+    preamble_sensor: SensorModel,
+    followup_sensor: SensorModel,
+    preamble_rate: tuple[float, float],
+    followup_steps: float,
+    transitions: TransitionModel | None = None,
+    gamma: float = 0.95,
+    n_grid: int = 201,
+    p_depart: float = 0.0,
+    tol: float = 1e-9,
+    max_iter: int = 10_000,
+) -> RegimeSolution:
+    """Value iteration over (belief, regime); the regime is observed.
+
+    What an answer is worth depends on when it is asked: a clip at or after a preamble
+    shows intent, a cold clip mostly does not. So the robot is in one of two regimes:
+
+    - cold: Probe pays ``c_probe`` (no call); a preamble fires with probability
+      ``preamble_rate[s]`` (per step, for s = I, N), which is evidence in itself, buys the
+      preamble's answer (``c_vlm``) and makes the regime hot;
+    - hot: Probe pays ``c_probe + c_vlm`` for a follow-up answer; the window closes
+      (back to cold) with probability ``1 / followup_steps`` per step.
+
+    ``V_c(b) = max(U_A, U_L, -c_p + g [(1-h)(P(pre) (-c_v + sum_k P_pre(k) V_h(b_pre,k))
+    + (1-P(pre)) V_c(b_no)) + h U_L(b~)])`` and
+    ``V_h(b) = max(U_A, U_L, -c_p - c_v + g [(1-h) sum_k P_fu(k) ((1-e) V_h + e V_c)(b~_k)
+    + h U_L(b~)])``, ``e = 1 / followup_steps``.
+    """
+    if not 0.0 < gamma <= 1.0:
+        raise ConfigError(f"solve_regime_pomdp gamma = {gamma}; need 0 < gamma <= 1")
+    if not 0.0 <= p_depart <= 1.0:
+        raise ConfigError(f"solve_regime_pomdp p_depart = {p_depart}; need [0, 1]")
+    rho_i, rho_n = (float(r) for r in preamble_rate)
+    if not (0.0 <= rho_i <= 1.0 and 0.0 <= rho_n <= 1.0):
+        raise ConfigError(f"solve_regime_pomdp preamble_rate = {preamble_rate}; need [0, 1]")
+    if followup_steps < 1.0:
+        raise ConfigError(f"solve_regime_pomdp followup_steps = {followup_steps}; need >= 1")
+    trans = transitions or TransitionModel.static()
+    grid = np.linspace(0.0, 1.0, n_grid)
+    pred = np.array([trans.predict(float(p), trans.step_s, Action.PROBE) for p in grid])
+    p_pre = pred * rho_i + (1.0 - pred) * rho_n
+    with np.errstate(invalid="ignore", divide="ignore"):
+        b_pre = np.where(p_pre > 0, pred * rho_i / np.where(p_pre > 0, p_pre, 1.0), pred)
+        no = 1.0 - p_pre
+        b_no = np.where(no > 0, pred * (1.0 - rho_i) / np.where(no > 0, no, 1.0), pred)
+    pre_obs, pre_post = preamble_sensor.posteriors(b_pre)
+    fu_obs, fu_post = followup_sensor.posteriors(pred)
+    terminal = costs.utilities(grid)[:, :2]
+    best_now = terminal.max(axis=1)
+    departed = p_depart * costs.utilities(pred)[:, 1]
+    end = 1.0 / followup_steps
+
+    def backups(v_cold: FloatArray, v_hot: FloatArray) -> tuple[FloatArray, FloatArray]:
+        after_pre = -costs.c_vlm + (pre_obs * np.interp(pre_post, grid, v_hot)).sum(axis=1)
+        stay_cold = p_pre * after_pre + (1.0 - p_pre) * np.interp(b_no, grid, v_cold)
+        v_next = (1.0 - end) * np.interp(fu_post, grid, v_hot) + end * np.interp(
+            fu_post, grid, v_cold
+        )
+        stay_hot = (fu_obs * v_next).sum(axis=1)
+        q_cold = -costs.c_probe + gamma * ((1.0 - p_depart) * stay_cold + departed)
+        q_hot = -costs.c_probe - costs.c_vlm + gamma * ((1.0 - p_depart) * stay_hot + departed)
+        return q_cold, q_hot
+
+    v_cold, v_hot = best_now.copy(), best_now.copy()
+    residual, iterations = float("inf"), 0
+    for iterations in range(1, max_iter + 1):  # noqa: B007 (reported in the solution)
+        q_cold, q_hot = backups(v_cold, v_hot)
+        new_cold, new_hot = np.maximum(best_now, q_cold), np.maximum(best_now, q_hot)
+        residual = float(max(np.abs(new_cold - v_cold).max(), np.abs(new_hot - v_hot).max()))
+        v_cold, v_hot = new_cold, new_hot
+        if residual < tol:
+            break
+    else:
+        if gamma == 1.0:
+            raise DecisionError(
+                f"solve_regime_pomdp: no convergence in {max_iter} iterations with gamma = 1; "
+                "use gamma < 1 or c_probe > 0"
+            )
+    q_cold, q_hot = backups(v_cold, v_hot)
+    return RegimeSolution(
+        cold=PomdpSolution(grid, v_cold, np.column_stack([terminal, q_cold]), iterations, residual),
+        hot=PomdpSolution(grid, v_hot, np.column_stack([terminal, q_hot]), iterations, residual),
+    )

@@ -27,6 +27,9 @@ class SensorModel:
 
     likelihood: FloatArray
     edges: FloatArray
+    # The belief filter's evidence weight w (``BayesBridge``): what-if posteriors are
+    # tempered the same way, so the gate and the POMDP expect the update the filter makes.
+    evidence_weight: float = 1.0
 
     def __post_init__(self) -> None:
         lik = np.asarray(self.likelihood, dtype=float)
@@ -38,6 +41,8 @@ class SensorModel:
             )
         if np.any(lik < 0) or not np.allclose(lik.sum(axis=1), 1.0):
             raise ConfigError("SensorModel: each likelihood row must be a distribution")
+        if not 0.0 < self.evidence_weight <= 1.0:
+            raise ConfigError(f"SensorModel.evidence_weight = {self.evidence_weight}; need (0, 1]")
         object.__setattr__(self, "likelihood", lik)
         object.__setattr__(self, "edges", edges)
 
@@ -82,11 +87,21 @@ class SensorModel:
         """For beliefs ``p`` (shape ``(n,)``): ``P(k | b)`` and ``P(I | b, k)``, both ``(n, K)``.
 
         Where ``P(k | b) = 0`` the posterior is irrelevant; it is set to the prior belief.
+        With ``evidence_weight`` w < 1 the posterior uses the tempered likelihoods ``L^w``
+        (as the filter does); ``P(k | b)`` is the untempered predictive.
         """
         p = np.asarray(p_interact, dtype=float)[:, None]
         joint_i = p * self.likelihood[0][None, :]
         joint_n = (1.0 - p) * self.likelihood[1][None, :]
         p_obs = joint_i + joint_n
-        safe = np.where(p_obs > 0, p_obs, 1.0)
+        w = self.evidence_weight
+        if w != 1.0:
+            joint_i = p * self.likelihood[0][None, :] ** w
+            joint_n = (1.0 - p) * self.likelihood[1][None, :] ** w
+        norm = joint_i + joint_n
+        safe = np.where(norm > 0, norm, 1.0)
         post = np.where(p_obs > 0, joint_i / safe, np.broadcast_to(p, p_obs.shape))
         return p_obs, post
+
+    def tempered(self, evidence_weight: float) -> SensorModel:
+        return SensorModel(self.likelihood, self.edges, evidence_weight)

@@ -1,7 +1,9 @@
 """The batch path: Stage I over a whole keypoints table, then Stage II per event.
 
 It gives the same decisions as the streaming engine on the same recording (the test
-suite checks it); evaluation uses it where frame-by-frame streaming adds nothing.
+suite checks it); evaluation uses it where frame-by-frame streaming adds nothing. It
+replays Stage I events only: gates that also call on plain clips (``voi``, ``both``) need
+the per-frame tick of the streaming engine.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from readtheroom.engine.engine import (
     load_detector,
 )
 from readtheroom.engine.policy import DecisionLayer, load_decision_model
-from readtheroom.errors import ReadTheRoomError
+from readtheroom.errors import ConfigError, ReadTheRoomError
 
 
 def run_batch(
@@ -48,6 +50,11 @@ def run_batch(
         load_decision_model(config.decision_model_path),
         recording=config.recording,
     )
+    if layer.ticks:
+        raise ConfigError(
+            f"gate {config.gate_kind!r} calls on plain 2 s clips, which the batch path "
+            "does not replay; use the streaming engine (readtheroom run) for it"
+        )
     events = [
         e
         for e in detect_events(keypoints, det, config.gate, recording=config.recording)

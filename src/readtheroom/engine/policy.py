@@ -15,7 +15,7 @@ from pathlib import Path
 from readtheroom.decisions import Costs, DecisionModel
 from readtheroom.decisions.belief import BeliefFilter
 from readtheroom.decisions.policies import Choice
-from readtheroom.decisions.voi import clip_kind
+from readtheroom.decisions.voi import TICK, clip_kind
 from readtheroom.errors import ConfigError
 from readtheroom.records import Action, FramePeople, PreambleEvent, ReasoningResult, TriggerKind
 
@@ -57,13 +57,14 @@ class DecisionLayer:
         self._last_action: dict[int, Action] = {}
         self._next_tick: dict[int, float] = {}
         self._last_call: dict[int, float] = {}
-        self._tick_ids: set[str] = set()
+        self._last_preamble: dict[int, float] = {}
+        self._tick_kinds: dict[str, str] = {}  # event id of a plain clip -> its sensor kind
 
     @property
     def ticks(self) -> bool:
         """Whether the gate may call without a preamble (then every person is considered
-        every ``TICK_S``)."""
-        return self.gate_name == "voi"
+        every ``TICK_S``): ``voi`` on any clip, ``both`` on follow-up clips."""
+        return self.gate_name in ("voi", "both")
 
     def _filter(self, track_id: int, t_s: float) -> tuple[BeliefFilter, float]:
         """The person's filter, and ``t_s`` clamped to its clock: an answer about an
@@ -78,8 +79,13 @@ class DecisionLayer:
         filt, t = self._filter(track_id, t_s)
         return filt.predict(t, self._last_action.get(track_id))
 
+    def kind(self, event: PreambleEvent | None, track_id: int, t_s: float) -> str:
+        """The sensor kind of the clip a call would send now (``decisions.voi.clip_kind``)."""
+        return self.model.clip_kind(event, t_s, self._last_preamble.get(track_id))
+
     def wants_call(self, event: PreambleEvent | None, track_id: int, t_s: float) -> bool:
-        return self.gate.should_call(self.belief(track_id, t_s), event, t_s)
+        kind = self.kind(event, track_id, t_s)
+        return self.gate.should_call(self.belief(track_id, t_s), event, t_s, kind)
 
     def due_ticks(self, people: FramePeople) -> list[PreambleEvent]:
         """Plain 2 s clips the value-of-information gate asks for (no preamble)."""
@@ -108,13 +114,16 @@ class DecisionLayer:
                         recording=self.recording,
                     )
                 )
-                self._tick_ids.add(tick.event_id)
+                self._tick_kinds[tick.event_id] = self.kind(None, p.track_id, t)
                 self._last_call[p.track_id] = t
         return out
 
     def admit(self, event: PreambleEvent) -> bool:
-        """Whether a Stage I event is worth its VLM call under the gate."""
+        """Whether a Stage I event is worth its VLM call under the gate. Every event, called
+        or not, opens its person's follow-up window."""
         ok = self.wants_call(event, event.track_id, event.t_trigger_s)
+        last = self._last_preamble.get(event.track_id, -math.inf)
+        self._last_preamble[event.track_id] = max(last, event.t_trigger_s)
         if ok:
             self._last_call[event.track_id] = event.t_trigger_s
         return ok
@@ -122,9 +131,9 @@ class DecisionLayer:
     def decide(self, event: PreambleEvent, result: ReasoningResult | None, t_s: float) -> Choice:
         filt, t = self._filter(event.track_id, t_s)
         filt.predict(t, self._last_action.get(event.track_id))
+        kind = self._tick_kinds.get(event.event_id) or clip_kind(event)
         if result is not None and result.p_interact is not None:
-            kind = clip_kind(None if event.event_id in self._tick_ids else event)
             filt.update(self.model.calibrate(result.p_interact, kind), t)
-        choice = self.policy.decide(filt.p_interact, result)
+        choice = self.policy.decide(filt.p_interact, result, after_preamble=kind != TICK)
         self._last_action[event.track_id] = choice.action
         return choice

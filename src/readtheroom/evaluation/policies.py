@@ -37,7 +37,7 @@ from readtheroom.decisions import (
     reliability_diagram,
 )
 from readtheroom.decisions.calibration import IdentityCalibrator
-from readtheroom.decisions.voi import TICK, clip_kind
+from readtheroom.decisions.voi import FOLLOWUP, PREAMBLE, TICK
 from readtheroom.errors import EvaluationError
 from readtheroom.records import Action, PreambleEvent, ReasoningResult, TriggerKind
 
@@ -58,6 +58,7 @@ class Tick:
     preamble: PreambleEvent | None
     answer: ReasoningResult | None
     answer_t_s: float
+    kind: str = TICK  # decisions.voi.clip_kind: gaze, proxemic, followup or tick
 
 
 @dataclass(frozen=True)
@@ -68,6 +69,7 @@ class PersonStream:
     t_first_s: float  # first time the person is tracked within range
     ticks: tuple[Tick, ...]
     t_annotated_s: float | None = None  # end of the annotated decision interval, if any
+    day: int | None = None  # the recording day (calibrators are chosen across days)
 
 
 @dataclass(frozen=True)
@@ -95,8 +97,10 @@ def run_person(
     return _replay(stream, policy, gate, fitted)
 
 
-def _build(policy_name: str, gate_name: str, fitted: Fitted, costs: Costs) -> tuple[Any, Any]:
-    return fitted.model.policy(policy_name, costs), fitted.model.gate(gate_name, costs)
+def _build(
+    policy_name: str, gate_name: str, fitted: Fitted, costs: Costs, horizon: int = 1
+) -> tuple[Any, Any]:
+    return fitted.model.policy(policy_name, costs), fitted.model.gate(gate_name, costs, horizon)
 
 
 def _replay(stream: PersonStream, policy: Any, gate: Any, fitted: Fitted) -> Outcome:
@@ -109,14 +113,14 @@ def _replay(stream: PersonStream, policy: Any, gate: Any, fitted: Fitted) -> Out
         t_now = max(tick.t_s, filt.t_s or tick.t_s)
         filt.predict(t_now, last)
         result = None
-        if gate.should_call(filt.p_interact, tick.preamble, t_now):
+        if gate.should_call(filt.p_interact, tick.preamble, t_now, tick.kind):
             calls += 1
             if tick.answer is not None and tick.answer.p_interact is not None:
                 result = tick.answer
                 t_now = max(tick.answer_t_s, t_now)
-                q = fitted.model.calibrate(float(tick.answer.p_interact), clip_kind(tick.preamble))
+                q = fitted.model.calibrate(float(tick.answer.p_interact), tick.kind)
                 filt.update(q, t_now)
-        choice = policy.decide(filt.p_interact, result)
+        choice = policy.decide(filt.p_interact, result, after_preamble=tick.kind != TICK)
         if choice.action is not Action.PROBE:
             return Outcome(choice.action, t_now, calls, False, choice.why)
         last = Action.PROBE
@@ -181,13 +185,15 @@ def evaluate_streams(
     costs: Costs,
     policies: Iterable[str] = ("prompt", "threshold", "pomdp"),
     gates: Iterable[str] = ("preamble", "voi", "both"),
+    horizon: int = 1,
 ) -> list[PolicyRow]:
-    """One row per policy x gate; the paper's pipeline first."""
+    """One row per policy x gate; the paper's pipeline first. ``horizon``: the VoI gates'
+    look-ahead (answers)."""
     combos = [(p, g) for p in policies for g in gates]
     combos.sort(key=lambda c: c != PAPER)
     rows = []
     for pol_name, gate_name in combos:
-        policy, gate = _build(pol_name, gate_name, fitted, costs)
+        policy, gate = _build(pol_name, gate_name, fitted, costs, horizon)
         outcomes = [_replay(s, policy, gate, fitted) for s in streams]
         rows.append(score(pol_name, gate_name, streams, outcomes))
         logger.info("%s/%s: %s", pol_name, gate_name, rows[-1])
@@ -228,31 +234,39 @@ def fit_on_train(
 ) -> Fitted:
     """Calibrator, priors, sensor model, transitions and preamble ratios from train people."""
     p_raw, y, kinds = _answers(streams, with_kinds=True)
+    groups = _answer_groups(streams)
     if p_raw.size == 0 or len(set(y.tolist())) < 2:
         raise EvaluationError(
             "eval policies: the train split gave no Stage II answers of both classes; "
             "simulate more episodes (readtheroom simulate --episodes ...)"
         )
     if calibrate:
-        choice = choose_calibrator(p_raw, y)
+        choice = choose_calibrator(p_raw, y, groups=groups)
         cal, cal_name = choice.calibrator, choice.name
-        cv = {"cv_brier": dict(choice.cv_brier), "cv_ece": dict(choice.cv_ece)}
+        cv = {
+            "cv_brier": dict(choice.cv_brier),
+            "cv_ece": dict(choice.cv_ece),
+            "cv_folds": f"by recording day ({len(set(groups.tolist()))} groups)",
+        }
     else:
         cal, cal_name, cv = IdentityCalibrator().fit(p_raw, y), "identity", {}
     clip_rate = float(np.clip(y.mean(), 0.01, 0.99))
     pooled = DecisionModel(calibrator=cal, bridge_prior=clip_rate)
     kind_cals, kind_priors = {}, {}
-    for kind in (TICK, *(k.value for k in TriggerKind)):
+    for kind in (TICK, FOLLOWUP, *(k.value for k in TriggerKind)):
         m = kinds == kind
         n_min = int(min(y[m].sum(), (1 - y[m]).sum())) if m.any() else 0
         if calibrate and n_min >= min_per_kind:
-            kind_cals[kind] = choose_calibrator(p_raw[m], y[m]).calibrator
+            kind_cals[kind] = choose_calibrator(p_raw[m], y[m], groups=groups[m]).calibrator
             kind_priors[kind] = float(y[m].mean())
     pooled = replace(pooled, kind_calibrators=kind_cals, kind_priors=kind_priors)
     q = np.array([pooled.calibrate(float(v), str(k)) for v, k in zip(p_raw, kinds, strict=True)])
     kind_sensors = {
         k: SensorModel.fit(q[kinds == k], y[kinds == k], n_bins=sensor_bins) for k in kind_cals
     }
+    at_preamble = np.isin(kinds, [k.value for k in TriggerKind])
+    if at_preamble.any():
+        kind_sensors[PREAMBLE] = SensorModel.fit(q[at_preamble], y[at_preamble], n_bins=sensor_bins)
     person_rate = float(np.clip(np.mean([s.interact for s in streams]), 0.01, 0.99))
     transitions = TransitionModel.fit(annotation_sequences)
     model = DecisionModel(
@@ -266,15 +280,64 @@ def fit_on_train(
         kind_calibrators=kind_cals,
         kind_priors=kind_priors,
         kind_sensors=kind_sensors,
+        preamble_rate=preamble_rate(streams),
     )
+    # Diagnostic only: the evidence weight the belief's log loss would pick. Fitted weights
+    # (0.4-0.7 on the simulator) calibrate the belief better but leave the one-step gate
+    # nothing to buy, so the model keeps w = 1 (docs/decisions.md has the measurements).
+    weight, losses = fit_evidence_weight(streams, model)
     info = {
         "calibrator": cal_name,
         "kind_calibrators": {k: type(c).__name__ for k, c in kind_cals.items()},
         **cv,
+        "evidence_weight_by_log_loss": weight,
+        "belief_log_loss_by_evidence_weight": losses,
         "train_clips": int(p_raw.size),
         "train_interact_rate": float(y.mean()),
     }
     return Fitted(model, info)
+
+
+#: Evidence weights tried by :func:`fit_evidence_weight`.
+EVIDENCE_WEIGHTS: tuple[float, ...] = (0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
+
+
+def belief_log_loss(streams: Iterable[PersonStream], model: DecisionModel) -> float:
+    """Mean log loss of the person's belief just after each answer (prequential: each
+    belief sees only the answers before it), every answer of every tick folded in."""
+    losses = []
+    for s in streams:
+        filt = model.new_filter()
+        filt.reset(s.t_first_s)
+        for t in s.ticks:
+            if t.answer is None or t.answer.p_interact is None:
+                continue
+            t_s = max(t.answer_t_s, filt.t_s if filt.t_s is not None else t.answer_t_s)
+            filt.predict(t_s, Action.PROBE)
+            b = filt.update(model.calibrate(float(t.answer.p_interact), t.kind), t_s)
+            losses.append(-np.log(b if s.interact else 1.0 - b))
+    return float(np.mean(losses)) if losses else float("nan")
+
+
+def fit_evidence_weight(
+    streams: Sequence[PersonStream],
+    model: DecisionModel,
+    weights: Sequence[float] = EVIDENCE_WEIGHTS,
+) -> tuple[float, dict[str, float]]:
+    """The ``BayesBridge`` evidence weight with the lowest belief log loss on ``streams``."""
+    losses = {w: belief_log_loss(streams, replace(model, evidence_weight=w)) for w in weights}
+    best = min(losses, key=lambda w: (losses[w], -w))  # ties: the larger weight
+    return float(best), {f"{w:g}": v for w, v in losses.items()}
+
+
+def _answer_groups(streams: Iterable[PersonStream]) -> np.ndarray:
+    """Per answer (as :func:`_answers` orders them), its recording day, or its episode
+    where the day is unknown: the folds a calibrator is chosen on."""
+    out = []
+    for s in streams:
+        group = f"day {s.day}" if s.day is not None else s.episode_id
+        out += [group for t in s.ticks if t.answer is not None and t.answer.p_interact is not None]
+    return np.asarray(out, dtype=object)
 
 
 def _answers(streams: Iterable[PersonStream], with_kinds: bool = False) -> Any:
@@ -285,7 +348,7 @@ def _answers(streams: Iterable[PersonStream], with_kinds: bool = False) -> Any:
             if t.answer is not None and t.answer.p_interact is not None:
                 p.append(float(t.answer.p_interact))
                 y.append(float(s.interact))
-                k.append(clip_kind(t.preamble))
+                k.append(t.kind)
     arrays = np.asarray(p, dtype=float), np.asarray(y, dtype=float)
     return (*arrays, np.asarray(k, dtype=object)) if with_kinds else arrays
 
@@ -304,6 +367,17 @@ def preamble_ratios(
                 hits[s.interact] += t.preamble is not None and t.preamble.kind is kind
         out[kind] = float((hits[True] / n[True]) / (hits[False] / n[False]))
     return out
+
+
+def preamble_rate(streams: Sequence[PersonStream], alpha: float = 1.0) -> tuple[float, float]:
+    """Per tick, ``P(a preamble of any kind | I)`` and ``P(... | N)``, Laplace-smoothed."""
+    hits = {True: alpha, False: alpha}
+    n = {True: 2 * alpha, False: 2 * alpha}
+    for s in streams:
+        for t in s.ticks:
+            n[s.interact] += 1
+            hits[s.interact] += t.preamble is not None
+    return hits[True] / n[True], hits[False] / n[False]
 
 
 def _kind_q(model: DecisionModel, p_raw: float, kind: str) -> float:
@@ -382,25 +456,41 @@ def plot_rows(
         curves.setdefault((sw["policy"], sw["gate"]), []).append(
             (sw["vlm_calls"], sw["intrusions"] + sw["misses"])
         )
+    styles = {"voi": ":", "both": "--"}
     for (pol, gate), pts in curves.items():
         xs, ys = zip(*sorted(pts), strict=True)
-        ax.plot(xs, ys, ls=":", lw=1, c=colours.get(pol, "k"), label=f"{pol}/{gate}, c_vlm sweep")
-    for r in rows:
+        ax.plot(
+            xs, ys, ls=styles.get(gate, ":"), lw=1, c=colours.get(pol, "k"),
+            label=f"{pol}/{gate}, c_vlm sweep",
+        )  # fmt: skip
+    # Combinations that land on the same point share one label; the paper's is drawn last.
+    at: dict[tuple[int, int], list[PolicyRow]] = {}
+    for r in sorted(rows, key=lambda r: (r.policy, r.gate) == PAPER):
+        at.setdefault((r.vlm_calls, r.errors), []).append(r)
         ax.scatter(
             r.vlm_calls,
             r.errors,
             marker=markers.get(r.gate, "x"),
             c=colours.get(r.policy, "k"),
-            s=80 if (r.policy, r.gate) == PAPER else 50,
+            s=110 if (r.policy, r.gate) == PAPER else 50,
             edgecolors="k" if (r.policy, r.gate) == PAPER else "none",
+            zorder=3 if (r.policy, r.gate) == PAPER else 2,
         )
+    placed: list[tuple[int, int]] = []
+    for (x, y), here in sorted(at.items()):
+        names = ", ".join(f"{r.policy}/{r.gate}" for r in here)
+        paper = any((r.policy, r.gate) == PAPER for r in here)
+        # neighbours on the same level: stack the labels downwards instead of overprinting
+        crowd = sum(abs(x - px) < 12 and abs(y - py) <= 1 for px, py in placed)
+        placed.append((x, y))
         ax.annotate(
-            f"{r.policy}/{r.gate}\nacc {r.accuracy:.2f}",
-            (r.vlm_calls, r.errors),
+            f"{names}{' (paper)' if paper else ''}\nacc {here[0].accuracy:.2f}",
+            (x, y),
             textcoords="offset points",
-            xytext=(5, 4),
+            xytext=(6, 4 - 22 * crowd),
             fontsize=7,
         )
+    ax.margins(x=0.2)  # room for the labels right of the points
     ax.set_xlabel("VLM calls on the test split")
     ax.set_ylabel("intrusions + misses")
     ax.set_title("Decision quality against VLM calls (paper's pipeline circled)")

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from readtheroom.decisions.voi import clip_kind
 from readtheroom.errors import ReadTheRoomError
 from readtheroom.evaluation.policies import PersonStream, Tick
 from readtheroom.records import Action, Clip, PreambleEvent, ReasoningResult, TriggerKind
@@ -64,6 +65,7 @@ class _Pending:
     t_s: float
     preamble: PreambleEvent | None
     ctx: Any  # stage2.ClipContext
+    kind: str  # decisions.voi.clip_kind
 
 
 def build_streams(
@@ -130,8 +132,11 @@ async def _episode_streams(
         if not ends:
             continue
         people[person.person_id] = (person, ends)
+        triggers = sorted(e.t_trigger_s for e in mine)
         for i, t in enumerate(ends):
             pre = by_tick.get(t)
+            before = [x for x in triggers if x < t - TICK_S + 1e-9]
+            kind = clip_kind(pre, t, before[-1] if before else None)
             if pre is not None:
                 ctx = ClipContext.for_event(pre, kp, fps)
             else:
@@ -141,7 +146,7 @@ async def _episode_streams(
                 )  # fmt: skip
                 rows = track[(track["t_s"] >= t - TICK_S - 1e-6) & (track["t_s"] < t)]
                 ctx = ClipContext(tick_event, rows.reset_index(drop=True), fps, (), t - TICK_S, t)
-            pending.append(_Pending(person.person_id, i, t, pre, ctx))
+            pending.append(_Pending(person.person_id, i, t, pre, ctx, kind))
 
     async def answer(p: _Pending) -> ReasoningResult | None:
         ev = p.ctx.event
@@ -164,7 +169,7 @@ async def _episode_streams(
     answers = await asyncio.gather(*(answer(p) for p in pending))
     ticks: dict[int, list[Tick]] = {pid: [] for pid in people}
     for p, res in zip(pending, answers, strict=True):
-        ticks[p.person].append(Tick(p.t_s, p.preamble, res, max(p.t_s, p.ctx.t_end_s)))
+        ticks[p.person].append(Tick(p.t_s, p.preamble, res, max(p.t_s, p.ctx.t_end_s), p.kind))
     out = []
     for pid, (person, ends) in people.items():
         t_dec, seq = _annotation_views(ann, pid)
@@ -175,6 +180,7 @@ async def _episode_streams(
             ends[0] - TICK_S,
             tuple(ticks[pid]),
             t_dec,
+            ep.day,
         )
         out.append((stream, seq))
     return out

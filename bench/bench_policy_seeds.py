@@ -1,0 +1,126 @@
+"""``eval policies`` over several simulated deployments, and the design choices behind the
+defaults (clip kinds, c_probe, evidence weight, VoI horizon), each measured the same way.
+
+.venv/bin/python -m bench.bench_policy_seeds [--seeds 0 1 2 3] [--work DIR]
+
+Per seed: simulate the default café (keypoints only), train the Stage I model, build the
+per-person streams once (Stage I + the heuristic Stage II on every tick), then replay:
+
+- the nine policy x gate rows with the defaults (test split);
+- the same without clip kinds (every plain clip one ``tick`` sensor: session 1's model);
+- the VoI gates with look-ahead 2 and 3;
+- the model with the evidence weight its train log loss picks;
+- ``c_probe`` in {0.05, 0.02, 0.01, 0.005} on the train split (how the default was chosen).
+
+Prints one JSON document; docs/decisions.md has the tables.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+from dataclasses import asdict, replace
+from pathlib import Path
+from typing import Any
+
+from readtheroom.decisions import Costs
+from readtheroom.decisions.voi import TICK
+from readtheroom.evaluation.policies import (
+    Fitted,
+    PersonStream,
+    calibration_report,
+    evaluate_streams,
+    fit_on_train,
+)
+
+
+def _streams(work: Path, seed: int) -> tuple[list[PersonStream], Any, list[PersonStream]]:
+    from readtheroom.evaluation.policy_streams import build_streams
+    from readtheroom.formats import read_dataset
+    from readtheroom.sim import simulate
+    from readtheroom.stage1 import GateConfig, train_detector
+    from readtheroom.stage2 import Reasoner, create_backend
+
+    ds_dir = work / f"sim{seed}"
+    simulate(ds_dir, keypoints_only=True, seed=seed, jobs=2)
+    detector = train_detector(ds_dir).detector
+    ds = read_dataset(ds_dir)
+    reasoner = Reasoner(create_backend("heuristic"), strategy="consistency", seed=0)
+    cfg = GateConfig(fps=ds.fps)
+    train, sequences = build_streams(ds, ds.split("train"), detector, reasoner, cfg)
+    test, _ = build_streams(ds, ds.split("test"), detector, reasoner, cfg)
+    return train, sequences, test
+
+
+def _no_kinds(streams: list[PersonStream]) -> list[PersonStream]:
+    """Every plain clip as one ``tick`` sensor (follow-up clips not told apart)."""
+    return [
+        replace(s, ticks=tuple(replace(t, kind=TICK) if t.preamble is None else t for t in s.ticks))
+        for s in streams
+    ]
+
+
+def _short(rows: list[Any]) -> dict[str, list[int]]:
+    return {f"{r.policy}/{r.gate}": [r.vlm_calls, r.errors] for r in rows}
+
+
+def one_seed(work: Path, seed: int) -> dict[str, Any]:
+    train, sequences, test = _streams(work, seed)
+    fitted = fit_on_train(train, sequences)
+    costs = Costs()
+    cal = calibration_report(fitted, test)
+    rows = evaluate_streams(test, fitted, costs)
+    plain = fit_on_train(_no_kinds(train), sequences)
+    w = float(fitted.calibration["evidence_weight_by_log_loss"])
+    m = fitted.model
+    tempered = Fitted(
+        replace(
+            m,
+            evidence_weight=w,
+            sensor=m.sensor.tempered(w),
+            kind_sensors={k: v.tempered(w) for k, v in m.kind_sensors.items()},
+        )
+    )
+    voi = ("voi", "both")
+    return {
+        "seed": seed,
+        "test_people": len(test),
+        "test_interactants": sum(s.interact for s in test),
+        "calibrator": cal["calibrator"],
+        "ece_raw": cal["ece_raw"],
+        "ece_calibrated": cal["ece_calibrated"],
+        "cv_ece_by_day": cal["cv_ece"][cal["calibrator"]],
+        "train_interact_rate": cal["train_interact_rate"],
+        "test_interact_rate": cal["test_interact_rate"],
+        "rows": [asdict(r) for r in rows],
+        "calls_errors": _short(rows),
+        "without_clip_kinds": _short(evaluate_streams(_no_kinds(test), plain, costs)),
+        "horizon_2": _short(evaluate_streams(test, fitted, costs, gates=voi, horizon=2)),
+        "horizon_3": _short(evaluate_streams(test, fitted, costs, gates=voi, horizon=3)),
+        "evidence_weight": w,
+        "evidence_weight_fitted": _short(evaluate_streams(test, tempered, costs)),
+        "c_probe_on_train": {
+            f"{c:g}": _short(
+                evaluate_streams(
+                    train, fitted, replace(costs, c_probe=c), ("threshold", "pomdp"), voi
+                )
+            )
+            for c in (0.05, 0.02, 0.01, 0.005)
+        },
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3])
+    ap.add_argument("--work", type=Path, default=None, help="keep the datasets here")
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        work = args.work or Path(tmp)
+        out = [one_seed(work, s) for s in args.seeds]
+    print(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
