@@ -13,6 +13,7 @@ BENCHES = (
     "bench.bench_stage2",
     "bench.bench_engine",
     "bench.bench_decisions",
+    "bench.bench_policy_seeds",
 )
 
 if __name__ == "__main__":

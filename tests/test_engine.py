@@ -255,24 +255,81 @@ def test_engine_with_a_fitted_decision_model(sim_bags, sim_model, tmp_path):
     path = tmp_path / "decision_model.json"
     path.write_text(json.dumps(model.to_dict()))
     ds, episodes = _episodes(sim_bags)
-    ep = episodes[0]
-    cfg = dataclasses.replace(
-        _config(sim_model, ds, ep), policy="pomdp", gate_kind="both", decision_model_path=path
+    plain = 0
+    for ep in episodes:
+        cfg = dataclasses.replace(
+            _config(sim_model, ds, ep), policy="pomdp", gate_kind="both", decision_model_path=path
+        )
+        out = tmp_path / ep.episode_id
+        result = run_recording(ds.path(ep, "bag"), cfg, out)
+        rows = read_jsonl(out / "decisions.jsonl")
+        staged = [r for r in rows if r["event_id"]]
+        assert result.calls["total"] == len(staged)
+        # The cold regime or the follow-up one: every staged decision says which it used.
+        assert all("cold" in r["why"] or "after a preamble" in r["why"] for r in staged)
+        # A plain clip is only ever asked for in a preamble's follow-up window, after the
+        # step that held the preamble.
+        events = read_jsonl(out / "events.jsonl")
+        triggers: dict[int, list[float]] = {}
+        for e in events:
+            if "-tick-" not in e["event_id"]:
+                triggers.setdefault(e["track_id"], []).append(e["t_trigger_s"])
+        for e in events:
+            if "-tick-" in e["event_id"]:
+                plain += 1
+                before = [t for t in triggers.get(e["track_id"], []) if t <= e["t_start_s"]]
+                assert before and e["t_end_s"] - max(before) <= model.followup_s
+    assert plain > 0  # the six episodes ask for some
+
+
+def test_streaming_engine_follows_the_policy_replay(sim_bags, sim_model, tmp_path):
+    """`eval policies` replays per-person streams by the engine's rules; the engine, run
+    offline, makes the same calls and decisions for (nearly) every person."""
+    import dataclasses
+
+    from readtheroom.decisions import Costs, DecisionModel, SensorModel, TransitionModel
+    from readtheroom.evaluation.policies import Fitted, run_person
+    from readtheroom.evaluation.policy_streams import build_streams
+    from readtheroom.stage1 import GateConfig, GazeShiftDetector
+    from readtheroom.stage2 import Reasoner, create_backend
+
+    model = DecisionModel(
+        prior_interact=0.35,
+        bridge_prior=0.45,
+        sensor=SensorModel.symmetric(0.6),
+        transitions=TransitionModel(),
+        kind_sensors={
+            "tick": SensorModel.symmetric(0.5),
+            "gaze": SensorModel.symmetric(0.75),
+            "proxemic": SensorModel.symmetric(0.6),
+            "followup": SensorModel.symmetric(0.8),
+        },
     )
-    result = run_recording(ds.path(ep, "bag"), cfg, tmp_path / "run")
-    rows = read_jsonl(tmp_path / "run" / "decisions.jsonl")
-    staged = [r for r in rows if r["event_id"]]
-    assert result.calls["total"] == len(staged)
-    # The cold regime or the follow-up one: every staged decision says which it used.
-    assert all("cold" in r["why"] or "after a preamble" in r["why"] for r in staged)
-    # A plain clip is only ever asked for in a preamble's follow-up window.
-    events = read_jsonl(tmp_path / "run" / "events.jsonl")
-    assert any("-tick-" in e["event_id"] for e in events)  # this episode has one
-    triggers = {}
-    for e in events:
-        if "-tick-" not in e["event_id"]:
-            triggers.setdefault(e["track_id"], []).append(e["t_trigger_s"])
-    for e in events:
-        if "-tick-" in e["event_id"]:
-            before = [t for t in triggers.get(e["track_id"], []) if t <= e["t_end_s"]]
-            assert before and e["t_end_s"] - max(before) <= model.followup_s
+    path = tmp_path / "decision_model.json"
+    path.write_text(json.dumps(model.to_dict()))
+    ds, episodes = _episodes(sim_bags)
+    reasoner = Reasoner(create_backend("heuristic"), strategy="consistency", seed=0)
+    detector = GazeShiftDetector.load(sim_model)
+    streams, _ = build_streams(ds, episodes, detector, reasoner, GateConfig(fps=ds.fps))
+    agree, total = 0, 0
+    for ep in episodes:
+        cfg = dataclasses.replace(
+            _config(sim_model, ds, ep), policy="threshold", gate_kind="voi",
+            decision_model_path=path,
+        )  # fmt: skip
+        run_recording(ds.path(ep, "bag"), cfg, tmp_path / ep.episode_id)
+        rows = read_jsonl(tmp_path / ep.episode_id / "decisions.jsonl")
+        for s in (s for s in streams if s.episode_id == ep.episode_id):
+            mine = sorted((r for r in rows if r["track_id"] == s.person_id), key=lambda r: r["t_s"])
+            first = next((r for r in mine if r["action"] != "probe"), None)
+            calls = sum(
+                1 for r in mine if r["event_id"] and (first is None or r["t_s"] <= first["t_s"])
+            )
+            engine = (first["action"] if first else "leave", calls)
+            o = run_person(s, "threshold", "voi", Fitted(model), Costs())
+            agree += engine == (o.action.value, o.vlm_calls)
+            total += 1
+    # All 16 people of this fixture agree, 73 of 74 on the default test split: the replay
+    # weighs a preamble's call at the end of its 2 s step, the engine at the trigger, which
+    # can differ when an earlier answer lands in between.
+    assert total >= 10 and agree >= 0.9 * total

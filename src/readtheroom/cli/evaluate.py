@@ -1,4 +1,4 @@
-"""``readtheroom eval {stage1,stage2,policies}``: one parent command, one module per kind."""
+"""``readtheroom eval {stage1,stage2,policies,decisions}``: one parent command, one module per kind."""
 
 from __future__ import annotations
 
@@ -7,12 +7,12 @@ import importlib
 from typing import Any
 
 # Each module exposes ``register(subparsers)`` like the top-level command modules.
-EVAL_MODULES: tuple[str, ...] = ("eval_stage1", "eval_stage2", "eval_policies")
+EVAL_MODULES: tuple[str, ...] = ("eval_stage1", "eval_stage2", "eval_policies", "eval_decisions")
 
 
 def register(sub: Any) -> None:
     parser: argparse.ArgumentParser = sub.add_parser(
-        "eval", help="evaluate a stage against annotations (stage1, stage2, policies)"
+        "eval", help="evaluate a stage against annotations (stage1, stage2, policies, decisions)"
     )
     kinds = parser.add_subparsers(dest="eval_kind", metavar="KIND", required=True)
     for name in EVAL_MODULES:

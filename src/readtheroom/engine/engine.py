@@ -99,6 +99,8 @@ class Engine:
             config.gate_kind,
             load_decision_model(config.decision_model_path),
             recording=config.recording,
+            far_m=config.gate.far_m,
+            fps=fps,
         )
         self.gated_out: list[PreambleEvent] = []
         self.clip_dir = config.clip_dir
@@ -117,6 +119,11 @@ class Engine:
         self.latest_people: FramePeople | None = None
         self.latest_action: dict[int, Action] = {}
         self.frame_times_s: list[float] = []
+        # Offline (not paced to real time): a gate that calls on plain clips (voi, both)
+        # waits for the answers in flight before each frame's 2 s steps, as if every
+        # answer came when its clip ended; otherwise how many calls it makes would depend
+        # on how fast the machine is. `run_recording` sets it unless --realtime.
+        self.wait_for_answers = False
         self._loop = BackgroundLoop()
 
     # -- the frame loop -------------------------------------------------------------
@@ -148,6 +155,8 @@ class Engine:
                 self._start(event)
             else:
                 self.gated_out.append(event)
+        if self.wait_for_answers and self.decider.ticks and self._futures:
+            self._drain(time.monotonic() + 600.0)
         for tick in self.decider.due_ticks(people):
             self.events.append(tick)
             self._start(tick)
@@ -163,23 +172,40 @@ class Engine:
         return self._take_ready()
 
     def close(self, timeout_s: float = 600.0) -> list[Decision]:
-        """Cut the clips still waiting for their padding, then wait for Stage II."""
-        self._launch_due(float("inf"))
+        """Cut the clips still waiting for their padding and wait for Stage II; then ask
+        for the plain clips of the last, unfinished 2 s steps (their gate sees the answers
+        just collected) and wait for those."""
         deadline = time.monotonic() + timeout_s
+        self._launch_due(float("inf"))
+        finished = self._drain(deadline)
+        if finished:
+            for tick in self.decider.final_ticks():
+                self.events.append(tick)
+                self._start(tick)
+            self._launch_due(float("inf"))
+            self._drain(deadline)
+        self._loop.close()
+        return self._take_ready()
+
+    def _drain(self, deadline: float) -> bool:
+        """Wait (until ``deadline``) for the Stage II jobs in flight and collect them."""
+        finished = True
         for _pending, fut in list(self._futures):
             remaining = max(0.0, deadline - time.monotonic())
             done, _ = concurrent.futures.wait([fut], timeout=remaining)
             if not done:  # a crash inside the job is reported by _collect, not here
-                log.warning("Stage II still busy after %.0f s; giving up on the rest", timeout_s)
+                log.warning("Stage II still busy at the deadline; giving up on the rest")
+                finished = False
                 break
         self._collect()
-        self._loop.close()
-        return self._take_ready()
+        return finished
 
     # -- internals ------------------------------------------------------------------
     def _clip_window(self, event: PreambleEvent) -> tuple[float, float]:
         from readtheroom.stage2 import clip_window
 
+        if self.decider.is_plain_clip(event):  # the last 2 s, as `eval policies` replays it
+            return max(0.0, event.t_start_s), event.t_end_s
         return clip_window(event, pad_s=self.config.pad_s, proxemic_s=self.config.proxemic_s)
 
     def _start(self, event: PreambleEvent) -> None:
@@ -239,6 +265,7 @@ class Engine:
             green,
             pad_s=self.config.pad_s,
             proxemic_s=self.config.proxemic_s,
+            window=(p.start_s, p.end_s),
         )
         try:
             clip = await asyncio.wrap_future(clip_future)

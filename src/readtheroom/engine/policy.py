@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import json
 import math
+import statistics
+from collections import deque
 from pathlib import Path
 
 from readtheroom.decisions import Costs, DecisionModel
@@ -17,7 +19,8 @@ from readtheroom.decisions.belief import BeliefFilter
 from readtheroom.decisions.policies import Choice
 from readtheroom.decisions.voi import TICK, clip_kind
 from readtheroom.errors import ConfigError
-from readtheroom.records import Action, FramePeople, PreambleEvent, ReasoningResult, TriggerKind
+from readtheroom.records import Action, FramePeople, PreambleEvent, ReasoningResult
+from readtheroom.stage2.context import plain_clip_event
 
 TICK_S = 2.0
 
@@ -46,6 +49,8 @@ class DecisionLayer:
         model: DecisionModel | None = None,
         costs: Costs | None = None,
         recording: str = "",
+        far_m: float = 4.0,
+        fps: float = 15.0,
     ) -> None:
         self.model = model or DecisionModel()
         self.costs = costs or Costs()
@@ -53,12 +58,18 @@ class DecisionLayer:
         self.policy = self.model.policy(policy, self.costs)
         self.gate = self.model.gate(gate, self.costs)
         self.recording = recording
+        self.far_m = far_m  # Stage I's range: no plain clip of a person beyond it
+        self.frame_s = 1.0 / fps
+        # per person, (t_s, distance_m) of the last 2 s of frames they were seen in
+        self._seen: dict[int, deque[tuple[float, float]]] = {}
         self._filters: dict[int, BeliefFilter] = {}
         self._last_action: dict[int, Action] = {}
         self._next_tick: dict[int, float] = {}
         self._last_call: dict[int, float] = {}
         self._last_preamble: dict[int, float] = {}
         self._tick_kinds: dict[str, str] = {}  # event id of a plain clip -> its sensor kind
+        self._in_flight: dict[int, int] = {}  # calls per person not answered yet
+        self._decided: set[int] = set()  # people the robot approached or left
 
     @property
     def ticks(self) -> bool:
@@ -77,7 +88,7 @@ class DecisionLayer:
 
     def belief(self, track_id: int, t_s: float) -> float:
         filt, t = self._filter(track_id, t_s)
-        return filt.predict(t, self._last_action.get(track_id))
+        return filt.predict(t, self._last_action.get(track_id, Action.PROBE))
 
     def kind(self, event: PreambleEvent | None, track_id: int, t_s: float) -> str:
         """The sensor kind of the clip a call would send now (``decisions.voi.clip_kind``)."""
@@ -87,53 +98,104 @@ class DecisionLayer:
         kind = self.kind(event, track_id, t_s)
         return self.gate.should_call(self.belief(track_id, t_s), event, t_s, kind)
 
+    def is_plain_clip(self, event: PreambleEvent) -> bool:
+        """Whether ``event`` is a plain clip this layer asked for (its clip is exactly
+        ``[t_start_s, t_end_s)``, the last 2 s, with no padding)."""
+        return event.event_id in self._tick_kinds
+
     def due_ticks(self, people: FramePeople) -> list[PreambleEvent]:
-        """Plain 2 s clips the value-of-information gate asks for (no preamble)."""
+        """Plain 2 s clips the value-of-information gate asks for (no preamble).
+
+        Steps end on the 2 s grid of recording time; a step's clip ``[end - 2, end)`` is
+        due with the frame just before ``end``, for everyone seen during it (also someone
+        who has just left the view: their last 2 s). None for a person the robot already
+        approached or left, or whose last call is unanswered (the gate judges the next
+        answer on a belief that holds the previous one), or whose median distance over the
+        step is beyond ``far_m``, or whose preamble fired in the step (then that
+        preamble's clip was the step's candidate, called or not): as `eval policies`
+        replays it.
+        """
         if not self.ticks:
             return []
-        out = []
         t = people.t_s
         for p in people.people:
-            due = self._next_tick.setdefault(p.track_id, t + TICK_S)
-            if t + 1e-9 < due:
+            seen = self._seen.setdefault(p.track_id, deque())
+            seen.append((t, p.distance_m))
+            while seen and seen[0][0] <= t - TICK_S - 1e-9:
+                seen.popleft()
+            if p.track_id not in self._next_tick:  # first seen: the belief's clock starts
+                self._next_tick[p.track_id] = (math.floor(t / TICK_S + 1e-9) + 1) * TICK_S
+                self._filter(p.track_id, t)
+        return self._steps_until(t + self.frame_s)
+
+    def final_ticks(self) -> list[PreambleEvent]:
+        """At the end of a recording: the steps nobody's frames completed yet."""
+        if not self.ticks:
+            return []
+        return self._steps_until(math.inf)
+
+    def _steps_until(self, t_s: float) -> list[PreambleEvent]:
+        out = []
+        for track, due in list(self._next_tick.items()):
+            if t_s + 1e-9 < due:
                 continue
-            self._next_tick[p.track_id] = due + TICK_S
-            if t - self._last_call.get(p.track_id, -math.inf) < TICK_S:
+            seen = self._seen.get(track)
+            if not seen or seen[-1][0] < due - TICK_S - 1e-9:  # gone before this step
+                del self._next_tick[track]
+                self._seen.pop(track, None)
                 continue
-            if self.wants_call(None, p.track_id, t):
-                out.append(
-                    tick := PreambleEvent(
-                        event_id=f"{self.recording or 'live'}-p{p.track_id}-tick-{round(t * 1000):07d}ms",
-                        track_id=p.track_id,
-                        kind=TriggerKind.GAZE,
-                        t_start_s=t - TICK_S,
-                        t_end_s=t,
-                        t_trigger_s=t,
-                        score=0.0,
-                        distance_m=p.distance_m,
-                        recording=self.recording,
-                    )
-                )
-                self._tick_kinds[tick.event_id] = self.kind(None, p.track_id, t)
-                self._last_call[p.track_id] = t
+            self._next_tick[track] = due + TICK_S
+            in_step = [d for ts, d in seen if due - TICK_S - 1e-9 < ts < due]
+            if in_step and (tick := self._step(track, due, in_step)) is not None:
+                out.append(tick)
         return out
 
+    def _step(self, track: int, due: float, distances: list[float]) -> PreambleEvent | None:
+        if due - self._last_call.get(track, -math.inf) < TICK_S:
+            return None
+        if track in self._decided or self._in_flight.get(track, 0) > 0:
+            return None
+        finite = [d for d in distances if math.isfinite(d)]
+        if not finite or not statistics.median(finite) <= self.far_m:
+            return None  # beyond range, or no depth reading
+        if self._last_preamble.get(track, -math.inf) > due - TICK_S + 1e-9:
+            return None  # this step's candidate was that preamble's clip
+        if not self.wants_call(None, track, due):
+            return None
+        tick = plain_clip_event(self.recording, track, due, statistics.median(finite))
+        self._tick_kinds[tick.event_id] = self.kind(None, track, due)
+        self._called(track, due)
+        return tick
+
+    def _called(self, track_id: int, t_s: float) -> None:
+        self._last_call[track_id] = t_s
+        self._in_flight[track_id] = self._in_flight.get(track_id, 0) + 1
+
     def admit(self, event: PreambleEvent) -> bool:
-        """Whether a Stage I event is worth its VLM call under the gate. Every event, called
-        or not, opens its person's follow-up window."""
-        ok = self.wants_call(event, event.track_id, event.t_trigger_s)
+        """Whether a Stage I event is worth its VLM call under the gate (the caller then
+        makes the call and hands the answer to :meth:`decide`). Every event, called or not,
+        opens its person's follow-up window. The paper's ``preamble`` gate sends every
+        event; the cost-aware gates send none about a person the robot has approached (the
+        interaction is under way), and a person it left gets a call only at a preamble."""
+        approached = self._last_action.get(event.track_id) is Action.APPROACH
+        ok = not (approached and self.gate_name != "preamble") and self.wants_call(
+            event, event.track_id, event.t_trigger_s
+        )
         last = self._last_preamble.get(event.track_id, -math.inf)
         self._last_preamble[event.track_id] = max(last, event.t_trigger_s)
         if ok:
-            self._last_call[event.track_id] = event.t_trigger_s
+            self._called(event.track_id, event.t_trigger_s)
         return ok
 
     def decide(self, event: PreambleEvent, result: ReasoningResult | None, t_s: float) -> Choice:
         filt, t = self._filter(event.track_id, t_s)
-        filt.predict(t, self._last_action.get(event.track_id))
+        filt.predict(t, self._last_action.get(event.track_id, Action.PROBE))
         kind = self._tick_kinds.get(event.event_id) or clip_kind(event)
         if result is not None and result.p_interact is not None:
             filt.update(self.model.calibrate(result.p_interact, kind), t)
         choice = self.policy.decide(filt.p_interact, result, after_preamble=kind != TICK)
         self._last_action[event.track_id] = choice.action
+        self._in_flight[event.track_id] = max(0, self._in_flight.get(event.track_id, 0) - 1)
+        if choice.action is not Action.PROBE:
+            self._decided.add(event.track_id)
         return choice

@@ -83,6 +83,7 @@ def run_recording(
     with open_recording(recording) as rec:
         fps = rec.fps
         engine = (engine_factory or (lambda c, f: Engine(c, f)))(cfg, fps)
+        engine.wait_for_answers = not realtime  # offline: decisions independent of speed
         frames = _progress(rec.frames(), rec.frame_count, progress, name)
         wall0 = time.perf_counter()
         n = 0

@@ -4,8 +4,11 @@ Per person, the evaluation replays a stream of 2 s *ticks* (while the person is 
 within ``far_m``). At each tick the gate sees the person's current belief and the
 preamble that fired in the tick, if any; a call buys the Stage II answer for the clip the
 engine would send (the preamble's clip, or the last 2 s of the track without one). The
-policy then acts; Approach or Leave ends the person's episode. A person still undecided
-at the last tick is left (the robot moves on): that counts as a miss for an interactant.
+answer arrives when the clip ends (a gaze clip runs 2 s past its preamble), and the
+policy acts on it then; Approach or Leave ends the person's episode. A person still
+undecided after the last answer is left (the robot moves on): that counts as a miss for
+an interactant. The replay follows the streaming engine's rules (``engine/policy.py``),
+and ``eval decisions`` scores what the engine actually did, so the two can be compared.
 
 Answers are computed once per tick and shared by all combinations, so every combination
 sees the same Stage II behaviour and differs only in when it asks and what it does.
@@ -104,29 +107,56 @@ def _build(
 
 
 def _replay(stream: PersonStream, policy: Any, gate: Any, fitted: Fitted) -> Outcome:
+    """One person, in time order, as the streaming engine sees them: a call's answer
+    exists only from its ``answer_t_s`` on (a gaze clip waits for its padding), the policy
+    acts when an answer arrives, and no plain clip is asked for while a call is still
+    unanswered (the engine's ``DecisionLayer`` rule). Preambles are considered regardless."""
     filt = fitted.model.new_filter()
     filt.reset(stream.t_first_s)
     calls = 0
-    last = Action.PROBE
+    pending: list[Tick] = []
+
+    def answer(tick: Tick) -> Outcome | None:
+        t = max(tick.answer_t_s, filt.t_s if filt.t_s is not None else tick.answer_t_s)
+        filt.predict(t, Action.PROBE)
+        result = tick.answer if tick.answer is not None else None
+        if result is not None and result.p_interact is not None:
+            filt.update(fitted.model.calibrate(float(result.p_interact), tick.kind), t)
+        choice = policy.decide(filt.p_interact, result, after_preamble=tick.kind != TICK)
+        if choice.action is Action.PROBE:
+            return None
+        return Outcome(choice.action, t, calls, False, choice.why)
+
+    def arrived(by_s: float) -> Outcome | None:
+        for done in sorted((p for p in pending if p.answer_t_s <= by_s), key=_answer_time):
+            pending.remove(done)
+            if (out := answer(done)) is not None:
+                return out
+        return None
+
     t_now = stream.t_first_s
     for tick in stream.ticks:
-        t_now = max(tick.t_s, filt.t_s or tick.t_s)
-        filt.predict(t_now, last)
-        result = None
-        if gate.should_call(filt.p_interact, tick.preamble, t_now, tick.kind):
+        if (out := arrived(tick.t_s)) is not None:
+            return out
+        if tick.preamble is None and pending:
+            continue  # the gate waits for the answer it already asked for
+        t_now = max(tick.t_s, filt.t_s if filt.t_s is not None else tick.t_s)
+        b = filt.predict(t_now, Action.PROBE)
+        if gate.should_call(b, tick.preamble, t_now, tick.kind):
             calls += 1
-            if tick.answer is not None and tick.answer.p_interact is not None:
-                result = tick.answer
-                t_now = max(tick.answer_t_s, t_now)
-                q = fitted.model.calibrate(float(tick.answer.p_interact), tick.kind)
-                filt.update(q, t_now)
-        choice = policy.decide(filt.p_interact, result, after_preamble=tick.kind != TICK)
-        if choice.action is not Action.PROBE:
-            return Outcome(choice.action, t_now, calls, False, choice.why)
-        last = Action.PROBE
+            pending.append(tick)
+            if (out := arrived(t_now)) is not None:  # a plain clip's answer is there at once
+                return out
+    if (out := arrived(float("inf"))) is not None:  # the engine waits for calls in flight
+        return out
+    t_end = max([t_now, filt.t_s or t_now])
     return Outcome(
-        Action.LEAVE, t_now, calls, True, "no decision before the person left: the robot moves on"
+        Action.LEAVE, t_end, calls, True, "no decision before the person left: the robot moves on"
     )
+
+
+def _answer_time(tick: Tick) -> float:
+    return tick.answer_t_s
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,7 @@ import numpy as np
 from readtheroom.decisions.voi import clip_kind
 from readtheroom.errors import ReadTheRoomError
 from readtheroom.evaluation.policies import PersonStream, Tick
-from readtheroom.records import Action, Clip, PreambleEvent, ReasoningResult, TriggerKind
+from readtheroom.records import Action, Clip, PreambleEvent, ReasoningResult
 
 logger = logging.getLogger(__name__)
 
@@ -116,6 +116,7 @@ async def _episode_streams(
     far_m: float,
 ) -> list[tuple[PersonStream, list[tuple[bool, Action | None]]]]:
     from readtheroom.stage2 import ClipContext
+    from readtheroom.stage2.context import plain_clip_event
 
     pending: list[_Pending] = []
     people = {}
@@ -140,12 +141,8 @@ async def _episode_streams(
             if pre is not None:
                 ctx = ClipContext.for_event(pre, kp, fps)
             else:
-                tick_event = PreambleEvent(
-                    f"{ep.episode_id}:{person.person_id}:tick:{t:.0f}", person.person_id,
-                    TriggerKind.GAZE, t - TICK_S, t, t, 0.0, recording=ep.episode_id,
-                )  # fmt: skip
-                rows = track[(track["t_s"] >= t - TICK_S - 1e-6) & (track["t_s"] < t)]
-                ctx = ClipContext(tick_event, rows.reset_index(drop=True), fps, (), t - TICK_S, t)
+                tick_event = plain_clip_event(ep.episode_id, person.person_id, t)
+                ctx = ClipContext.for_event(tick_event, track, fps, window=(t - TICK_S, t))
             pending.append(_Pending(person.person_id, i, t, pre, ctx, kind))
 
     async def answer(p: _Pending) -> ReasoningResult | None:

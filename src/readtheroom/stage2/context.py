@@ -27,6 +27,30 @@ def clip_window(
     return max(0.0, start), end
 
 
+#: A plain clip (no preamble): the last ``PLAIN_CLIP_S`` of a person's track.
+PLAIN_CLIP_S = 2.0
+
+
+def plain_clip_event(
+    recording: str, track_id: int, t_end_s: float, distance_m: float = float("nan")
+) -> PreambleEvent:
+    """The record of a plain clip ``[t_end_s - 2, t_end_s)`` that a value-of-information
+    gate asks for without a preamble. The engine and ``eval policies`` both name it so
+    (``<recording>-p<track>-tick-<ms>ms``): the heuristic's samples are seeded by the id,
+    so the two see the same answer for the same clip. ``kind`` is only a placeholder."""
+    return PreambleEvent(
+        event_id=f"{recording or 'live'}-p{track_id}-tick-{round(t_end_s * 1000):07d}ms",
+        track_id=track_id,
+        kind=TriggerKind.GAZE,
+        t_start_s=t_end_s - PLAIN_CLIP_S,
+        t_end_s=t_end_s,
+        t_trigger_s=t_end_s,
+        score=0.0,
+        distance_m=distance_m,
+        recording=recording,
+    )
+
+
 def in_clip(t_s: Any, start_s: float, end_s: float, fps: float) -> Any:
     """Whether ``t_s`` (a float, an array or a Series) lies in the clip ``[start_s, end_s)``.
 
@@ -72,9 +96,11 @@ class ClipContext:
         *,
         pad_s: float = 2.0,
         proxemic_s: float = 2.0,
+        window: tuple[float, float] | None = None,
     ) -> ClipContext:
-        """The context of ``event`` cut from a whole recording's keypoints table."""
-        start, end = clip_window(event, pad_s=pad_s, proxemic_s=proxemic_s)
+        """The context of ``event`` cut from a whole recording's keypoints table, over
+        ``window`` (start, end) or else the event's :func:`clip_window`."""
+        start, end = window or clip_window(event, pad_s=pad_s, proxemic_s=proxemic_s)
         rows = keypoints[
             (keypoints["track_id"] == event.track_id) & in_clip(keypoints["t_s"], start, end, fps)
         ]
