@@ -329,7 +329,7 @@ def test_streaming_engine_follows_the_policy_replay(sim_bags, sim_model, tmp_pat
             o = run_person(s, "threshold", "voi", Fitted(model), Costs())
             agree += engine == (o.action.value, o.vlm_calls)
             total += 1
-    # All 16 people of this fixture agree, 73 of 74 on the default test split: the replay
-    # weighs a preamble's call at the end of its 2 s step, the engine at the trigger, which
-    # can differ when an earlier answer lands in between.
+    # All 16 people of this fixture agree (and all 74 of the default test split). The
+    # replay's idealisations (each step's distance and preamble from the keypoints table,
+    # not from the frames) could in principle part them for a person now and then.
     assert total >= 10 and agree >= 0.9 * total

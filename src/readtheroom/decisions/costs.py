@@ -36,17 +36,16 @@ class Costs:
     Defaults make the two errors equally bad, as the paper's evaluation (and
     ``eval policies``' intrusions + misses) counts them: a miss forgoes ``r_hit`` and adds
     ``c_miss``, an intrusion costs ``c_intrude``, and ``r_hit + c_miss = c_intrude``, so
-    ``tau* = 1/2``. One probe step (2 s of hovering, a little awkward) costs 2 % of an
-    intrusion, and so does one Stage II call (five analyses, ~10 s of latency budget and a
-    fee). ``c_probe`` was 0.05 at first; replaying the train split (docs/decisions.md)
-    showed the POMDP then leaves nearly everyone at once (53 errors among 165 train
-    people, against 17 at 0.02): waiting for a preamble looked dearer than a miss.
+    ``tau* = 1/2``. One probe step (2 s of hovering, a little awkward) costs 5 % of an
+    intrusion and one Stage II call (five analyses, ~10 s of latency budget and a fee) 2 %.
+    (``c_probe`` was checked on the train splits of four simulated deployments against
+    0.02, 0.01 and 0.005: 0.05 made the fewest errors there; docs/decisions.md.)
     """
 
     r_hit: float = 0.5  # approaching a person who wants to interact
     c_intrude: float = 1.0  # approaching a person without intent
     c_miss: float = 0.5  # leaving a person with intent (beyond forgoing r_hit)
-    c_probe: float = 0.02  # one probe step (2 s) of deferral
+    c_probe: float = 0.05  # one probe step (2 s) of deferral
     c_vlm: float = 0.02  # one Stage II call
 
     def __post_init__(self) -> None:

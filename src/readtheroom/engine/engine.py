@@ -119,10 +119,11 @@ class Engine:
         self.latest_people: FramePeople | None = None
         self.latest_action: dict[int, Action] = {}
         self.frame_times_s: list[float] = []
-        # Offline (not paced to real time): a gate that calls on plain clips (voi, both)
-        # waits for the answers in flight before each frame's 2 s steps, as if every
-        # answer came when its clip ended; otherwise how many calls it makes would depend
-        # on how fast the machine is. `run_recording` sets it unless --realtime.
+        # Offline (not paced to real time): a gate that weighs calls by the belief (voi,
+        # both) waits, at the start of each frame, for the answers launched so far and
+        # applies them in launch order, as if every answer came when its clip ended;
+        # otherwise which calls it makes would depend on how fast the machine is.
+        # `run_recording` sets it unless --realtime.
         self.wait_for_answers = False
         self._loop = BackgroundLoop()
 
@@ -145,6 +146,9 @@ class Engine:
                         why="default: new person, no preamble yet",
                     )
                 )
+        settle = self.wait_for_answers and self.decider.ticks
+        if settle and self._futures:  # every answer launched so far, in launch order
+            self._drain(time.monotonic() + 600.0)
         events = self.gate.update(people)
         self._scores.append((frame.t_s, dict(self.gate.scores)))
         for live in self._live.values():  # clips already being encoded get this frame
@@ -155,13 +159,12 @@ class Engine:
                 self._start(event)
             else:
                 self.gated_out.append(event)
-        if self.wait_for_answers and self.decider.ticks and self._futures:
-            self._drain(time.monotonic() + 600.0)
         for tick in self.decider.due_ticks(people):
             self.events.append(tick)
             self._start(tick)
         self._launch_due(frame.t_s)
-        self._collect()
+        if not settle:  # settled runs collect at the next frame's start, never by a race
+            self._collect()
         self.frame_times_s.append(time.perf_counter() - t0)
         return self._take_ready()
 

@@ -123,9 +123,8 @@ class DecisionLayer:
             seen.append((t, p.distance_m))
             while seen and seen[0][0] <= t - TICK_S - 1e-9:
                 seen.popleft()
-            if p.track_id not in self._next_tick:  # first seen: the belief's clock starts
+            if p.track_id not in self._next_tick:
                 self._next_tick[p.track_id] = (math.floor(t / TICK_S + 1e-9) + 1) * TICK_S
-                self._filter(p.track_id, t)
         return self._steps_until(t + self.frame_s)
 
     def final_ticks(self) -> list[PreambleEvent]:
@@ -158,6 +157,7 @@ class DecisionLayer:
         finite = [d for d in distances if math.isfinite(d)]
         if not finite or not statistics.median(finite) <= self.far_m:
             return None  # beyond range, or no depth reading
+        self._filter(track, due - TICK_S)  # the belief's clock starts with the first step in range
         if self._last_preamble.get(track, -math.inf) > due - TICK_S + 1e-9:
             return None  # this step's candidate was that preamble's clip
         if not self.wants_call(None, track, due):
@@ -177,6 +177,8 @@ class DecisionLayer:
         opens its person's follow-up window. The paper's ``preamble`` gate sends every
         event; the cost-aware gates send none about a person the robot has approached (the
         interaction is under way), and a person it left gets a call only at a preamble."""
+        # a person first met at a preamble: the belief's clock starts with that 2 s step
+        self._filter(event.track_id, (math.ceil(event.t_trigger_s / TICK_S - 1e-9) - 1) * TICK_S)
         approached = self._last_action.get(event.track_id) is Action.APPROACH
         ok = not (approached and self.gate_name != "preamble") and self.wants_call(
             event, event.track_id, event.t_trigger_s

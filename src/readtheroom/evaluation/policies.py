@@ -107,10 +107,11 @@ def _build(
 
 
 def _replay(stream: PersonStream, policy: Any, gate: Any, fitted: Fitted) -> Outcome:
-    """One person, in time order, as the streaming engine sees them: a call's answer
-    exists only from its ``answer_t_s`` on (a gaze clip waits for its padding), the policy
-    acts when an answer arrives, and no plain clip is asked for while a call is still
-    unanswered (the engine's ``DecisionLayer`` rule). Preambles are considered regardless."""
+    """One person, in time order, as the streaming engine sees them: a preamble's call is
+    weighed when it fires, a plain clip's when its step ends; a call's answer exists only
+    from its ``answer_t_s`` on (a gaze clip waits for its padding), the policy acts when an
+    answer arrives, and no plain clip is asked for while a call is still unanswered (the
+    engine's ``DecisionLayer`` rules). Preambles are considered regardless."""
     filt = fitted.model.new_filter()
     filt.reset(stream.t_first_s)
     calls = 0
@@ -136,11 +137,13 @@ def _replay(stream: PersonStream, policy: Any, gate: Any, fitted: Fitted) -> Out
 
     t_now = stream.t_first_s
     for tick in stream.ticks:
-        if (out := arrived(tick.t_s)) is not None:
+        # the engine weighs a preamble's call when it fires, a plain clip when it ends
+        t_call = tick.preamble.t_trigger_s if tick.preamble is not None else tick.t_s
+        if (out := arrived(t_call)) is not None:
             return out
         if tick.preamble is None and pending:
             continue  # the gate waits for the answer it already asked for
-        t_now = max(tick.t_s, filt.t_s if filt.t_s is not None else tick.t_s)
+        t_now = max(t_call, filt.t_s if filt.t_s is not None else t_call)
         b = filt.predict(t_now, Action.PROBE)
         if gate.should_call(b, tick.preamble, t_now, tick.kind):
             calls += 1
