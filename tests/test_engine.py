@@ -230,11 +230,9 @@ def test_run_with_a_real_sdk_over_loopback_http(sim_bags, sim_model, tmp_path, m
             assert secret.encode() not in path.read_bytes(), path
 
 
-def test_engine_with_a_fitted_decision_model(sim_bags, sim_model, tmp_path):
-    """A decision_model.json as `eval policies` writes it (per-kind sensors, preamble rates):
-    the regime-aware POMDP and the follow-up gate run in the engine."""
-    import dataclasses
-
+def _kind_model(tmp_path):  # type: ignore[no-untyped-def]
+    """A decision model as `eval policies` writes one (per-kind sensors, preamble rates),
+    and its decision_model.json."""
     from readtheroom.decisions import DecisionModel, SensorModel, TransitionModel
 
     model = DecisionModel(
@@ -254,6 +252,15 @@ def test_engine_with_a_fitted_decision_model(sim_bags, sim_model, tmp_path):
     )
     path = tmp_path / "decision_model.json"
     path.write_text(json.dumps(model.to_dict()))
+    return model, path
+
+
+def test_engine_with_a_fitted_decision_model(sim_bags, sim_model, tmp_path):
+    """A decision_model.json as `eval policies` writes it (per-kind sensors, preamble rates):
+    the regime-aware POMDP and the follow-up gate run in the engine."""
+    import dataclasses
+
+    model, path = _kind_model(tmp_path)
     ds, episodes = _episodes(sim_bags)
     plain = 0
     for ep in episodes:
@@ -287,26 +294,13 @@ def test_streaming_engine_follows_the_policy_replay(sim_bags, sim_model, tmp_pat
     offline, makes the same calls and decisions for (nearly) every person."""
     import dataclasses
 
-    from readtheroom.decisions import Costs, DecisionModel, SensorModel, TransitionModel
+    from readtheroom.decisions import Costs
     from readtheroom.evaluation.policies import Fitted, run_person
     from readtheroom.evaluation.policy_streams import build_streams
     from readtheroom.stage1 import GateConfig, GazeShiftDetector
     from readtheroom.stage2 import Reasoner, create_backend
 
-    model = DecisionModel(
-        prior_interact=0.35,
-        bridge_prior=0.45,
-        sensor=SensorModel.symmetric(0.6),
-        transitions=TransitionModel(),
-        kind_sensors={
-            "tick": SensorModel.symmetric(0.5),
-            "gaze": SensorModel.symmetric(0.75),
-            "proxemic": SensorModel.symmetric(0.6),
-            "followup": SensorModel.symmetric(0.8),
-        },
-    )
-    path = tmp_path / "decision_model.json"
-    path.write_text(json.dumps(model.to_dict()))
+    model, path = _kind_model(tmp_path)
     ds, episodes = _episodes(sim_bags)
     reasoner = Reasoner(create_backend("heuristic"), strategy="consistency", seed=0)
     detector = GazeShiftDetector.load(sim_model)

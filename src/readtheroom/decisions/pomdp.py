@@ -59,6 +59,26 @@ class PomdpSolution:
         return out
 
 
+def _belief_grid(
+    name: str,
+    gamma: float,
+    p_depart: float,
+    n_grid: int,
+    transitions: TransitionModel | None,
+) -> tuple[FloatArray, FloatArray]:
+    """The checked solver options' belief grid, and each point one Probe step later."""
+    if not 0.0 < gamma <= 1.0:
+        raise ConfigError(f"{name} gamma = {gamma}; need 0 < gamma <= 1")
+    if not 0.0 <= p_depart <= 1.0:
+        raise ConfigError(f"{name} p_depart = {p_depart}; need a probability in [0, 1]")
+    if n_grid < 2:
+        raise ConfigError(f"{name} n_grid = {n_grid}; need at least 2 points")
+    trans = transitions or TransitionModel.static()
+    grid = np.linspace(0.0, 1.0, n_grid)
+    pred = np.array([trans.predict(float(p), trans.step_s, Action.PROBE) for p in grid])
+    return grid, pred
+
+
 def solve_pomdp(
     costs: Costs,
     sensor: SensorModel,
@@ -71,16 +91,8 @@ def solve_pomdp(
     max_iter: int = 10_000,
 ) -> PomdpSolution:
     """Value iteration until the sup-norm change is below ``tol``."""
-    if not 0.0 < gamma <= 1.0:
-        raise ConfigError(f"solve_pomdp gamma = {gamma}; need 0 < gamma <= 1")
-    if not 0.0 <= p_depart <= 1.0:
-        raise ConfigError(f"solve_pomdp p_depart = {p_depart}; need a probability in [0, 1]")
-    if n_grid < 2:
-        raise ConfigError(f"solve_pomdp n_grid = {n_grid}; need at least 2 points")
-    trans = transitions or TransitionModel.static()
-    grid = np.linspace(0.0, 1.0, n_grid)
+    grid, pred = _belief_grid("solve_pomdp", gamma, p_depart, n_grid, transitions)
     # The probe step's predicted belief and answer distribution do not depend on V: precompute.
-    pred = np.array([trans.predict(float(p), trans.step_s, Action.PROBE) for p in grid])
     p_obs, post = sensor.posteriors(pred)
     step_cost = costs.c_probe + (costs.c_vlm if charge_vlm else 0.0)
     terminal = costs.utilities(grid)[:, :2]
@@ -156,18 +168,12 @@ def solve_regime_pomdp(
     ``V_h(b) = max(U_A, U_L, -c_p - c_v + g [(1-h) sum_k P_fu(k) ((1-e) V_h + e V_c)(b~_k)
     + h U_L(b~)])``, ``e = 1 / followup_steps``.
     """
-    if not 0.0 < gamma <= 1.0:
-        raise ConfigError(f"solve_regime_pomdp gamma = {gamma}; need 0 < gamma <= 1")
-    if not 0.0 <= p_depart <= 1.0:
-        raise ConfigError(f"solve_regime_pomdp p_depart = {p_depart}; need [0, 1]")
+    grid, pred = _belief_grid("solve_regime_pomdp", gamma, p_depart, n_grid, transitions)
     rho_i, rho_n = (float(r) for r in preamble_rate)
     if not (0.0 <= rho_i <= 1.0 and 0.0 <= rho_n <= 1.0):
         raise ConfigError(f"solve_regime_pomdp preamble_rate = {preamble_rate}; need [0, 1]")
     if followup_steps < 1.0:
         raise ConfigError(f"solve_regime_pomdp followup_steps = {followup_steps}; need >= 1")
-    trans = transitions or TransitionModel.static()
-    grid = np.linspace(0.0, 1.0, n_grid)
-    pred = np.array([trans.predict(float(p), trans.step_s, Action.PROBE) for p in grid])
     p_pre = pred * rho_i + (1.0 - pred) * rho_n
     with np.errstate(invalid="ignore", divide="ignore"):
         b_pre = np.where(p_pre > 0, pred * rho_i / np.where(p_pre > 0, p_pre, 1.0), pred)
