@@ -55,10 +55,11 @@ def add_vlm_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--retries", type=int, help="retries after 429 / 5xx / timeout")
 
 
-def backend_options(args: argparse.Namespace, cache: Any) -> dict[str, Any]:
+def backend_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The backend's options from the shared VLM flags (the replay backend's cache is
+    wired by ``stage2.build_reasoner``)."""
     opts: dict[str, Any] = {}
     if args.vlm == "replay":
-        opts["cache"] = cache
         if args.model:
             opts["model"] = args.model
         return opts
@@ -87,7 +88,7 @@ def backend_options(args: argparse.Namespace, cache: Any) -> dict[str, Any]:
 
 def run(args: argparse.Namespace) -> int:
     from readtheroom.errors import ConfigError
-    from readtheroom.stage2 import Reasoner, ResponseCache, create_backend
+    from readtheroom.stage2 import ResponseCache, build_reasoner
     from readtheroom.stage2.batch import load_keypoints, read_events, reason_events
 
     out = Path(args.out)
@@ -96,12 +97,12 @@ def run(args: argparse.Namespace) -> int:
     if args.no_cache and args.vlm == "replay":
         raise ConfigError("--vlm replay answers from the cache; drop --no-cache")
     cache = None if args.no_cache else ResponseCache(args.cache or out / "cache.sqlite")
-    backend = create_backend(args.vlm, **backend_options(args, cache))
-    reasoner = Reasoner(
-        backend,
+    reasoner = build_reasoner(
+        args.vlm,
+        backend_options(args),
+        cache,
         strategy=args.strategy,
         prompts=args.prompts,
-        cache=cache,
         k=args.k,
         temperature=args.temperature,
         eta=args.eta,
@@ -119,7 +120,7 @@ def run(args: argparse.Namespace) -> int:
                 blur_bystanders=args.blur_bystanders,
             )
         finally:
-            await backend.aclose()
+            await reasoner.backend.aclose()
 
     summary = asyncio.run(go())
     actions = ", ".join(f"{k} {v}" for k, v in sorted(summary.actions.items())) or "none"

@@ -46,10 +46,9 @@ def add_engine_arguments(parser: argparse.ArgumentParser) -> None:
 def config_from_args(args: Any) -> EngineConfig:
     from readtheroom.engine.config import EngineConfig
 
-    # the same backend options as `reason` (its --model is our --vlm-model); the replay
-    # backend gets its cache from the engine
+    # the same backend options as `reason` (its --model is our --vlm-model)
     as_reason = argparse.Namespace(**{**vars(args), "model": args.vlm_model})
-    vlm_options = {k: v for k, v in backend_options(as_reason, None).items() if k != "cache"}
+    vlm_options = backend_options(as_reason)
     return EngineConfig(
         model_path=args.model,
         pose=args.pose or "mediapipe",

@@ -378,19 +378,16 @@ def _build_pose(config: EngineConfig) -> Any:
 
 
 def build_reasoner(config: EngineConfig) -> Any:
-    from readtheroom.stage2 import Reasoner, ResponseCache
-    from readtheroom.stage2 import create_backend as create_vlm
+    from readtheroom.stage2 import ResponseCache
+    from readtheroom.stage2 import build_reasoner as build
 
     cache = ResponseCache(config.cache_path) if config.cache_path is not None else None
-    options = dict(config.vlm_options)
-    if config.vlm == "replay":  # answers from the cache alone
-        options.setdefault("cache", cache)
-    backend = create_vlm(config.vlm, **options)
-    return Reasoner(
-        backend,
+    return build(
+        config.vlm,
+        dict(config.vlm_options),
+        cache,
         strategy=config.strategy,
         prompts=config.prompts,
-        cache=cache,
         k=config.k,
         temperature=config.temperature,
         eta=config.eta,

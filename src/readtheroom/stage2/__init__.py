@@ -12,7 +12,12 @@ from readtheroom.stage2.cache import ResponseCache
 from readtheroom.stage2.clips import cut_clip
 from readtheroom.stage2.context import ClipContext, clip_window
 from readtheroom.stage2.prompts import PromptSet, load_prompt_set
-from readtheroom.stage2.reasoner import Reasoner, result_from_dict, result_to_dict
+from readtheroom.stage2.reasoner import (
+    Reasoner,
+    build_reasoner,
+    result_from_dict,
+    result_to_dict,
+)
 from readtheroom.stage2.strategies import STRATEGIES, vote
 
 __all__ = [
@@ -23,6 +28,7 @@ __all__ = [
     "Reasoner",
     "ResponseCache",
     "VLMBackend",
+    "build_reasoner",
     "clip_window",
     "create_backend",
     "cut_clip",

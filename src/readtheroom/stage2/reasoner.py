@@ -12,7 +12,7 @@ from typing import Any
 
 from readtheroom.errors import BackendError, ConfigError, ParseError
 from readtheroom.records import Action, Clip, Intent, ReasoningResult, VLMCall
-from readtheroom.stage2.backends.base import VLMBackend, VLMReply, VLMRequest
+from readtheroom.stage2.backends.base import VLMBackend, VLMReply, VLMRequest, create_backend
 from readtheroom.stage2.cache import ResponseCache, content_key, request_key
 from readtheroom.stage2.context import ClipContext
 from readtheroom.stage2.parsing import parse_action
@@ -239,3 +239,17 @@ def result_from_dict(d: dict[str, Any]) -> ReasoningResult:
         timings_s={str(k): float(v) for k, v in d.get("timings_s", {}).items()},
         p_interact=None if d.get("p_interact") is None else float(d["p_interact"]),
     )
+
+
+def build_reasoner(
+    vlm: str,
+    backend_options: dict[str, Any] | None = None,
+    cache: ResponseCache | None = None,
+    **reasoner_options: Any,
+) -> Reasoner:
+    """A :class:`Reasoner` over the named backend. The ``replay`` backend answers from the
+    response cache alone, so it is handed the same ``cache`` as the reasoner."""
+    options = dict(backend_options or {})
+    if vlm == "replay":
+        options.setdefault("cache", cache)
+    return Reasoner(create_backend(vlm, **options), cache=cache, **reasoner_options)
