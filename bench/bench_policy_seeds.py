@@ -12,7 +12,9 @@ per-person streams once (Stage I + the heuristic Stage II on every tick), then r
 - the model with the evidence weight its train log loss picks;
 - ``c_probe`` in {0.05, 0.02, 0.01, 0.005} on the train split (how the default was chosen).
 
-Prints one JSON document; docs/decisions.md has the tables.
+Then, over all seeds together: calls and errors summed, and the ECE of every seed's
+calibrated test answers pooled (with the ECE a calibrated predictor shows on as many
+people). Prints one JSON document; docs/decisions.md has the tables.
 """
 
 from __future__ import annotations
@@ -24,11 +26,16 @@ from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
-from readtheroom.decisions import Costs
+import numpy as np
+
+from readtheroom.decisions import Costs, expected_calibration_error
+from readtheroom.decisions.calibration_uncertainty import ece_floor
 from readtheroom.decisions.voi import TICK
 from readtheroom.evaluation.policies import (
     Fitted,
     PersonStream,
+    answer_groups,
+    answers_of,
     calibration_report,
     evaluate_streams,
     fit_on_train,
@@ -69,7 +76,7 @@ def one_seed(work: Path, seed: int) -> dict[str, Any]:
     train, sequences, test = _streams(work, seed)
     fitted = fit_on_train(train, sequences)
     costs = Costs()
-    cal = calibration_report(fitted, test)
+    cal = calibration_report(fitted, test, train=train)
     rows = evaluate_streams(test, fitted, costs)
     plain = fit_on_train(_no_kinds(train), sequences)
     w = float(fitted.calibration["evidence_weight_by_log_loss"])
@@ -83,7 +90,14 @@ def one_seed(work: Path, seed: int) -> dict[str, Any]:
         )
     )
     voi = ("voi", "both")
+    p_test, y_test = answers_of(test)
+    held_out = (
+        fitted.model.calibrator.calibrate(p_test),
+        y_test,
+        [f"seed {seed}/{g}" for g in answer_groups(test, by="person")],
+    )
     return {
+        "_held_out": held_out,
         "seed": seed,
         "test_people": len(test),
         "test_interactants": sum(s.interact for s in test),
@@ -91,6 +105,8 @@ def one_seed(work: Path, seed: int) -> dict[str, Any]:
         "ece_raw": cal["ece_raw"],
         "ece_calibrated": cal["ece_calibrated"],
         "cv_ece_by_day": cal["cv_ece"][cal["calibrator"]],
+        "ece_floor_at_test_size": cal["ece_floor_at_test_size"],
+        "leave_one_day_out": cal["leave_one_day_out"],
         "train_interact_rate": cal["train_interact_rate"],
         "test_interact_rate": cal["test_interact_rate"],
         "rows": [asdict(r) for r in rows],
@@ -119,7 +135,33 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         work = args.work or Path(tmp)
         out = [one_seed(work, s) for s in args.seeds]
-    print(json.dumps(out, indent=1))
+    pooled = {
+        "calls_errors": _summed([s["calls_errors"] for s in out]),
+        "test_people": sum(s["test_people"] for s in out),
+        "calibration": _pooled(out),
+    }
+    print(json.dumps({"seeds": out, "pooled": pooled}, indent=1))
+
+
+def _summed(tables: list[dict[str, list[int]]]) -> dict[str, list[int]]:
+    """[calls, errors] of each policy/gate summed over the seeds' test splits."""
+    return {k: [sum(t[k][0] for t in tables), sum(t[k][1] for t in tables)] for k in tables[0]}
+
+
+def _pooled(seeds: list[dict[str, Any]]) -> dict[str, Any]:
+    """ECE of every seed's calibrated test answers together (each deployment's own
+    calibrator): one figure with as many held-out people as all the test splits hold."""
+    parts = [s.pop("_held_out") for s in seeds]
+    q = np.concatenate([p[0] for p in parts])
+    y = np.concatenate([p[1] for p in parts])
+    people = np.concatenate([np.asarray(p[2], dtype=object) for p in parts])
+    floor = ece_floor(q, y, people, len(set(people.tolist())))
+    return {
+        "clips": int(q.size),
+        "people": floor.n_groups,
+        "ece_calibrated": expected_calibration_error(q, y),
+        "ece_floor": {"median": floor.median, "p05": floor.p05, "p95": floor.p95},
+    }
 
 
 if __name__ == "__main__":

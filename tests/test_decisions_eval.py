@@ -228,6 +228,12 @@ def test_eval_policies_cli_end_to_end(
         assert r["intrusions"] + r["misses"] == round(n * (1 - r["accuracy"]))
     cal = json.loads((out / "calibration.json").read_text())
     assert cal["test_clips"] > 0 and cal["ece_calibrated"] < cal["ece_raw"]
+    floor = cal["ece_floor_at_test_size"]
+    assert floor["people"] == cal["test_people"] and floor["p05"] <= floor["median"] <= floor["p95"]
+    held = cal["leave_one_day_out"]  # every clip of every day, each calibrated without its day
+    assert held["days"] == 5 and held["clips"] > cal["test_clips"]
+    assert held["ece_calibrated"] < held["ece_raw"] and sum(held["calibrators"].values()) == 5
+    assert "every day held out in turn" in printed
     for png in ("policies.png", "reliability.png"):
         assert (out / png).read_bytes()[:4] == b"\x89PNG"
 

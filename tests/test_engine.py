@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import json
 import threading
 from pathlib import Path
@@ -107,6 +108,31 @@ def test_slow_vlm_does_not_hold_the_frame_loop(sim_bags, sim_model):
             return
         engine.close()
     pytest.fail("no episode triggered Stage II")
+
+
+def test_live_history_stays_bounded(sim_bags, sim_model):
+    """A live node keeps the last ``history`` events, outcomes, decisions and frame times;
+    a recording's run keeps them all (its report needs them)."""
+    from readtheroom.recordings import open_recording
+
+    ds, episodes = _episodes(sim_bags)
+    ep = episodes[0]
+    engines = {}
+    for keep in (None, 2):
+        cfg = dataclasses.replace(_config(sim_model, ds, ep), history=keep)
+        with open_recording(ds.path(ep, "bag")) as rec:
+            engine = Engine(cfg, rec.fps)
+            for frame in rec.frames():
+                engine.process_frame(frame)
+            engine.close(timeout_s=60)
+        engines[keep] = engine
+    full, kept = engines[None], engines[2]
+    assert len(full.frame_times_s) > 2 and len(kept.frame_times_s) == 2
+
+    def what(decisions):  # latency differs run to run
+        return [(d.t_s, d.track_id, d.action, d.event_id) for d in decisions]
+
+    assert len(full.decisions) > 2 and what(kept.decisions) == what(full.decisions)[-2:]
 
 
 def test_ring_stays_bounded():

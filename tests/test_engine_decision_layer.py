@@ -146,3 +146,26 @@ def test_the_last_steps_at_the_end_of_a_recording() -> None:
     (last,) = layer.final_ticks()
     assert (last.t_start_s, last.t_end_s) == (4.0, 6.0)
     assert layer.final_ticks() == []  # once
+
+
+def test_people_long_out_of_view_are_forgotten_unless_a_call_is_pending() -> None:
+    from readtheroom.engine.policy import FORGET_S
+
+    layer = DecisionLayer("threshold", "voi", MODEL, UNIT, recording="r")
+    layer.admit(gaze := _gaze(1.0))
+    layer.decide(gaze, _answer(0.9), 1.5)  # person 1: answered
+    layer.admit(PreambleEvent("p3", 3, TriggerKind.PROXEMIC, 0.0, 1.0, 1.0, 0.9))  # unanswered
+    _feed(layer, 0.0, 4.0)
+    assert layer.tracked == 2
+
+    def other(t_s: float) -> FramePeople:  # someone else keeps the camera busy
+        person = PersonObservation(2, (0, 0, 10, 10), np.zeros((17, 2)), np.ones(17), 9.0)
+        return FramePeople(round(t_s * 15), t_s, (person,))
+
+    for i in range(4 * 15, round((FORGET_S - 10) * 15), 15):
+        layer.due_ticks(other(i / 15))
+    assert layer.tracked == 3  # not yet: a few minutes is not long
+    for i in range(round((FORGET_S - 10) * 15), round((FORGET_S + 10) * 15), 15):
+        layer.due_ticks(other(i / 15))
+    assert layer.tracked == 2  # person 1 is gone; person 3 still waits for an answer
+    assert layer.belief(1, FORGET_S + 10) == MODEL.prior_interact  # a new encounter

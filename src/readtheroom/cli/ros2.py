@@ -18,6 +18,9 @@ from readtheroom.errors import ConfigError
 # The defaults of readtheroom.engine.ros2_node.NodeConfig, without importing rclpy here.
 DEFAULT_RGB_TOPIC = "/zed/zed_node/rgb/image_rect_color/compressed"
 
+#: Events, outcomes and decisions the live engine keeps (its report is the topic).
+LIVE_HISTORY = 1000
+
 
 def register(sub: Any) -> None:
     p = sub.add_parser("ros2", help="the ROS 2 node (needs the ros2 extra)")
@@ -93,6 +96,7 @@ def run_node(args: Any) -> int:
         config,
         recording="ros2",
         clip_dir=None if args.out is None else args.out / "clips",
+        history=LIVE_HISTORY,  # a robot runs for hours: the engine keeps only the recent past
     )
     node_config = NodeConfig(
         rgb_topic=args.rgb_topic,

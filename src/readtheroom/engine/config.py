@@ -41,6 +41,9 @@ class EngineConfig:
     gate_kind: str = "preamble"
     decision_model_path: Path | None = None
     ring_s: float | None = None
+    # Events, outcomes, decisions and frame times kept for the report: None keeps all (a
+    # recording's run); a live node keeps the last ``history`` so memory stays flat.
+    history: int | None = None
 
     @property
     def pose_backend(self) -> str:

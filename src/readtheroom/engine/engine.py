@@ -102,7 +102,9 @@ class Engine:
             far_m=config.gate.far_m,
             fps=fps,
         )
-        self.gated_out: list[PreambleEvent] = []
+        # What happened, for the run's report; a live node bounds it (``config.history``)
+        keep = config.history
+        self.gated_out: deque[PreambleEvent] = deque(maxlen=keep)
         self.clip_dir = config.clip_dir
         horizon = config.horizon_s
         self.ring = FrameRing(horizon, fps)
@@ -113,12 +115,12 @@ class Engine:
         self._futures: list[tuple[_Pending, concurrent.futures.Future[Answer]]] = []
         self._known_tracks: set[int] = set()
         self._ready: list[Decision] = []
-        self.outcomes: list[Outcome] = []
-        self.events: list[PreambleEvent] = []
-        self.decisions: list[Decision] = []
+        self.outcomes: deque[Outcome] = deque(maxlen=keep)
+        self.events: deque[PreambleEvent] = deque(maxlen=keep)
+        self.decisions: deque[Decision] = deque(maxlen=keep)
         self.latest_people: FramePeople | None = None
         self.latest_action: dict[int, Action] = {}
-        self.frame_times_s: list[float] = []
+        self.frame_times_s: deque[float] = deque(maxlen=keep)
         # Offline (not paced to real time): a gate that weighs calls by the belief (voi,
         # both) waits, at the start of each frame, for the answers launched so far and
         # applies them in launch order, as if every answer came when its clip ended;

@@ -23,6 +23,8 @@ from readtheroom.records import Action, FramePeople, PreambleEvent, ReasoningRes
 from readtheroom.stage2.context import plain_clip_event
 
 TICK_S = 2.0
+#: Seconds out of view after which a person's belief and bookkeeping are dropped.
+FORGET_S = 300.0
 
 
 def load_decision_model(path: Path | None) -> DecisionModel:
@@ -70,6 +72,8 @@ class DecisionLayer:
         self._tick_kinds: dict[str, str] = {}  # event id of a plain clip -> its sensor kind
         self._in_flight: dict[int, int] = {}  # calls per person not answered yet
         self._decided: set[int] = set()  # people the robot approached or left
+        self._last_seen: dict[int, float] = {}
+        self._next_prune_s = FORGET_S
 
     @property
     def ticks(self) -> bool:
@@ -115,9 +119,13 @@ class DecisionLayer:
         preamble's clip was the step's candidate, called or not): as `eval policies`
         replays it.
         """
+        t = people.t_s
+        for p in people.people:
+            self._last_seen[p.track_id] = t
+        if t >= self._next_prune_s:
+            self._forget_gone(t)
         if not self.ticks:
             return []
-        t = people.t_s
         for p in people.people:
             seen = self._seen.setdefault(p.track_id, deque())
             seen.append((t, p.distance_m))
@@ -126,6 +134,30 @@ class DecisionLayer:
             if p.track_id not in self._next_tick:
                 self._next_tick[p.track_id] = (math.floor(t / TICK_S + 1e-9) + 1) * TICK_S
         return self._steps_until(t + self.frame_s)
+
+    def _forget_gone(self, t_s: float) -> None:
+        """Drop the state of people out of view for ``FORGET_S`` with no call in flight:
+        a robot runs for hours, and someone back after that long is a new encounter."""
+        self._next_prune_s = t_s + TICK_S
+        gone = [
+            tr
+            for tr, seen in self._last_seen.items()
+            if t_s - seen > FORGET_S and not self._in_flight.get(tr)
+        ]
+        for tr in gone:
+            del self._last_seen[tr]
+            for per_track in (self._filters, self._last_action, self._next_tick):
+                per_track.pop(tr, None)
+            for times in (self._last_call, self._last_preamble):
+                times.pop(tr, None)
+            self._seen.pop(tr, None)
+            self._in_flight.pop(tr, None)
+            self._decided.discard(tr)
+
+    @property
+    def tracked(self) -> int:
+        """People the layer holds state for."""
+        return len(self._last_seen.keys() | self._filters.keys())
 
     def final_ticks(self) -> list[PreambleEvent]:
         """At the end of a recording: the steps nobody's frames completed yet."""
@@ -192,7 +224,7 @@ class DecisionLayer:
     def decide(self, event: PreambleEvent, result: ReasoningResult | None, t_s: float) -> Choice:
         filt, t = self._filter(event.track_id, t_s)
         filt.predict(t, self._last_action.get(event.track_id, Action.PROBE))
-        kind = self._tick_kinds.get(event.event_id) or clip_kind(event)
+        kind = self._tick_kinds.pop(event.event_id, None) or clip_kind(event)
         if result is not None and result.p_interact is not None:
             filt.update(self.model.calibrate(result.p_interact, kind), t)
         choice = self.policy.decide(filt.p_interact, result, after_preamble=kind != TICK)

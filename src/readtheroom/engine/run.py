@@ -13,7 +13,7 @@ import logging
 import statistics
 import time
 from collections import Counter
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -126,10 +126,10 @@ def _progress(frames: Iterator[Any], total: int | None, enabled: bool, name: str
     return iter(tqdm(frames, total=total, desc=name, unit="frame", leave=False))
 
 
-def _stats(values: list[float], scale: float = 1.0) -> dict[str, float]:
-    if not values:
-        return {}
+def _stats(values: Iterable[float], scale: float = 1.0) -> dict[str, float]:
     s = sorted(v * scale for v in values)
+    if not s:
+        return {}
     return {
         "median": statistics.median(s),
         "p95": s[min(len(s) - 1, int(0.95 * len(s)))],

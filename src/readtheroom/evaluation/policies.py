@@ -21,6 +21,7 @@ from __future__ import annotations
 import io
 import logging
 import os
+from collections import Counter
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -40,6 +41,10 @@ from readtheroom.decisions import (
     reliability_diagram,
 )
 from readtheroom.decisions.calibration import IdentityCalibrator
+from readtheroom.decisions.calibration_uncertainty import (
+    ece_floor,
+    leave_one_group_out,
+)
 from readtheroom.decisions.voi import FOLLOWUP, PREAMBLE, TICK
 from readtheroom.errors import EvaluationError
 from readtheroom.records import Action, PreambleEvent, ReasoningResult, TriggerKind
@@ -266,8 +271,8 @@ def fit_on_train(
     min_per_kind: int = 20,
 ) -> Fitted:
     """Calibrator, priors, sensor model, transitions and preamble ratios from train people."""
-    p_raw, y, kinds = _answers(streams, with_kinds=True)
-    groups = _answer_groups(streams)
+    p_raw, y, kinds = answers_of(streams, with_kinds=True)
+    groups = answer_groups(streams)
     if p_raw.size == 0 or len(set(y.tolist())) < 2:
         raise EvaluationError(
             "eval policies: the train split gave no Stage II answers of both classes; "
@@ -363,17 +368,21 @@ def fit_evidence_weight(
     return float(best), {f"{w:g}": v for w, v in losses.items()}
 
 
-def _answer_groups(streams: Iterable[PersonStream]) -> np.ndarray:
-    """Per answer (as :func:`_answers` orders them), its recording day, or its episode
-    where the day is unknown: the folds a calibrator is chosen on."""
+def answer_groups(streams: Iterable[PersonStream], by: str = "day") -> np.ndarray:
+    """Per answer (as :func:`answers_of` orders them), its recording day (or its episode
+    where the day is unknown: the folds a calibrator is chosen on), or with
+    ``by="person"`` its person (the unit whose answers share a label)."""
     out = []
     for s in streams:
-        group = f"day {s.day}" if s.day is not None else s.episode_id
+        if by == "person":
+            group = f"{s.episode_id}/{s.person_id}"
+        else:
+            group = f"day {s.day}" if s.day is not None else s.episode_id
         out += [group for t in s.ticks if t.answer is not None and t.answer.p_interact is not None]
     return np.asarray(out, dtype=object)
 
 
-def _answers(streams: Iterable[PersonStream], with_kinds: bool = False) -> Any:
+def answers_of(streams: Iterable[PersonStream], with_kinds: bool = False) -> Any:
     """Raw answers and labels (and the clip kind of each) of every tick with an answer."""
     p, y, k = [], [], []
     for s in streams:
@@ -419,10 +428,18 @@ def _kind_q(model: DecisionModel, p_raw: float, kind: str) -> float:
 
 
 def calibration_report(
-    fitted: Fitted, test: Sequence[PersonStream], out_dir: Path | None = None
+    fitted: Fitted,
+    test: Sequence[PersonStream],
+    out_dir: Path | None = None,
+    train: Sequence[PersonStream] = (),
 ) -> dict[str, Any]:
-    """ECE and Brier on held-out (test) clips before and after calibration; the diagram."""
-    p_raw, y, kinds = _answers(test, with_kinds=True)
+    """ECE and Brier on held-out (test) clips before and after calibration; the diagram.
+
+    With ``train``, also how far the test ECE can be trusted (``calibration_uncertainty``):
+    the ECE a calibrated-by-construction predictor shows on as many (train) people, and
+    the ECE with every day held out in turn.
+    """
+    p_raw, y, kinds = answers_of(test, with_kinds=True)
     if p_raw.size == 0:
         return {**fitted.calibration, "test_clips": 0}
     q = fitted.model.calibrator.calibrate(p_raw)  # the pooled calibrator: P(I | any clip)
@@ -441,7 +458,10 @@ def calibration_report(
         "brier_calibrated": brier_score(q, y),
         "brier_calibrated_by_kind": brier_score(q_kind, y),
         "test_clips_by_kind": {str(k): int((kinds == k).sum()) for k in sorted(set(kinds))},
+        "test_people": len(test),
     }
+    if train:
+        report.update(_resolution_report(train, test, len(test)))
     if out_dir is not None:
         reliability_diagram(
             out_dir / "reliability.png",
@@ -453,6 +473,37 @@ def calibration_report(
             title="Stage II P(Interact), held-out test clips",
         )
     return report
+
+
+def _resolution_report(
+    train: Sequence[PersonStream], test: Sequence[PersonStream], n_people: int
+) -> dict[str, Any]:
+    """The test ECE's resolution (from train people only) and ECE with each day held out."""
+    p_tr, y_tr = answers_of(train)
+    floor = ece_floor(p_tr, y_tr, answer_groups(train, by="person"), n_people)
+    every = [*train, *test]
+    p_all, y_all = answers_of(every)
+    days = answer_groups(every)
+    out: dict[str, Any] = {
+        "ece_floor_at_test_size": {
+            "people": floor.n_groups,
+            "median": floor.median,
+            "p05": floor.p05,
+            "p95": floor.p95,
+        }
+    }
+    if len(set(days.tolist())) >= 2 and len(set(y_all.tolist())) == 2:
+        held = leave_one_group_out(p_all, y_all, days)
+        out["leave_one_day_out"] = {
+            "clips": int(p_all.size),
+            "days": len(set(days.tolist())),
+            "ece_raw": held.ece_raw,
+            "ece_calibrated": held.ece,
+            "brier_raw": held.brier_raw,
+            "brier_calibrated": held.brier,
+            "calibrators": dict(Counter(held.chosen)),
+        }
+    return out
 
 
 # --- output ------------------------------------------------------------------------
@@ -565,6 +616,16 @@ class PolicyEvaluation:
             f"ECE {c.get('ece_raw', float('nan')):.3f} -> {c.get('ece_calibrated', float('nan')):.3f}, "
             f"Brier {c.get('brier_raw', float('nan')):.3f} -> {c.get('brier_calibrated', float('nan')):.3f}"
         )
+        if floor := c.get("ece_floor_at_test_size"):
+            cal += (
+                f"\n  a calibrated predictor on {floor['people']} people scores ECE "
+                f"{floor['median']:.3f} (median; 95th percentile {floor['p95']:.3f})"
+            )
+        if held := c.get("leave_one_day_out"):
+            cal += (
+                f"\n  every day held out in turn ({held['clips']} clips, {held['days']} days): "
+                f"ECE {held['ece_raw']:.3f} -> {held['ece_calibrated']:.3f}"
+            )
         return f"{format_table(self.rows)}\n{cal}"
 
 
@@ -603,7 +664,7 @@ def evaluate_dataset(
     out = Path(out_dir) if out_dir is not None else None
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-    calibration = calibration_report(fitted, test, out)
+    calibration = calibration_report(fitted, test, out, train=train)
     rows = evaluate_streams(test, fitted, cost)
     meta = {
         "dataset": str(ds.root),
