@@ -27,9 +27,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy.stats import binomtest
 
 from readtheroom.decisions import Costs, expected_calibration_error
-from readtheroom.decisions.calibration_uncertainty import ece_floor
+from readtheroom.decisions.calibration_uncertainty import ece_floor, leave_one_group_out
 from readtheroom.decisions.voi import TICK
 from readtheroom.evaluation.policies import (
     Fitted,
@@ -39,7 +40,9 @@ from readtheroom.evaluation.policies import (
     calibration_report,
     evaluate_streams,
     fit_on_train,
+    run_person,
 )
+from readtheroom.records import Action
 
 
 def _streams(work: Path, seed: int) -> tuple[list[PersonStream], Any, list[PersonStream]]:
@@ -90,14 +93,24 @@ def one_seed(work: Path, seed: int) -> dict[str, Any]:
         )
     )
     voi = ("voi", "both")
+    paired = {combo: _discordant(test, fitted, costs, combo) for combo in PAIRED}
     p_test, y_test = answers_of(test)
     held_out = (
         fitted.model.calibrator.calibrate(p_test),
         y_test,
         [f"seed {seed}/{g}" for g in answer_groups(test, by="person")],
     )
+    every = [*train, *test]
+    p_all, y_all = answers_of(every)
+    every_day_out = (
+        leave_one_group_out(p_all, y_all, answer_groups(every)).q,
+        y_all,
+        [f"seed {seed}/{g}" for g in answer_groups(every, by="person")],
+    )
     return {
         "_held_out": held_out,
+        "_every_day_out": every_day_out,
+        "_paired": paired,
         "seed": seed,
         "test_people": len(test),
         "test_interactants": sum(s.interact for s in test),
@@ -135,12 +148,47 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         work = args.work or Path(tmp)
         out = [one_seed(work, s) for s in args.seeds]
+    paired = [s.pop("_paired") for s in out]
     pooled = {
         "calls_errors": _summed([s["calls_errors"] for s in out]),
+        "against_the_paper": {
+            "/".join(combo): _mcnemar(
+                sum(p[combo][0] for p in paired), sum(p[combo][1] for p in paired)
+            )
+            for combo in PAIRED
+        },
         "test_people": sum(s["test_people"] for s in out),
-        "calibration": _pooled(out),
+        # each seed's own calibrator on its test days; each day by a calibrator without it
+        "calibration_test_days": _pooled([s.pop("_held_out") for s in out]),
+        "calibration_every_day_held_out": _pooled([s.pop("_every_day_out") for s in out]),
     }
     print(json.dumps({"seeds": out, "pooled": pooled}, indent=1))
+
+
+#: Combinations compared with the paper's pipeline person by person.
+PAIRED: tuple[tuple[str, str], ...] = (("pomdp", "voi"), ("threshold", "voi"), ("prompt", "voi"))
+
+
+def _discordant(
+    test: list[PersonStream], fitted: Fitted, costs: Costs, combo: tuple[str, str]
+) -> tuple[int, int]:
+    """(people only ``combo`` decides right, people only the paper's pipeline does)."""
+    wins = losses = 0
+    for s in test:
+        paper = run_person(s, "prompt", "preamble", fitted, costs)
+        ours = run_person(s, *combo, fitted, costs)
+        right_paper = (paper.action is Action.APPROACH) == s.interact
+        right_ours = (ours.action is Action.APPROACH) == s.interact
+        wins += right_ours and not right_paper
+        losses += right_paper and not right_ours
+    return wins, losses
+
+
+def _mcnemar(wins: int, losses: int) -> dict[str, Any]:
+    """Exact two-sided McNemar test on the discordant people."""
+    n = wins + losses
+    p = float(binomtest(wins, n, 0.5).pvalue) if n else 1.0
+    return {"only_this_right": wins, "only_the_paper_right": losses, "p_value": p}
 
 
 def _summed(tables: list[dict[str, list[int]]]) -> dict[str, list[int]]:
@@ -148,10 +196,9 @@ def _summed(tables: list[dict[str, list[int]]]) -> dict[str, list[int]]:
     return {k: [sum(t[k][0] for t in tables), sum(t[k][1] for t in tables)] for k in tables[0]}
 
 
-def _pooled(seeds: list[dict[str, Any]]) -> dict[str, Any]:
-    """ECE of every seed's calibrated test answers together (each deployment's own
-    calibrator): one figure with as many held-out people as all the test splits hold."""
-    parts = [s.pop("_held_out") for s in seeds]
+def _pooled(parts: list[tuple[Any, Any, list[str]]]) -> dict[str, Any]:
+    """ECE of every seed's held-out ``(q, y, people)`` together: one figure with as many
+    held-out people as all the seeds hold, and the floor at that size."""
     q = np.concatenate([p[0] for p in parts])
     y = np.concatenate([p[1] for p in parts])
     people = np.concatenate([np.asarray(p[2], dtype=object) for p in parts])

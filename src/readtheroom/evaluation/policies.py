@@ -460,25 +460,28 @@ def calibration_report(
         "test_clips_by_kind": {str(k): int((kinds == k).sum()) for k in sorted(set(kinds))},
         "test_people": len(test),
     }
+    curves = {
+        "raw (vote fraction)": (p_raw, y),
+        f"calibrated ({fitted.calibration.get('calibrator', '?')})": (q, y),
+        "calibrated per clip kind": (q_kind, y),
+    }
     if train:
-        report.update(_resolution_report(train, test, len(test)))
+        resolution, held = _resolution_report(train, test, len(test))
+        report.update(resolution)
+        if held is not None:
+            curves["every day held out in turn (all days)"] = held
     if out_dir is not None:
         reliability_diagram(
-            out_dir / "reliability.png",
-            {
-                "raw (vote fraction)": (p_raw, y),
-                f"calibrated ({fitted.calibration.get('calibrator', '?')})": (q, y),
-                "calibrated per clip kind": (q_kind, y),
-            },
-            title="Stage II P(Interact), held-out test clips",
+            out_dir / "reliability.png", curves, title="Stage II P(Interact), held-out clips"
         )
     return report
 
 
 def _resolution_report(
     train: Sequence[PersonStream], test: Sequence[PersonStream], n_people: int
-) -> dict[str, Any]:
-    """The test ECE's resolution (from train people only) and ECE with each day held out."""
+) -> tuple[dict[str, Any], tuple[np.ndarray, np.ndarray] | None]:
+    """The test ECE's resolution (from train people only) and ECE with each day held out
+    (and those held-out predictions with their labels, for the diagram)."""
     p_tr, y_tr = answers_of(train)
     floor = ece_floor(p_tr, y_tr, answer_groups(train, by="person"), n_people)
     every = [*train, *test]
@@ -503,7 +506,8 @@ def _resolution_report(
             "brier_calibrated": held.brier,
             "calibrators": dict(Counter(held.chosen)),
         }
-    return out
+        return out, (held.q, y_all)
+    return out, None
 
 
 # --- output ------------------------------------------------------------------------
