@@ -171,6 +171,10 @@ def test_fit_and_outputs(tmp_path: Path) -> None:
     rows = evaluate_streams([A, B], fitted, UNIT)
     report = calibration_report(fitted, [A, B], tmp_path)
     assert report["test_clips"] == 4 and "ece_calibrated" in report
+    # one recording (no day): the floor, but no day to hold out
+    with_train = calibration_report(fitted, [A, B], train=train)
+    assert with_train["ece_floor_at_test_size"]["people"] == 2
+    assert "leave_one_day_out" not in with_train
     # The belief's log loss by evidence weight is reported, and the model keeps w = 1.
     losses = fitted.calibration["belief_log_loss_by_evidence_weight"]
     assert set(losses) == {"0.2", "0.3", "0.4", "0.5", "0.6", "0.7", "0.8", "0.9", "1"}

@@ -13,6 +13,7 @@ import math
 import statistics
 from collections import deque
 from pathlib import Path
+from typing import Any
 
 from readtheroom.decisions import Costs, DecisionModel
 from readtheroom.decisions.belief import BeliefFilter
@@ -144,14 +145,19 @@ class DecisionLayer:
             for tr, seen in self._last_seen.items()
             if t_s - seen > FORGET_S and not self._in_flight.get(tr)
         ]
+        per_track: tuple[dict[int, Any], ...] = (
+            self._last_seen,
+            self._seen,
+            self._filters,
+            self._last_action,
+            self._next_tick,
+            self._last_call,
+            self._last_preamble,
+            self._in_flight,
+        )
         for tr in gone:
-            del self._last_seen[tr]
-            for per_track in (self._filters, self._last_action, self._next_tick):
-                per_track.pop(tr, None)
-            for times in (self._last_call, self._last_preamble):
-                times.pop(tr, None)
-            self._seen.pop(tr, None)
-            self._in_flight.pop(tr, None)
+            for state in per_track:
+                state.pop(tr, None)
             self._decided.discard(tr)
 
     @property

@@ -25,7 +25,7 @@ from collections import Counter
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -46,7 +46,7 @@ from readtheroom.decisions.calibration_uncertainty import (
     leave_one_group_out,
 )
 from readtheroom.decisions.voi import FOLLOWUP, PREAMBLE, TICK
-from readtheroom.errors import EvaluationError
+from readtheroom.errors import ConfigError, EvaluationError
 from readtheroom.records import Action, PreambleEvent, ReasoningResult, TriggerKind
 
 logger = logging.getLogger(__name__)
@@ -368,7 +368,9 @@ def fit_evidence_weight(
     return float(best), {f"{w:g}": v for w, v in losses.items()}
 
 
-def answer_groups(streams: Iterable[PersonStream], by: str = "day") -> np.ndarray:
+def answer_groups(
+    streams: Iterable[PersonStream], by: Literal["day", "person"] = "day"
+) -> np.ndarray:
     """Per answer (as :func:`answers_of` orders them), its recording day (or its episode
     where the day is unknown: the folds a calibrator is chosen on), or with
     ``by="person"`` its person (the unit whose answers share a label)."""
@@ -495,19 +497,21 @@ def _resolution_report(
             "p95": floor.p95,
         }
     }
-    if len(set(days.tolist())) >= 2 and len(set(y_all.tolist())) == 2:
+    try:
         held = leave_one_group_out(p_all, y_all, days)
-        out["leave_one_day_out"] = {
-            "clips": int(p_all.size),
-            "days": len(set(days.tolist())),
-            "ece_raw": held.ece_raw,
-            "ece_calibrated": held.ece,
-            "brier_raw": held.brier_raw,
-            "brier_calibrated": held.brier,
-            "calibrators": dict(Counter(held.chosen)),
-        }
-        return out, (held.q, y_all)
-    return out, None
+    except ConfigError as err:  # one day, or a day whose absence leaves one class
+        logger.info("eval policies: no ECE with each day held out: %s", err)
+        return out, None
+    out["leave_one_day_out"] = {
+        "clips": int(p_all.size),
+        "days": len(set(days.tolist())),
+        "ece_raw": held.ece_raw,
+        "ece_calibrated": held.ece,
+        "brier_raw": held.brier_raw,
+        "brier_calibrated": held.brier,
+        "calibrators": dict(Counter(held.chosen)),
+    }
+    return out, (held.q, y_all)
 
 
 # --- output ------------------------------------------------------------------------
