@@ -405,3 +405,22 @@ def test_node_gives_the_offline_engines_decisions(
     expected = sorted((comparable(d.to_dict()) for d in offline), key=key)
     assert any(d["event_id"] for d in expected), "the episode should reach Stage II"
     assert published == expected
+
+
+def test_first_signal_asks_to_stop_and_a_second_abandons_the_drain() -> None:
+    import signal
+
+    from readtheroom.engine.ros2_node import _Interrupts
+
+    before = signal.getsignal(signal.SIGINT)
+    interrupts = _Interrupts()
+    interrupts.install()
+    try:
+        assert signal.getsignal(signal.SIGTERM) is interrupts
+        interrupts(signal.SIGINT, None)  # the loop sees the flag and drains
+        assert interrupts.requested
+        with pytest.raises(KeyboardInterrupt):
+            interrupts(signal.SIGTERM, None)
+    finally:
+        interrupts.restore()
+    assert signal.getsignal(signal.SIGINT) is before

@@ -367,8 +367,30 @@ class ReadTheRoomNode:
         self.node.destroy_node()
 
 
-def _interrupt(signum: int, frame: types.FrameType | None) -> None:
-    raise KeyboardInterrupt
+class _Interrupts:
+    """SIGINT and SIGTERM while spinning: the first asks the loop to stop, a second (while
+    Stage II drains) abandons the drain. The first only sets a flag: an exception raised
+    inside the executor's own code (between a lock's acquire and its release) could leave
+    that lock held, and the executor's shutdown would then wait forever."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.requested = False
+        self._previous: dict[int, Any] = {}
+
+    def __call__(self, signum: int, frame: types.FrameType | None) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+
+    def install(self) -> None:
+        for sig in self.SIGNALS:
+            self._previous[sig] = signal.signal(sig, self)
+
+    def restore(self) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
 
 
 def run_node(
@@ -384,16 +406,22 @@ def run_node(
     A second Ctrl-C while Stage II drains abandons the drain.
     """
     context = init_context(domain_id, ros_args)
+    interrupts = _Interrupts()
     in_main = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, _interrupt) if in_main else None
+    if in_main:  # signal handlers can only be set from the main thread
+        interrupts.install()
     executor = SingleThreadedExecutor(context=context)
     node: ReadTheRoomNode | None = None
     try:
         node = ReadTheRoomNode(engine_factory, config, context=context)
         executor.add_node(node.node)
-        while context.ok() and not (stop is not None and stop.is_set()):
+        while (
+            context.ok() and not interrupts.requested and not (stop is not None and stop.is_set())
+        ):
             executor.spin_once(timeout_sec=0.1)
-    except KeyboardInterrupt:
+        if interrupts.requested:
+            logger.info("interrupted: draining the decisions still in Stage II")
+    except KeyboardInterrupt:  # two signals before the loop saw the first: drain anyway
         logger.info("interrupted: draining the decisions still in Stage II")
     finally:
         try:
@@ -403,10 +431,10 @@ def run_node(
             if node is not None:
                 executor.remove_node(node.node)
                 node.destroy()
-            executor.shutdown()
+            executor.shutdown(timeout_sec=5.0)
             context.try_shutdown()
             if in_main:
-                signal.signal(signal.SIGTERM, previous)
+                interrupts.restore()
     if node is None:
         return NodeRun(NodeStats(), ())
     return NodeRun(node.stats, tuple(node.decisions))
