@@ -29,8 +29,12 @@ from typing import Any
 import numpy as np
 from scipy.stats import binomtest
 
-from readtheroom.decisions import Costs, expected_calibration_error
-from readtheroom.decisions.calibration_uncertainty import ece_floor, leave_one_group_out
+from readtheroom.decisions import (
+    Costs,
+    ece_floor,
+    expected_calibration_error,
+    leave_one_group_out,
+)
 from readtheroom.decisions.voi import TICK
 from readtheroom.evaluation.policies import (
     Fitted,

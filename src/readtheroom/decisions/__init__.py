@@ -28,6 +28,12 @@ from readtheroom.decisions.calibration import (
     expected_calibration_error,
     reliability_diagram,
 )
+from readtheroom.decisions.calibration_uncertainty import (
+    EceFloor,
+    HeldOutCalibration,
+    ece_floor,
+    leave_one_group_out,
+)
 from readtheroom.decisions.costs import ACTIONS, Costs
 from readtheroom.decisions.model import DecisionModel
 from readtheroom.decisions.policies import (
@@ -61,7 +67,9 @@ __all__ = [
     "Choice",
     "Costs",
     "DecisionModel",
+    "EceFloor",
     "Gate",
+    "HeldOutCalibration",
     "IdentityCalibrator",
     "IsotonicCalibrator",
     "PlattCalibrator",
@@ -77,8 +85,10 @@ __all__ = [
     "VoiGate",
     "brier_score",
     "choose_calibrator",
+    "ece_floor",
     "expected_calibration_error",
     "expected_value_of_information",
+    "leave_one_group_out",
     "reliability_diagram",
     "solve_pomdp",
 ]

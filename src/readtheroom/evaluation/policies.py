@@ -33,17 +33,15 @@ from readtheroom.atomic import write_bytes, write_json
 from readtheroom.decisions import (
     Costs,
     DecisionModel,
+    IdentityCalibrator,
     SensorModel,
     TransitionModel,
     brier_score,
     choose_calibrator,
-    expected_calibration_error,
-    reliability_diagram,
-)
-from readtheroom.decisions.calibration import IdentityCalibrator
-from readtheroom.decisions.calibration_uncertainty import (
     ece_floor,
+    expected_calibration_error,
     leave_one_group_out,
+    reliability_diagram,
 )
 from readtheroom.decisions.voi import FOLLOWUP, PREAMBLE, TICK
 from readtheroom.errors import ConfigError, EvaluationError
