@@ -10,16 +10,26 @@ Columns (see docs/formats.md):
 
 The file may carry extra columns (kept, ignored) and key/value metadata
 (``fps``, ``width_px``, ``height_px``, ``source``).
+
+Every read and write checks the table against :data:`KEYPOINT_SCHEMA` once, here: numeric
+columns (a text column is refused), no NaN in ``frame``/``t_s``/``track_id``/bbox/conf,
+no infinity anywhere, ``distance_m`` >= 0, confidences in [0, 1], whole-number ids, one
+row per (frame, track_id), one ``t_s`` per frame, and ``t_s`` never decreasing as
+``frame`` grows. A violation is a one-line :class:`FormatError` naming the column and the
+first bad row (rows count from 0, in file order).
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
 from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -32,13 +42,43 @@ ID_COLUMNS = ("frame", "t_s", "track_id")
 BBOX_COLUMNS = ("bbox_x1", "bbox_y1", "bbox_x2", "bbox_y2")
 KP_XY_COLUMNS = tuple(c for name in COCO17 for c in (f"{name}_x", f"{name}_y"))
 KP_CONF_COLUMNS = tuple(f"{name}_conf" for name in COCO17)
-KEYPOINT_COLUMNS: tuple[str, ...] = (
-    *ID_COLUMNS,
-    *BBOX_COLUMNS,
-    "distance_m",
-    *(c for name in COCO17 for c in (f"{name}_x", f"{name}_y", f"{name}_conf")),
+
+
+@dataclass(frozen=True, slots=True)
+class ColumnSpec:
+    """One column of the keypoints table: its dtype, unit and allowed values. The reader
+    checks every column against its spec, and the fault-injection tests derive their bad
+    files from these specs, so a new column gets its checks and bad cases together."""
+
+    name: str
+    dtype: str  # int64 | float64 | float32
+    unit: str
+    nan_ok: bool = False  # NaN means "no reading"; inf is never allowed
+    min_value: float = -math.inf
+    max_value: float = math.inf
+
+    @property
+    def integer(self) -> bool:
+        return self.dtype == "int64"
+
+
+KEYPOINT_SCHEMA: tuple[ColumnSpec, ...] = (
+    ColumnSpec("frame", "int64", "frame index", min_value=0),
+    ColumnSpec("t_s", "float64", "seconds from recording start"),
+    ColumnSpec("track_id", "int64", "track id"),
+    *(ColumnSpec(c, "float32", "pixels") for c in BBOX_COLUMNS),
+    ColumnSpec("distance_m", "float32", "metres", nan_ok=True, min_value=0),
+    *(
+        spec
+        for name in COCO17
+        for spec in (
+            ColumnSpec(f"{name}_x", "float32", "pixels", nan_ok=True),
+            ColumnSpec(f"{name}_y", "float32", "pixels", nan_ok=True),
+            ColumnSpec(f"{name}_conf", "float32", "confidence", min_value=0, max_value=1),
+        )
+    ),
 )
-_FLOAT32 = set(KEYPOINT_COLUMNS) - {"frame", "t_s", "track_id"}
+KEYPOINT_COLUMNS: tuple[str, ...] = tuple(spec.name for spec in KEYPOINT_SCHEMA)
 
 
 def empty_table() -> pd.DataFrame:
@@ -48,16 +88,73 @@ def empty_table() -> pd.DataFrame:
 
 def _coerce(df: pd.DataFrame) -> pd.DataFrame:
     out = df.copy()
-    out["frame"] = out["frame"].astype("int64")
-    out["track_id"] = out["track_id"].astype("int64")
-    out["t_s"] = out["t_s"].astype("float64")
-    for c in _FLOAT32:
-        out[c] = out[c].astype("float32")
+    for spec in KEYPOINT_SCHEMA:
+        out[spec.name] = out[spec.name].astype(np.dtype(spec.dtype))
     return out
 
 
+def _first(mask: npt.NDArray[np.bool_]) -> int:
+    return int(np.flatnonzero(mask)[0])
+
+
+def _check_column(df: pd.DataFrame, spec: ColumnSpec, source: str) -> None:
+    """One line naming the column and the first bad row (rows count from 0)."""
+    col = df[spec.name]
+    where = f"{source}: column {spec.name!r} ({spec.dtype}, {spec.unit})"
+    if not (pd.api.types.is_numeric_dtype(col) and not pd.api.types.is_bool_dtype(col)):
+        numeric = pd.to_numeric(col, errors="coerce")
+        bad = numeric.isna() & col.notna()
+        row = _first(bad.to_numpy()) if bad.any() else 0
+        raise FormatError(
+            f"{where} holds {col.dtype} values ({col.iloc[row]!r} in row {row}); "
+            "write numbers (docs/formats.md)"
+        )
+    v = col.to_numpy(dtype=np.float64, na_value=np.nan)
+    nan = np.isnan(v)
+    if nan.any() and not spec.nan_ok:
+        raise FormatError(f"{where} is NaN in {int(nan.sum())} row(s), first row {_first(nan)}")
+    if np.isinf(v).any():
+        inf = np.isinf(v)
+        raise FormatError(
+            f"{where} is infinite in {int(inf.sum())} row(s), first row {_first(inf)}"
+            + ("; write NaN for no reading" if spec.nan_ok else "")
+        )
+    out_of_range = ~nan & ((v < spec.min_value) | (v > spec.max_value))
+    if out_of_range.any():
+        row = _first(out_of_range)
+        raise FormatError(
+            f"{where} must lie in [{spec.min_value:g}, {spec.max_value:g}]; "
+            f"row {row} holds {v[row]:g} ({int(out_of_range.sum())} row(s) out of range)"
+        )
+    if spec.integer and (v != np.round(v)).any():
+        row = _first(v != np.round(v))
+        raise FormatError(f"{where} must hold whole numbers; row {row} holds {v[row]:g}")
+
+
+def _check_time(df: pd.DataFrame, source: str) -> None:
+    """t_s is one value per frame and never goes back as frames go on (df is sorted)."""
+    frames = df["frame"].to_numpy()
+    ts = df["t_s"].to_numpy(dtype=np.float64)
+    same_frame = frames[1:] == frames[:-1]
+    split = np.flatnonzero(same_frame & ~np.isclose(ts[1:], ts[:-1], rtol=0, atol=1e-6))
+    if len(split):
+        raise FormatError(
+            f"{source}: frame {frames[split[0]]} has rows with different t_s "
+            f"({ts[split[0]]:g} and {ts[split[0] + 1]:g}); one time per frame"
+        )
+    back = np.flatnonzero(~same_frame & (ts[1:] < ts[:-1]))
+    if len(back):
+        i = back[0]
+        raise FormatError(
+            f"{source}: column 't_s' goes back in time: frame {frames[i + 1]} at "
+            f"{ts[i + 1]:g} s comes after frame {frames[i]} at {ts[i]:g} s; "
+            "t_s must grow with frame"
+        )
+
+
 def validate(df: pd.DataFrame, source: str) -> pd.DataFrame:
-    """Check columns and ids; returns the frame sorted by (frame, track_id)."""
+    """Check columns, dtypes, value ranges, ids and time order (one line naming the column
+    and row at fault); returns the frame coerced and sorted by (frame, track_id)."""
     missing = [c for c in KEYPOINT_COLUMNS if c not in df.columns]
     if missing:
         shown = ", ".join(missing[:6]) + (" ..." if len(missing) > 6 else "")
@@ -65,18 +162,20 @@ def validate(df: pd.DataFrame, source: str) -> pd.DataFrame:
             f"{source}: keypoints file lacks column(s) {shown}; "
             "see docs/formats.md for the keypoints Parquet schema"
         )
-    for c in ID_COLUMNS:
-        if df[c].isna().any():
-            raise FormatError(
-                f"{source}: column {c!r} has NaN in {int(df[c].isna().sum())} row(s); "
-                "every row needs frame, t_s and track_id"
-            )
-    if df.duplicated(subset=["frame", "track_id"]).any():
+    for spec in KEYPOINT_SCHEMA:
+        _check_column(df, spec, source)
+    dup = df.duplicated(subset=["frame", "track_id"], keep=False).to_numpy()
+    if dup.any():
+        rows = np.flatnonzero(dup)[:2]
         raise FormatError(
-            f"{source}: duplicate (frame, track_id) rows; one row per person per frame"
+            f"{source}: rows {rows[0]} and {rows[1]} both hold frame "
+            f"{df['frame'].iloc[rows[0]]}, track_id {df['track_id'].iloc[rows[0]]}; "
+            "one row per person per frame"
         )
     out = _coerce(df)
-    return out.sort_values(["frame", "track_id"], kind="stable").reset_index(drop=True)
+    out = out.sort_values(["frame", "track_id"], kind="stable").reset_index(drop=True)
+    _check_time(out, source)
+    return out
 
 
 def read_keypoints(path: str | os.PathLike[str]) -> pd.DataFrame:

@@ -61,7 +61,9 @@ def load_annotations(dataset: Dataset, episodes: Collection[EpisodeEntry]) -> pd
     for e in episodes:
         path = dataset.path(e, "annotations")
         if path not in frames:
-            frames[path] = merged_view(read_annotations(path, known_episodes=known))
+            frames[path] = merged_view(
+                read_annotations(path, known, known_people=dataset.known_people())
+            )
     if not frames:
         return pd.DataFrame(columns=["episode_id", "person_id", "t_start_s", "t_end_s"])
     ann = pd.concat(frames.values(), ignore_index=True)

@@ -148,7 +148,9 @@ class HeuristicBackend:
     def _claims(analyses: tuple[str, ...]) -> Counter[str]:
         votes: Counter[str] = Counter()
         for a in analyses:
-            votes.update({e.text for e in parse_evidence(a)})
+            # one vote per analysis and claim, counted in the order claims appear (a set
+            # would order ties by PYTHONHASHSEED and make the synthesis text vary)
+            votes.update(dict.fromkeys((e.text for e in parse_evidence(a)), 1))
         return votes
 
     def _synthesis(self, analyses: tuple[str, ...]) -> str:
