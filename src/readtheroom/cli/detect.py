@@ -33,10 +33,16 @@ def run(args: argparse.Namespace) -> int:
     from readtheroom.formats import read_keypoints
     from readtheroom.stage1 import GateConfig, GazeShiftDetector, detect_events
 
-    detector = GazeShiftDetector.load(args.model)
-    if args.keypoints:
-        keypoints = read_keypoints(args.keypoints)
-    else:
+    if args.keypoints and not Path(args.recording).exists():
+        from readtheroom.errors import RecordingError
+
+        # the events are named after it and clips are cut from it later
+        raise RecordingError(
+            f"{args.recording}: recording not found; give the recording the keypoints came from"
+        )
+    keypoints = read_keypoints(args.keypoints) if args.keypoints else None
+    detector = GazeShiftDetector.load(args.model)  # before perception, which takes long
+    if keypoints is None:
         from readtheroom.perception import extract_keypoints
 
         keypoints = extract_keypoints(args.recording)

@@ -93,7 +93,10 @@ def _column(raw: pd.Series, spec: AnnotationColumn, where: Callable[[int], str])
         return text.astype(str)
     num = pd.to_numeric(raw, errors="coerce").astype("float64")
     if spec.kind == "integer":
-        refuse(num.isna() | (num != num.round()), "must be a whole-number track id")
+        refuse(
+            num.isna() | num.isin([np.inf, -np.inf]) | (num != num.round()),
+            "must be a whole-number track id",
+        )
         return num.astype("int64")
     refuse(num.isna(), "must be a number of seconds")
     refuse(num.isin([np.inf, -np.inf]) | (num < 0), "must be a finite time >= 0 s")

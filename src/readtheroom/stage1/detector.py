@@ -42,6 +42,27 @@ log = logging.getLogger(__name__)
 _TRUSTED = frozenset({"sklearn.ensemble._hist_gradient_boosting.predictor.TreePredictor"})
 
 
+def _check_payload(path: Path, payload: Any) -> None:
+    """A skops file may hold any object skops trusts: make sure it is what ``save`` wrote
+    (so a foreign file is one line naming what it holds, not a TypeError further on)."""
+    layout = {"metadata": dict, "params": dict, "model": HistGradientBoostingClassifier}
+    if isinstance(payload, dict):
+        wrong = [k for k, t in layout.items() if not isinstance(payload.get(k), t)]
+        if not wrong and "classes" in payload and hasattr(payload["model"], "n_iter_"):
+            return
+        what = (
+            f"a dict whose 'model' is a {type(payload['model']).__name__}"
+            if "model" in payload
+            else f"a dict with {', '.join(map(repr, sorted(map(str, payload)))) or 'no keys'}"
+        )
+    else:
+        what = f"a {type(payload).__name__}"
+    raise StageOneError(
+        f"{path}: not a readtheroom gaze-shift detector (the file holds {what}); "
+        f"train one with `readtheroom train DATASET_DIR --out {path}`"
+    )
+
+
 class DetectorNotFittedError(NotFittedError, sklearn.exceptions.NotFittedError):  # type: ignore[misc]
     """Unfitted use: the project's NotFittedError that scikit-learn also recognises."""
 
@@ -267,8 +288,11 @@ class GazeShiftDetector(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
                 "refusing to load it; retrain with `readtheroom train`"
             )
         payload = sio.loads(data, trusted=sorted(untrusted))
-        meta = payload.get("metadata", {}) if isinstance(payload, dict) else {}
+        raw_meta = payload.get("metadata") if isinstance(payload, dict) else None
+        meta: dict[str, Any] = raw_meta if isinstance(raw_meta, dict) else {}
         version = meta.get("feature_version")
+        if version is None:
+            _check_payload(p, payload)  # not ours at all: say what it holds
         if version != FEATURE_VERSION:
             raise StageOneError(
                 f"{p}: model was trained on feature version {version}, this code computes "
@@ -281,6 +305,7 @@ class GazeShiftDetector(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
                 meta.get("sklearn_version"),
                 sklearn.__version__,
             )
+        _check_payload(p, payload)
         det = cls(**payload["params"])
         det.model_ = payload["model"]
         det.classes_ = np.asarray(payload["classes"])
