@@ -2,6 +2,7 @@
 
 import http.client
 import json
+import threading
 
 import pytest
 
@@ -160,10 +161,23 @@ def test_bad_verdicts_rejected(served):
     assert _req(srv, "DELETE", "/api/verdict")[0] == 405
 
 
-def test_labels_and_csv_export(served):
-    srv, _, _ = served
+@pytest.fixture
+def annotating(tmp_path):
+    """A server with a 6 s recording to annotate (the run's clips last 2 s)."""
+    from test_review_fixture import write_clip
+
+    root = build_run(tmp_path)
+    video = tmp_path / "long_take.mp4"
+    write_clip(video, n_frames=90)
+    with ReviewServer(root, port=0, annotate=[video]) as srv:
+        yield srv, root
+
+
+def test_labels_and_csv_export(annotating):
+    srv, _ = annotating
     recs = json.loads(_req(srv, "GET", "/api/recordings")[2])
     name = recs[0]["name"]
+    assert name == "long_take"
     for t0, dec in ((0.0, "probe"), (2.0, "approach")):
         row = {
             "recording": name,
@@ -239,3 +253,165 @@ def test_cli_review_bad_run_dir_is_one_line(tmp_path, capsys):
     assert main(["review", str(tmp_path / "missing"), "--port", "0"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "run directory not found" in err
+
+
+# -- input handling (issue 21 item 5) ----------------------------------------------------
+
+
+def _raw_post(srv, path, raw: bytes, timeout=10):
+    conn = http.client.HTTPConnection("127.0.0.1", srv.app.port, timeout=timeout)
+    conn.putrequest("POST", path, skip_host=True, skip_accept_encoding=True)
+    for k, v in {"Host": f"127.0.0.1:{srv.app.port}", **_write_headers(srv)}.items():
+        conn.putheader(k, v)
+    conn.putheader("Content-Length", str(len(raw)))
+    conn.endheaders(raw)
+    resp = conn.getresponse()
+    out = resp.status, resp.read()
+    conn.close()
+    return out
+
+
+@pytest.mark.parametrize(
+    ("raw", "reason"),
+    [
+        (b'{"key": "ep1/g1", "invented": ' + b"9" * 5000 + b"}", "digits"),
+        (b'{"key": "ep1/g1", "invented": 1e999}', "out of range"),
+        (b'{"key": "ep1/g1", "invented": NaN}', "NaN"),
+        (b'{"key": "ep1/g1", "note": Infinity}', "Infinity"),
+        (b"[" * 30_000 + b"]" * 30_000, "nested too deeply"),
+        (b'{"key": "ep1/g1"', "not valid JSON"),
+        (b"\xff\xfe{}", "JSON"),
+        (b'["ep1/g1"]', "JSON object"),
+    ],
+)
+def test_bad_json_bodies_get_a_400_with_a_reason(served, raw, reason):
+    srv, root, _ = served
+    status, body = _raw_post(srv, "/api/verdict", raw)
+    assert status == 400 and reason in json.loads(body)["error"], body
+    assert VerdictStore(root).get("ep1/g1") is None
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("log_correct", "false"),
+        ("log_correct", 0),
+        ("excluded", "false"),
+        ("excluded", 1),
+        ("invented", "2"),
+        ("invented", True),
+        ("invented", 1.5),
+        ("action", 3),
+        ("note", ["a"]),
+        ("key", 7),
+        ("unknown_field", 1),
+    ],
+)
+def test_verdict_fields_are_typed(served, field, value):
+    srv, root, _ = served
+    body = {"key": "ep1/g1", "action": "right", field: value}
+    status, _, resp = _req(srv, "POST", "/api/verdict", body, _write_headers(srv))
+    assert status == 400 and field in json.loads(resp)["error"]
+    assert VerdictStore(root).get("ep1/g1") is None
+
+
+def test_the_page_echo_of_updated_at_is_accepted(served):
+    srv, root, _ = served
+    body = {"key": "ep1/g1", "log_correct": False, "excluded": False, "updated_at": 12.5}
+    assert _req(srv, "POST", "/api/verdict", body, _write_headers(srv))[0] == 200
+    v = VerdictStore(root).get("ep1/g1")
+    assert v.log_correct is False and v.excluded is False and v.updated_at != 12.5
+
+
+def _label(name, **kw):
+    return {"recording": name, "person_id": 1, "t_start_s": 0.0, "t_end_s": 2.0, **kw}
+
+
+@pytest.mark.parametrize(
+    ("change", "reason"),
+    [
+        ({"t_start_s": float("nan")}, "NaN"),
+        ({"t_end_s": float("inf")}, "Infinity"),
+        ({"t_start_s": float("-inf")}, "Infinity"),
+        ({"t_start_s": -2.0, "t_end_s": 0.0}, ">= 0"),
+        ({"t_start_s": "0"}, "number of seconds"),
+        ({"t_start_s": 6.0, "t_end_s": 8.0}, "outside the recording"),
+        ({"t_start_s": 4.0, "t_end_s": 60.0}, "outside the recording"),
+        ({"person_id": "1"}, "person_id"),
+        ({"person_id": True}, "person_id"),
+        ({"annotator": 5}, "annotator"),
+        ({"t_end_s": 0.0}, "after"),
+    ],
+)
+def test_label_fields_are_typed_and_inside_the_clip(annotating, change, reason):
+    srv, root = annotating
+    raw = json.dumps(_label("long_take", **change)).encode()  # NaN/Infinity as Python writes
+    status, body = _raw_post(srv, "/api/label", raw)
+    assert status == 400, body
+    error = json.loads(body)["error"]
+    assert reason in error and "move the file aside" not in error
+    assert VerdictStore(root).labels().empty
+    # the last 2 s interval may run past the end of the recording (6 s here)
+    assert (
+        _raw_post(
+            srv, "/api/label", json.dumps(_label("long_take", t_start_s=5.0, t_end_s=7.0)).encode()
+        )[0]
+        == 200
+    )
+
+
+def test_idle_half_sent_requests_time_out(served, monkeypatch):
+    import socket
+    import time
+
+    import readtheroom.evaluation.review.server as server
+
+    srv, _, _ = served
+    # the handler class's timeout is read at each new connection
+    monkeypatch.setattr(server.Handler, "timeout", 0.5)
+    idle = []
+    for i in range(server.WORKERS + 4):  # more than the pool holds
+        s = socket.create_connection(("127.0.0.1", srv.app.port), timeout=5)
+        head = f"POST /api/verdict HTTP/1.1\r\nHost: 127.0.0.1:{srv.app.port}\r\n"
+        if i % 2:  # half the body promised, then silence
+            head += "Content-Type: application/json\r\nContent-Length: 100\r\n"
+            head += f"{server.TOKEN_HEADER}: {srv.token}\r\n\r\n{{"
+        s.sendall(head.encode())
+        idle.append(s)
+    t0 = time.monotonic()
+    status, _, _ = _req(srv, "GET", "/api/events")  # still served, once the idle ones time out
+    assert status == 200 and time.monotonic() - t0 < 5
+    for s in idle:  # each was closed by the server
+        s.settimeout(5)
+        assert s.recv(65536) == b""
+        s.close()
+    alive = [t for t in threading.enumerate() if t.name.startswith("review")]
+    assert len(alive) <= server.WORKERS
+
+
+def test_concurrent_verdicts_are_all_kept_across_a_restart(tmp_path):
+    from concurrent.futures import ThreadPoolExecutor
+
+    root = build_run(tmp_path)
+    with (root / "ep1" / "events.jsonl").open("a") as fh:  # 20 events in all
+        for i in range(16):
+            fh.write(json.dumps({"event_id": f"x{i:02d}", "kind": "gaze", "track_id": 1}) + "\n")
+    with ReviewServer(root, port=0) as srv:
+        keys = [i["key"] for i in json.loads(_req(srv, "GET", "/api/events")[2])["items"]]
+        assert len(keys) == 20
+
+        def post(n):
+            body = {"key": keys[n], "invented": n, "log_correct": n % 2 == 0, "note": f"n{n}"}
+            return _req(srv, "POST", "/api/verdict", body, _write_headers(srv))[0]
+
+        with ThreadPoolExecutor(20) as pool:
+            assert list(pool.map(post, range(20))) == [200] * 20
+    with ReviewServer(root, port=0) as again:  # a restart: a new process would read the same file
+        items = json.loads(_req(again, "GET", "/api/events")[2])["items"]
+    got = {i["key"]: i["verdict"] for i in items}
+    for n, key in enumerate(keys):
+        assert (got[key]["invented"], got[key]["log_correct"], got[key]["note"]) == (
+            n,
+            n % 2 == 0,
+            f"n{n}",
+        )

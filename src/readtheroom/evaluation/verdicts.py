@@ -14,6 +14,7 @@ server being killed. Two tables:
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import sqlite3
 import threading
@@ -170,6 +171,8 @@ class VerdictStore:
             raise EvaluationError(
                 f"label: needs recording, person_id, t_start_s, t_end_s ({err!r})"
             ) from err
+        if not (math.isfinite(t0) and math.isfinite(t1)) or t0 < 0:
+            raise EvaluationError(f"label {rec}: times must be finite and >= 0 s")
         if t1 <= t0:
             raise EvaluationError(f"label {rec}: t_end_s must be after t_start_s")
         values = {}

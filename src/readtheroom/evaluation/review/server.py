@@ -12,6 +12,11 @@ Security model (it runs on a researcher's machine while a browser is open elsewh
 - writes (POST) need the per-server random token embedded in the page, sent back as the
   ``X-Review-Token`` header, a JSON body, and, when the browser sends one, an ``Origin``
   equal to the server's own.
+
+Robustness: every body field is typed and range-checked (``bodies.py``) and any bad body
+gets a 400 with the reason; each connection has a socket timeout (an idle or half-sent
+request is dropped after ``REQUEST_TIMEOUT_S``), and requests are served by a bounded pool
+of ``WORKERS`` threads, so a flood of slow clients cannot grow the thread count.
 """
 
 from __future__ import annotations
@@ -25,8 +30,10 @@ import re
 import secrets
 import threading
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+from functools import cache
 from http import HTTPStatus
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from http.server import BaseHTTPRequestHandler, HTTPServer
 from importlib import resources
 from pathlib import Path, PurePosixPath
 from typing import Any
@@ -34,14 +41,17 @@ from urllib.parse import parse_qs, quote, unquote, urlsplit
 
 from readtheroom.errors import EvaluationError
 from readtheroom.evaluation.annotations_io import labels_csv
+from readtheroom.evaluation.review.bodies import label_from_body, parse_body, verdict_from_body
 from readtheroom.evaluation.rundir import RunDir, load_run
-from readtheroom.evaluation.verdicts import VERDICTS_DB, Verdict, VerdictStore
+from readtheroom.evaluation.verdicts import VERDICTS_DB, VerdictStore
 
 log = logging.getLogger(__name__)
 
 HOST = "127.0.0.1"
 TOKEN_HEADER = "X-Review-Token"
 MAX_BODY = 64 * 1024
+REQUEST_TIMEOUT_S = 10.0  # per socket operation: a browser on loopback is far quicker
+WORKERS = 16
 VIDEO_SUFFIXES = (".mp4", ".webm", ".m4v", ".mov")
 _RANGE = re.compile(r"bytes=(\d*)-(\d*)$")
 
@@ -130,6 +140,18 @@ class ReviewApp:
             )
         return out
 
+    def recording_duration_s(self, name: str) -> float | None:
+        """Length of the recording ``name`` (as listed by :meth:`recordings`), or None."""
+        for rec in self.recordings():
+            if rec["name"] != name:
+                continue
+            url = str(rec["url"])
+            if url.startswith("/media/"):
+                return _duration_s(self.media[int(url.removeprefix("/media/"))][1])
+            target = self.resolve_file(url.removeprefix("/files/"))
+            return _duration_s(target) if target is not None else None
+        return None
+
     def resolve_file(self, raw: str) -> Path | None:
         """The file inside RUN_DIR that a ``/files/<raw>`` URL names, or None."""
         rel = unquote(raw)
@@ -149,6 +171,22 @@ class ReviewApp:
         return target
 
 
+@cache
+def _duration_s(path: Path) -> float | None:
+    import av
+
+    try:
+        with av.open(str(path)) as container:
+            if container.duration:
+                return float(container.duration / av.time_base)
+            stream = container.streams.video[0]
+            if stream.duration and stream.time_base:
+                return float(stream.duration * stream.time_base)
+    except (av.FFmpegError, OSError, IndexError):
+        pass
+    return None
+
+
 def _browser_media(root: Path, src: Path) -> tuple[str, Path]:
     """(name, playable file) for a recording to annotate: an H.264 mp4 as it is, anything
     else (a bag, avi, mov...) converted once into RUN_DIR/annotate/<name>.mp4."""
@@ -166,6 +204,7 @@ def _browser_media(root: Path, src: Path) -> tuple[str, Path]:
 
 class Handler(BaseHTTPRequestHandler):
     server_version = "readtheroom-review"
+    timeout = REQUEST_TIMEOUT_S  # StreamRequestHandler sets it on the socket
     app: ReviewApp  # set on the subclass made per server
 
     def log_message(self, format: str, *args: Any) -> None:
@@ -331,14 +370,18 @@ class Handler(BaseHTTPRequestHandler):
             self._error(HTTPStatus.BAD_REQUEST, "body missing or too large")
             return None
         try:
-            body = json.loads(self.rfile.read(n))
-        except (json.JSONDecodeError, UnicodeDecodeError):
-            self._error(HTTPStatus.BAD_REQUEST, "body is not JSON")
+            raw = self.rfile.read(n)
+        except TimeoutError:
+            self.close_connection = True  # half-sent: nobody is waiting for an answer
             return None
-        if not isinstance(body, dict):
-            self._error(HTTPStatus.BAD_REQUEST, "body must be a JSON object")
+        if len(raw) < n:
+            self._error(HTTPStatus.BAD_REQUEST, "body shorter than its Content-Length")
             return None
-        return body
+        try:
+            return parse_body(raw)
+        except EvaluationError as err:
+            self._error(HTTPStatus.BAD_REQUEST, str(err))
+            return None
 
     def do_POST(self) -> None:
         if not self._write_allowed():
@@ -349,27 +392,16 @@ class Handler(BaseHTTPRequestHandler):
             return
         try:
             if path == "/api/verdict":
-                key = str(body.get("key", ""))
-                self.app.run.item(key)  # only keys of this run
-                inv = body.get("invented")
-                lc = body.get("log_correct")
-                saved = self.app.store.put(
-                    Verdict(
-                        key=key,
-                        log_correct=None if lc is None else bool(lc),
-                        invented=None if inv is None else int(inv),
-                        action=body.get("action") or None,
-                        excluded=bool(body.get("excluded", False)),
-                        note=str(body.get("note") or ""),
-                    )
-                )
-                self._json(saved.to_dict())
+                verdict = verdict_from_body(body)
+                self.app.run.item(verdict.key)  # only keys of this run
+                self._json(self.app.store.put(verdict).to_dict())
             elif path == "/api/label":
                 names = {r["name"] for r in self.app.recordings()}
                 if str(body.get("recording")) not in names:
                     self._error(HTTPStatus.BAD_REQUEST, "unknown recording")
                     return
-                self.app.store.put_label(body)
+                duration = self.app.recording_duration_s(str(body["recording"]))
+                self.app.store.put_label(label_from_body(body, duration))
                 self._json({"ok": True})
             else:
                 self._error(404, "not found")
@@ -389,6 +421,34 @@ class Handler(BaseHTTPRequestHandler):
         self._refuse()
 
 
+class _PooledHTTPServer(HTTPServer):
+    """An HTTPServer whose requests run on a fixed pool of threads (ThreadingHTTPServer
+    starts one thread per connection, without bound)."""
+
+    def __init__(self, address: tuple[str, int], handler: type[BaseHTTPRequestHandler]) -> None:
+        self.pool = ThreadPoolExecutor(WORKERS, thread_name_prefix="review")
+        super().__init__(address, handler)  # closes the server (and pool) if bind fails
+
+    def process_request(self, request: Any, client_address: Any) -> None:
+        self.pool.submit(self._serve, request, client_address)
+
+    def _serve(self, request: Any, client_address: Any) -> None:
+        try:
+            self.finish_request(request, client_address)
+        except Exception:
+            self.handle_error(request, client_address)
+        finally:
+            self.shutdown_request(request)
+
+    def handle_error(self, request: Any, client_address: Any) -> None:
+        # a client that hangs up or stalls is routine here, not a traceback on stderr
+        log.debug("request from %s failed", client_address, exc_info=True)
+
+    def server_close(self) -> None:
+        super().server_close()
+        self.pool.shutdown(wait=False, cancel_futures=True)
+
+
 class ReviewServer:
     """``ReviewServer(run_dir, port).start()`` serves in a thread; ``serve_forever()`` blocks."""
 
@@ -398,12 +458,11 @@ class ReviewServer:
         self.app = ReviewApp(run_dir, annotate)
         handler = type("BoundHandler", (Handler,), {"app": self.app})
         try:
-            self.httpd = ThreadingHTTPServer((HOST, port), handler)
+            self.httpd = _PooledHTTPServer((HOST, port), handler)
         except OSError as err:
             raise EvaluationError(
                 f"cannot listen on {HOST}:{port} ({err.strerror}); pick another --port"
             ) from err
-        self.httpd.daemon_threads = True
         self.app.port = int(self.httpd.server_address[1])
         self._thread: threading.Thread | None = None
 
