@@ -4,6 +4,7 @@ CLI turns it into exit 2 without a traceback, going on with the other recordings
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -112,6 +113,97 @@ def _unreadable_video(tmp: Path) -> Path:
     return f
 
 
+def _damage(f: Path, at: float, n: int = 3000) -> None:
+    data = bytearray(f.read_bytes())
+    mid = int(len(data) * at)
+    data[mid : mid + n] = np.random.default_rng(1).integers(0, 256, n, dtype=np.uint8).tobytes()
+    f.write_bytes(bytes(data))
+
+
+def _mid_file_mcap(tmp: Path) -> Path:
+    # damage that leaves the summary intact: inspect used to call this bag fine (it read
+    # only the first frames); reading it through finds messages the index lists missing
+    bag = _bag(tmp / "mid_mcap", storage="mcap")
+    _damage(bag / "mid_mcap.mcap", 0.5)
+    return bag
+
+
+def _with_chunk_crcs(f: Path) -> None:
+    """Fill in the chunk CRCs (rosbags' writer leaves them 0; ros2's MCAP plugin writes
+    them): MCAP records are opcode u8, length u64, body; a Chunk (0x06) body is start u64,
+    end u64, uncompressed size u64, CRC32 u32, compression (u32-length string), records
+    length u64, records."""
+    import struct
+    import zlib
+
+    data = bytearray(f.read_bytes())
+    i = 8  # magic
+    while i < len(data) - 8:
+        op, length = data[i], struct.unpack_from("<Q", data, i + 1)[0]
+        body = i + 9
+        if op == 0x06:
+            clen = struct.unpack_from("<I", data, body + 28)[0]
+            assert bytes(data[body + 32 : body + 32 + clen]) == b""  # uncompressed
+            rlen = struct.unpack_from("<Q", data, body + 32 + clen)[0]
+            records = data[body + 40 + clen : body + 40 + clen + rlen]
+            struct.pack_into("<I", data, body + 24, zlib.crc32(records))
+        i = body + length
+    f.write_bytes(bytes(data))
+
+
+def _payload_damage_mcap(tmp: Path) -> Path:
+    # damage inside an image payload: only a chunk CRC can tell
+    bag = _bag(tmp / "crc_mcap", storage="mcap")
+    f = bag / "crc_mcap.mcap"
+    _with_chunk_crcs(f)
+    _damage(f, 0.85, 200)
+    return bag
+
+
+def _mid_file_db3(tmp: Path) -> Path:
+    bag = _bag(tmp / "mid_sqlite")
+    _damage(bag / "mid_sqlite.db3", 0.7)
+    return bag
+
+
+def _mid_file_ros1(tmp: Path) -> Path:
+    bag = _bag(tmp / "mid.bag", storage="ros1")
+    _damage(bag, 0.7)
+    return bag
+
+
+def _file(name: str, content: bytes) -> Callable[[Path], Path]:
+    def make(tmp: Path) -> Path:
+        (tmp / name).write_bytes(content)
+        return tmp / name
+
+    return make
+
+
+def _metadata(text: str) -> Callable[[Path], Path]:
+    def make(tmp: Path) -> Path:
+        bag = _bag(tmp / "meta", n=3)
+        (bag / "metadata.yaml").write_text(text)
+        return bag
+
+    return make
+
+
+def _empty_rgb_topic(tmp: Path) -> Path:
+    path = tmp / "silent_camera"
+    store = default_typestore()
+    with Writer(path, version=9) as w:
+        w.add_connection(
+            "/zed/zed_node/rgb/image_rect_color", "sensor_msgs/msg/Image", typestore=store
+        )
+        conn = w.add_connection("/cmd_vel", "geometry_msgs/msg/Twist", typestore=store)
+        twist = store.types["geometry_msgs/msg/Twist"]
+        vec = store.types["geometry_msgs/msg/Vector3"]
+        msg = twist(linear=vec(x=0.0, y=0.0, z=0.0), angular=vec(x=0.0, y=0.0, z=0.0))
+        w.write(conn, 1, store.serialize_cdr(msg, "geometry_msgs/msg/Twist"))
+    return path
+
+
 CASES = {
     "truncated-db3": (_truncated_db3, "truncated or corrupt"),
     "truncated-mcap": (_truncated_mcap, "truncated or corrupt"),
@@ -123,6 +215,18 @@ CASES = {
     "unknown-encoding": (_unknown_encoding, "unsupported image encoding 'yuv422'"),
     "empty-video": (_empty_video, "empty"),
     "unreadable-video": (_unreadable_video, "cannot open the video"),
+    "mid-file-mcap": (_mid_file_mcap, "truncated or corrupt"),
+    "payload-damage-mcap-crc": (_payload_damage_mcap, "checksum mismatch"),
+    "mid-file-db3": (_mid_file_db3, "truncated or corrupt"),
+    "mid-file-ros1": (_mid_file_ros1, "truncated or corrupt"),
+    "zero-db3": (_file("zero.db3", b""), "truncated or corrupt"),
+    "zero-mcap": (_file("zero.mcap", b""), "truncated or corrupt"),
+    "zero-ros1": (_file("zero.bag", b""), "truncated or corrupt"),
+    "random-db3": (_file("noise.db3", os.urandom(4096)), "truncated or corrupt"),
+    "random-ros1": (_file("noise.bag", os.urandom(4096)), "truncated or corrupt"),
+    "invalid-yaml-metadata": (_metadata("rosbag2_bagfile_information: [x\n  : :"), "invalid YAML"),
+    "foreign-yaml-metadata": (_metadata("just: a mapping\n"), "storage_identifier"),
+    "empty-rgb-topic": (_empty_rgb_topic, "has no messages"),
 }
 
 
@@ -130,6 +234,7 @@ def _read_all(path: Path) -> None:
     with open_recording(path) as rec:
         for _ in rec.frames():
             pass
+        rec.verify()
 
 
 @pytest.mark.parametrize("case", sorted(CASES))
@@ -145,9 +250,9 @@ def test_bad_input_library(tmp_path: Path, case: str) -> None:
         assert "/zed/zed_node/rgb/image_rect_color" in msg and "bgr8" in msg and "jpeg" in msg
 
 
-@pytest.mark.parametrize("case", sorted(set(CASES) - {"garbage-in-mcap"}))
+@pytest.mark.parametrize("case", sorted(CASES))
 def test_bad_input_cli(tmp_path: Path, case: str, capsys: pytest.CaptureFixture[str]) -> None:
-    # (Damage inside an MCAP chunk shows only when frames are read, not by inspect.)
+    # inspect reads every message through, so damage anywhere in a bag shows
     make, needle = CASES[case]
     path = make(tmp_path)
     code = main(["inspect", str(path)])
@@ -209,3 +314,50 @@ def test_missing_path(tmp_path: Path) -> None:
     (tmp_path / "notes.txt").write_text("hi")
     with pytest.raises(RecordingError, match="not a recording"):
         open_recording(tmp_path / "notes.txt")
+
+
+def _truncated_mp4(tmp: Path, keep: float = 0.6) -> Path:
+    from test_review_fixture import write_clip
+
+    f = tmp / "cut.mp4"
+    write_clip(f, n_frames=90)
+    data = f.read_bytes()
+    f.write_bytes(data[: int(len(data) * keep)])
+    return f
+
+
+def test_truncated_mp4_says_how_much_was_read(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], caplog: pytest.LogCaptureFixture
+) -> None:
+    f = _truncated_mp4(tmp_path)
+    assert main(["inspect", str(f)]) == 0  # still usable
+    out, err = capsys.readouterr()
+    assert err == "" and "truncated:" in out and "of the 90 frames" in out
+    with open_recording(f) as rec:
+        n = sum(1 for _ in rec.frames())
+    assert 0 < n < 90
+    warnings = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert len(warnings) == 1 and f"{n} of the 90 frames" in warnings[0] and str(f) in warnings[0]
+
+
+def test_mp4_cut_before_any_frame_is_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    f = _truncated_mp4(tmp_path, keep=0.02)
+    assert main(["inspect", str(f)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(f) in err[0] and "Traceback" not in err[0]
+
+
+def test_mp4_damaged_mid_file_no_traceback(
+    tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    from test_review_fixture import write_clip
+
+    f = tmp_path / "damaged.mp4"
+    write_clip(f, n_frames=90)
+    _damage(f, 0.5, 500)
+    code = main(["inspect", str(f)])
+    _, err = capfd.readouterr()  # fd level: libav writing to stderr would show here
+    assert code in (0, 2) and "Traceback" not in err
+    assert len(err.strip().splitlines()) == (1 if code == 2 else 0), err

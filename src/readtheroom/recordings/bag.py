@@ -61,8 +61,17 @@ def _resolve(path: Path) -> tuple[Path, str]:
             meta = yaml.safe_load((path / "metadata.yaml").read_text())
             storage = str(meta["rosbag2_bagfile_information"]["storage_identifier"])
         except Exception as err:
+            if isinstance(err, yaml.MarkedYAMLError) and err.problem_mark is not None:
+                mark = err.problem_mark
+                why = (
+                    f"invalid YAML at line {mark.line + 1}, column {mark.column + 1}: {err.problem}"
+                )
+            elif isinstance(err, yaml.YAMLError):
+                why = "invalid YAML"
+            else:  # parsed, but not a rosbag2 metadata file
+                why = "no rosbag2_bagfile_information.storage_identifier"
             raise RecordingError(
-                f"{path / 'metadata.yaml'}: unreadable bag metadata ({err}); "
+                f"{path / 'metadata.yaml'}: unreadable bag metadata ({' '.join(why.split())}); "
                 "restore it from the robot or pass the .db3/.mcap file directly"
             ) from err
         return path, f"rosbag2-{storage}"
@@ -217,6 +226,27 @@ class BagRecording(Recording):
             streams=self.streams.roles(),
             notes=self.streams.notes,
         )
+
+    def verify(self) -> tuple[str, ...]:
+        """Every message read through, raw: damage anywhere in the file shows here (a
+        chunk CRC that does not match, a record that does not parse, messages the index
+        lists but the file no longer holds), not only in the first frames ``info`` reads.
+        A chunk written without a CRC (rosbags' own MCAP writer writes none) can still hide
+        damage inside a message payload; decoding the frames finds that."""
+        read: dict[str, int] = dict.fromkeys(self._counts, 0)
+        for conn, _log_ns, _raw in self._iter(list(self._reader.connections), None, None):
+            read[conn.topic] = read.get(conn.topic, 0) + 1
+        short = {t: (n, read.get(t, 0)) for t, n in self._counts.items() if read.get(t, 0) < n}
+        if short:
+            topic, (listed, got) = next(iter(sorted(short.items())))
+            total = sum(self._counts.values())
+            raise RecordingError(
+                f"{self.path}: only {sum(read.values())} of the {total} messages its index "
+                f"lists could be read ({topic}: {got} of {listed}); the bag is truncated or "
+                f"corrupt: re-copy it from the robot, or try to repair it with "
+                f"{_REPAIR.get(self.kind, '`ros2 bag reindex`')}"
+            )
+        return ()
 
     def messages(
         self, topic: str, start_s: float | None = None, end_s: float | None = None

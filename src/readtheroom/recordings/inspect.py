@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Iterable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from readtheroom.errors import RecordingError
@@ -46,11 +46,14 @@ def expand(paths: Iterable[str | Path]) -> Iterator[Path]:
 
 
 def inspect_recordings(paths: Iterable[str | Path]) -> Iterator[InspectResult]:
-    """Open each recording and describe it; a bad one yields its error and the rest go on."""
+    """Open each recording, read it through and describe it; a bad one yields its error
+    and the rest go on."""
     for p in expand(paths):
         try:
             with open_recording(p) as rec:
-                yield InspectResult(p, info=rec.info())
+                info = rec.info()
+                notes = rec.verify()  # the whole file, not only the first frames
+            yield InspectResult(p, info=replace(info, notes=info.notes + notes))
         except RecordingError as err:
             yield InspectResult(p, error=err)
 

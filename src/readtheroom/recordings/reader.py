@@ -110,6 +110,12 @@ class Recording(abc.ABC):
         """Deserialized messages of one topic as (t_s, msg); only bags have topics."""
         raise RecordingError(f"{self.path}: a video has no topic {topic!r}; only bags do")
 
+    def verify(self) -> tuple[str, ...]:
+        """Read the whole recording through (no decoding) and check it against its own
+        index; raises :class:`RecordingError` when it is corrupt, returns notes for damage
+        that leaves it usable (a truncated video). ``inspect`` calls it; ``info`` does not."""
+        return ()
+
     @abc.abstractmethod
     def close(self) -> None:
         """Release files; idempotent."""

@@ -178,6 +178,29 @@ class VideoRecording(Recording):
             notes=tuple(self.notes),
         )
 
+    def verify(self) -> tuple[str, ...]:
+        """Demux every packet (no decoding): a truncated video holds fewer frames than its
+        header says. Still usable, so this is a note, not an error."""
+        container = _open_container(self.path)
+        try:
+            stream = container.streams.video[0]
+            n = sum(1 for packet in container.demux(stream) if packet.size)
+        except av.error.FFmpegError:
+            n = -1  # damaged past the header: say so below without a count
+        finally:
+            container.close()
+        return (self._short_note(max(n, 0)),) if self._is_short(n) else ()
+
+    def _is_short(self, n: int) -> bool:
+        return n < 0 or (self.frame_count is not None and n < self.frame_count)
+
+    def _short_note(self, n: int) -> str:
+        total = self.frame_count or 0
+        return (
+            f"truncated: {n} of the {total} frames its header lists could be read "
+            f"({n / self.fps:.1f} of {total / self.fps:.1f} s); the rest of the video is lost"
+        )
+
     def frames(self, start_s: float | None = None, end_s: float | None = None) -> Iterator[Frame]:
         container = _open_container(self.path)
         try:
@@ -206,6 +229,9 @@ class VideoRecording(Recording):
                     f"{self.path}: video decoding failed at frame {index} "
                     f"({' '.join(str(err).split())}); re-export it as H.264 mp4"
                 ) from err
+            if end_s is None and self._is_short(index):
+                # one line for the user, instead of a silent short read
+                log.warning("%s: %s", self.path, self._short_note(index))
         finally:
             container.close()
 
