@@ -33,6 +33,7 @@ def run(args: argparse.Namespace) -> int:
     from readtheroom.formats import read_keypoints
     from readtheroom.stage1 import GateConfig, GazeShiftDetector, detect_events
 
+    keypoints = read_keypoints(args.keypoints) if args.keypoints else None
     if args.keypoints and not Path(args.recording).exists():
         from readtheroom.errors import RecordingError
 
@@ -40,7 +41,6 @@ def run(args: argparse.Namespace) -> int:
         raise RecordingError(
             f"{args.recording}: recording not found; give the recording the keypoints came from"
         )
-    keypoints = read_keypoints(args.keypoints) if args.keypoints else None
     detector = GazeShiftDetector.load(args.model)  # before perception, which takes long
     if keypoints is None:
         from readtheroom.perception import extract_keypoints
