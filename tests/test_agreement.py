@@ -1,11 +1,8 @@
 import pandas as pd
 import pytest
 
-from readtheroom.evaluation.agreement import (
-    cohen_kappa,
-    decision_timing_kappa,
-    merge_earliest,
-)
+from readtheroom.evaluation.agreement import cohen_kappa, decision_timing_kappa
+from readtheroom.formats.merge import merge_earliest
 
 
 def test_kappa_hand_computed():

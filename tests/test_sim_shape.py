@@ -8,10 +8,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from readtheroom.evaluation.agreement import decision_timing, decision_timing_kappa
+from readtheroom.evaluation.agreement import decision_timing_kappa
 from readtheroom.formats import read_annotations, read_dataset, read_keypoints
 from readtheroom.formats.keypoints import keypoint_arrays
 from readtheroom.formats.manifest import Dataset
+from readtheroom.formats.merge import decision_timing
 from readtheroom.records import COCO17, KP
 from readtheroom.sim import simulate
 

@@ -4,7 +4,7 @@ Decision timing of one annotator for one person is the start of the first 2 s in
 whose decision is not ``probe``. Cohen's kappa is computed on the per-interval binary
 label "a decision is possible now" (the decision is not ``probe``), aligned by
 (episode, person, interval start). Disagreements are resolved by taking the earlier
-decision timing: the merged rows are those of the annotator who decided first.
+decision timing (:func:`readtheroom.formats.merge.merge_earliest`).
 """
 
 from __future__ import annotations
@@ -15,7 +15,6 @@ import numpy as np
 import pandas as pd
 
 from readtheroom.errors import FormatError
-from readtheroom.formats.annotations import MERGED
 
 
 def cohen_kappa(a: Sequence[object], b: Sequence[object]) -> float:
@@ -57,30 +56,3 @@ def decision_kappa(df: pd.DataFrame, first: str = "a", second: str = "b") -> flo
     """Kappa between two annotators on the three-way decision label."""
     joined = _aligned(df, first, second)
     return cohen_kappa(list(joined["a"]), list(joined["b"]))
-
-
-def decision_timing(rows: pd.DataFrame) -> float:
-    """Start of the first interval whose decision is not ``probe`` (inf when none)."""
-    decided = rows.loc[rows["decision"] != "probe", "t_start_s"]
-    return float(decided.min()) if len(decided) else float("inf")
-
-
-def merge_earliest(df: pd.DataFrame, annotators: Sequence[str] = ("a", "b")) -> pd.DataFrame:
-    """Per (episode, person), keep the rows of the annotator with the earlier decision
-    timing (ties go to the first annotator), relabelled ``merged``."""
-    parts = []
-    for (_ep, _pid), rows in df[df["annotator"].isin(annotators)].groupby(
-        ["episode_id", "person_id"], sort=True
-    ):
-        timings = [
-            (decision_timing(rows[rows["annotator"] == name]), i, name)
-            for i, name in enumerate(annotators)
-            if (rows["annotator"] == name).any()
-        ]
-        _, _, winner = min(timings)
-        chosen = rows[rows["annotator"] == winner].copy()
-        chosen["annotator"] = MERGED
-        parts.append(chosen)
-    if not parts:
-        return df.iloc[0:0].copy()
-    return pd.concat(parts, ignore_index=True)

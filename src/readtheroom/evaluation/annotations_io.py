@@ -16,12 +16,7 @@ from pathlib import Path
 import pandas as pd
 
 from readtheroom.errors import FormatError
-from readtheroom.evaluation.agreement import (
-    decision_kappa,
-    decision_timing,
-    decision_timing_kappa,
-    merge_earliest,
-)
+from readtheroom.evaluation.agreement import decision_kappa, decision_timing_kappa
 from readtheroom.evaluation.rundir import RunDir
 from readtheroom.evaluation.verdicts import VerdictStore
 from readtheroom.formats.annotations import (
@@ -31,6 +26,7 @@ from readtheroom.formats.annotations import (
     validate_annotations,
     write_annotations,
 )
+from readtheroom.formats.merge import decision_timing, merge_earliest
 
 INTERVAL_S = 2.0
 PREAMBLE_OF_KIND = {"gaze": "gaze-shift", "proxemic": "proxemic-entry"}

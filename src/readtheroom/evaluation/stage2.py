@@ -37,12 +37,12 @@ from typing import Any
 import pandas as pd
 
 from readtheroom.errors import EvaluationError, FormatError
-from readtheroom.evaluation.agreement import merge_earliest
 from readtheroom.evaluation.behaviours import claimed_behaviours, shown_behaviours
 from readtheroom.evaluation.rundir import RunDir, RunItem
 from readtheroom.evaluation.verdicts import Verdict, VerdictStore
 from readtheroom.formats.annotations import MERGED, read_annotations
 from readtheroom.formats.manifest import Dataset, read_dataset
+from readtheroom.formats.merge import merge_earliest
 
 log = logging.getLogger(__name__)
 
@@ -86,9 +86,6 @@ class Stage2Metrics:
     events: list[EventScore]
     confusion: dict[str, dict[str, Any]] = field(default_factory=dict)
     truth_source: str = ""
-
-    def to_frame(self) -> pd.DataFrame:
-        return pd.DataFrame(self.groups)
 
     def to_dict(self) -> dict[str, Any]:
         return {

@@ -134,11 +134,6 @@ class ByteTracker:
         self._tracks: list[_Track] = []
         self._next_id = 1
 
-    @property
-    def live_ids(self) -> list[int]:
-        """Ids of tracks matched on the last frame."""
-        return [t.track_id for t in self._tracks if t.lost_frames == 0]
-
     def update(self, boxes_xyxy: npt.ArrayLike, scores: npt.ArrayLike) -> npt.NDArray[np.int64]:
         """Track ids for this frame's detections, in their order; -1 for a detection that
         is too weak to start a track and matched none."""

@@ -232,13 +232,6 @@ class BagRecording(Recording):
                 raise _fail(self.path, err, f"deserialize {topic}", self.kind) from err
             yield ((stamp_ns(msg) or log_ns) - self._t0_ns) / _NS, msg
 
-    def raw_messages(
-        self, topic: str, start_s: float | None = None, end_s: float | None = None
-    ) -> Iterator[tuple[float, str, bytes]]:
-        """Serialized messages of ``topic`` as (t_s by log time, msgtype, raw bytes)."""
-        for log_ns, msgtype, raw in self._raw(topic, start_s, end_s):
-            yield (log_ns - self._t0_log_ns) / _NS, msgtype, raw
-
     def _raw(
         self, topic: str, start_s: float | None, end_s: float | None
     ) -> Iterator[tuple[int, str, bytes]]:

@@ -20,8 +20,8 @@ from collections.abc import Mapping
 import numpy as np
 import pandas as pd
 
-from readtheroom.evaluation.agreement import merge_earliest
 from readtheroom.formats.annotations import ANNOTATION_COLUMNS
+from readtheroom.formats.merge import merge_earliest
 from readtheroom.sim.scenario import EpisodePlan, PersonPlan
 from readtheroom.sim.timeline import PersonEvents, Timeline
 
