@@ -9,10 +9,8 @@ between recordings, ``close`` to free models.
 
 from __future__ import annotations
 
-import inspect
 from typing import Protocol, runtime_checkable
 
-from readtheroom.errors import ConfigError
 from readtheroom.records import Frame, FramePeople
 from readtheroom.registry import Registry
 
@@ -36,16 +34,12 @@ class PoseBackend(Protocol):
         ...
 
 
-POSE_BACKENDS: Registry[PoseBackend] = Registry("pose backend")
-POSE_BACKENDS.register_lazy(
-    "mediapipe", "readtheroom.perception.mediapipe_backend:MediaPipeBackend"
+# Every module of the perception package is imported on the first look-up, and the
+# backends among them register themselves; third-party ones join through the
+# entry-point group (docs/extending.md).
+POSE_BACKENDS: Registry[PoseBackend] = Registry(
+    "pose backend", discover="readtheroom.perception", entry_points="readtheroom.pose_backends"
 )
-POSE_BACKENDS.register_lazy("rtmlib", "readtheroom.perception.rtmlib_backend:RtmlibBackend")
-POSE_BACKENDS.register_lazy(
-    "ultralytics", "readtheroom.perception.ultralytics_backend:UltralyticsBackend"
-)
-POSE_BACKENDS.register_lazy("zed", "readtheroom.perception.zed_backend:ZedBackend")
-POSE_BACKENDS.register_lazy("precomputed", "readtheroom.perception.precomputed:PrecomputedBackend")
 
 DEFAULT_BACKEND = "mediapipe"
 
@@ -57,16 +51,4 @@ def create_backend(name: str = DEFAULT_BACKEND, /, **options: object) -> PoseBac
     a backend whose optional dependency is missing raises
     :class:`~readtheroom.errors.MissingExtraError` naming the pip extra.
     """
-    factory = POSE_BACKENDS.factory(name)
-    try:
-        inspect.signature(factory).bind(**options)
-    except TypeError as err:
-        accepted = [
-            p.name
-            for p in inspect.signature(factory).parameters.values()
-            if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)
-        ]
-        raise ConfigError(
-            f"pose backend {name!r}: {err}; its options are: {', '.join(accepted) or 'none'}"
-        ) from None
-    return factory(**options)
+    return POSE_BACKENDS.create(name, **options)

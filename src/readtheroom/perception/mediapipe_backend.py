@@ -33,8 +33,10 @@ import numpy as np
 import numpy.typing as npt
 
 from readtheroom.errors import MissingExtraError, PerceptionError
+from readtheroom.options import PluginOptions, option
 from readtheroom.records import FloatArray, Frame, FramePeople, ImageArray, PersonObservation
 
+from .base import POSE_BACKENDS
 from .coco import blazepose_to_coco
 from .distance import DEFAULT_RADIUS_PX, shoulder_distance_m
 from .task_bundle import pose_landmarker_bundle
@@ -63,6 +65,26 @@ class _Follower:
     vis: FloatArray | None = None  # 33
 
 
+@dataclass(frozen=True)
+class MediaPipeOptions(PluginOptions):
+    detect_every: int = option(5, "frames between face-detector runs", min=1)
+    max_people: int = option(8, "most people tracked at once", min=1)
+    min_face_score: float = option(0.5, "face detection threshold", min=0.0, max=1.0)
+    min_pose_score: float = option(
+        0.5, "BlazePose detection / presence / tracking threshold", min=0.0, max=1.0
+    )
+    min_keypoint_conf: float = option(
+        0.0, "visibility below which a keypoint is dropped", min=0.0, max=1.0
+    )
+    num_threads: int = option(2, "worker threads", min=1)
+    max_lost_frames: int = option(30, "frames a hidden person keeps their track id", min=0)
+    depth_radius_px: float = option(DEFAULT_RADIUS_PX, "depth sampling radius", unit="px", min=0.0)
+    cache_dir: str | None = option(None, "where the .task bundle is built")
+
+
+@POSE_BACKENDS.register(
+    "mediapipe", options=MediaPipeOptions, extra="mediapipe", requires=("mediapipe",)
+)
 class MediaPipeBackend:
     """Multi-person BlazePose from the models inside ``mediapipe==0.10.14``.
 
@@ -75,19 +97,8 @@ class MediaPipeBackend:
 
     name = "mediapipe"
 
-    def __init__(
-        self,
-        *,
-        detect_every: int = 5,
-        max_people: int = 8,
-        min_face_score: float = 0.5,
-        min_pose_score: float = 0.5,
-        min_keypoint_conf: float = 0.0,
-        num_threads: int = 2,
-        max_lost_frames: int = 30,
-        depth_radius_px: float = DEFAULT_RADIUS_PX,
-        cache_dir: str | None = None,
-    ) -> None:
+    def __init__(self, options: MediaPipeOptions | None = None) -> None:
+        o = options or MediaPipeOptions()
         try:
             import mediapipe as mp
             from mediapipe.python.solutions import face_detection
@@ -96,10 +107,6 @@ class MediaPipeBackend:
             raise MissingExtraError(
                 "the mediapipe pose backend", "mediapipe", "mediapipe==0.10.14"
             ) from err
-        if detect_every < 1 or max_people < 1 or num_threads < 1:
-            raise PerceptionError(
-                "mediapipe backend: detect_every, max_people and num_threads must be >= 1"
-            )
         # mediapipe 0.10.14 calls a protobuf API that protobuf 4.25 marks deprecated, on
         # every result, from worker threads; the warning is nothing a user can act on.
         warnings.filterwarnings(
@@ -110,18 +117,18 @@ class MediaPipeBackend:
         self._mp = mp
         self._vision = vision
         self._base_options = BaseOptions
-        self.detect_every = detect_every
-        self.max_people = max_people
-        self.min_pose_score = min_pose_score
-        self.min_keypoint_conf = min_keypoint_conf
-        self.depth_radius_px = depth_radius_px
-        self._bundle = str(pose_landmarker_bundle(cache_dir))
+        self.detect_every = o.detect_every
+        self.max_people = o.max_people
+        self.min_pose_score = o.min_pose_score
+        self.min_keypoint_conf = o.min_keypoint_conf
+        self.depth_radius_px = o.depth_radius_px
+        self._bundle = str(pose_landmarker_bundle(o.cache_dir))
         # model_selection=1 is the full-range (up to ~5 m) model, shipped in the wheel.
         self._faces = face_detection.FaceDetection(
-            model_selection=1, min_detection_confidence=min_face_score
+            model_selection=1, min_detection_confidence=o.min_face_score
         )
-        self._pool = ThreadPoolExecutor(max_workers=num_threads, thread_name_prefix="mediapipe")
-        self._tracker = ByteTracker(max_lost_frames=max_lost_frames)
+        self._pool = ThreadPoolExecutor(max_workers=o.num_threads, thread_name_prefix="mediapipe")
+        self._tracker = ByteTracker(max_lost_frames=o.max_lost_frames)
         self._followers: list[_Follower] = []
         self._frames_seen = 0
         self._lost_one = False

@@ -8,34 +8,39 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 from readtheroom.errors import ConfigError
 from readtheroom.formats import observations_from_table, read_keypoints
+from readtheroom.options import PluginOptions, option
 from readtheroom.records import Frame, FramePeople
 
+from .base import POSE_BACKENDS
 from .distance import DEFAULT_RADIUS_PX, shoulder_distance_m
 
 
+@dataclass(frozen=True)
+class PrecomputedOptions(PluginOptions):
+    path: str | os.PathLike[str] | None = option(None, "keypoints Parquet file (required)")
+    depth_radius_px: float = option(DEFAULT_RADIUS_PX, "depth sampling radius", unit="px", min=0.0)
+
+
+@POSE_BACKENDS.register("precomputed", options=PrecomputedOptions)
 class PrecomputedBackend:
     """Replays ``path`` (a keypoints Parquet file, see docs/formats.md)."""
 
     name = "precomputed"
 
-    def __init__(
-        self,
-        path: str | os.PathLike[str] | None = None,
-        *,
-        depth_radius_px: float = DEFAULT_RADIUS_PX,
-    ) -> None:
-        if path is None:
+    def __init__(self, options: PrecomputedOptions | None = None) -> None:
+        o = options or PrecomputedOptions()
+        if o.path is None:
             raise ConfigError(
                 "precomputed backend: needs the keypoints file; pass --option path=KP.parquet"
             )
-        df = read_keypoints(path)
-        self.path = str(path)
+        df = read_keypoints(o.path)
+        self.path = str(o.path)
         self.metadata = dict(df.attrs)
-        self.depth_radius_px = depth_radius_px
+        self.depth_radius_px = o.depth_radius_px
         self._by_frame = {fp.frame_index: fp for fp in observations_from_table(df)}
 
     def process(self, frame: Frame) -> FramePeople:

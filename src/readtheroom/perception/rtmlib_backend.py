@@ -9,6 +9,7 @@ files; on an offline robot pass the local paths.
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -16,8 +17,10 @@ import numpy as np
 import numpy.typing as npt
 
 from readtheroom.errors import ConfigError, MissingExtraError
+from readtheroom.options import PluginOptions, option
 from readtheroom.records import Frame, FramePeople, PersonObservation
 
+from .base import POSE_BACKENDS
 from .distance import DEFAULT_RADIUS_PX
 from .people import build_people
 from .tracking import ByteTracker
@@ -58,6 +61,26 @@ def people_from_rtmlib(
     )
 
 
+@dataclass(frozen=True)
+class RtmlibOptions(PluginOptions):
+    det: str | os.PathLike[str] | None = option(
+        None, "detector ONNX file (with pose; else rtmlib fetches its mode's models)"
+    )
+    pose: str | os.PathLike[str] | None = option(None, "pose ONNX file (with det)")
+    mode: str = option(
+        "balanced", "rtmlib model size", choices=("lightweight", "balanced", "performance")
+    )
+    det_input_size: tuple[int, int] = option((640, 640), "detector input (w, h)", unit="px")
+    pose_input_size: tuple[int, int] = option((192, 256), "pose input (w, h)", unit="px")
+    device: str = option("cpu", "onnxruntime device")
+    min_keypoint_conf: float = option(
+        0.3, "confidence below which a keypoint is dropped", min=0.0, max=1.0
+    )
+    max_lost_frames: int = option(30, "frames a hidden person keeps their track id", min=0)
+    depth_radius_px: float = option(DEFAULT_RADIUS_PX, "depth sampling radius", unit="px", min=0.0)
+
+
+@POSE_BACKENDS.register("rtmlib", options=RtmlibOptions, extra="rtmlib", requires=("rtmlib",))
 class RtmlibBackend:
     """Options: ``det``/``pose`` (ONNX paths; None lets rtmlib fetch its ``mode``'s
     models), ``mode`` (lightweight, balanced, performance), ``device``, ``min_keypoint_conf``,
@@ -65,42 +88,31 @@ class RtmlibBackend:
 
     name = "rtmlib"
 
-    def __init__(
-        self,
-        *,
-        det: str | os.PathLike[str] | None = None,
-        pose: str | os.PathLike[str] | None = None,
-        mode: str = "balanced",
-        det_input_size: tuple[int, int] = (640, 640),
-        pose_input_size: tuple[int, int] = (192, 256),
-        device: str = "cpu",
-        min_keypoint_conf: float = 0.3,
-        max_lost_frames: int = 30,
-        depth_radius_px: float = DEFAULT_RADIUS_PX,
-    ) -> None:
+    def __init__(self, options: RtmlibOptions | None = None) -> None:
+        o = options or RtmlibOptions()
         try:
             import rtmlib
         except ImportError as err:
             raise MissingExtraError(
                 "the rtmlib pose backend", "rtmlib", "rtmlib, onnxruntime"
             ) from err
-        for label, path in (("det", det), ("pose", pose)):
+        for label, path in (("det", o.det), ("pose", o.pose)):
             if path is not None and not Path(path).is_file():
                 raise ConfigError(
                     f"rtmlib backend: {label} model {path} not found; pass an ONNX file"
                 )
-        kwargs: dict[str, Any] = {"mode": mode, "backend": "onnxruntime", "device": device}
-        if det is not None and pose is not None:
+        kwargs: dict[str, Any] = {"mode": o.mode, "backend": "onnxruntime", "device": o.device}
+        if o.det is not None and o.pose is not None:
             kwargs.update(
-                det=str(det),
-                det_input_size=det_input_size,
-                pose=str(pose),
-                pose_input_size=pose_input_size,
+                det=str(o.det),
+                det_input_size=o.det_input_size,
+                pose=str(o.pose),
+                pose_input_size=o.pose_input_size,
             )
         self._body = rtmlib.Body(**kwargs)
-        self.min_keypoint_conf = min_keypoint_conf
-        self.depth_radius_px = depth_radius_px
-        self._tracker = ByteTracker(max_lost_frames=max_lost_frames)
+        self.min_keypoint_conf = o.min_keypoint_conf
+        self.depth_radius_px = o.depth_radius_px
+        self._tracker = ByteTracker(max_lost_frames=o.max_lost_frames)
 
     def process(self, frame: Frame) -> FramePeople:
         bgr = np.ascontiguousarray(frame.rgb[:, :, ::-1])  # rtmlib expects OpenCV's BGR

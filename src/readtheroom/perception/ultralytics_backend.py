@@ -8,14 +8,17 @@ it, which an offline robot cannot do, so that is refused up front.
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from readtheroom.errors import ConfigError, MissingExtraError
+from readtheroom.options import PluginOptions, option
 from readtheroom.records import Frame, FramePeople, PersonObservation
 
+from .base import POSE_BACKENDS
 from .distance import DEFAULT_RADIUS_PX
 from .people import build_people
 
@@ -73,6 +76,24 @@ def people_from_ultralytics(
     )
 
 
+@dataclass(frozen=True)
+class UltralyticsOptions(PluginOptions):
+    weights: str | os.PathLike[str] | None = option(
+        None, "local .pt / .onnx pose model (required; nothing is downloaded)"
+    )
+    tracker: str = option("bytetrack.yaml", "ultralytics tracker yaml")
+    conf: float = option(0.25, "detection threshold", min=0.0, max=1.0)
+    imgsz: int = option(640, "model input size", unit="px", min=32)
+    device: str = option("cpu", "torch device")
+    min_keypoint_conf: float = option(
+        0.3, "confidence below which a keypoint is dropped", min=0.0, max=1.0
+    )
+    depth_radius_px: float = option(DEFAULT_RADIUS_PX, "depth sampling radius", unit="px", min=0.0)
+
+
+@POSE_BACKENDS.register(
+    "ultralytics", options=UltralyticsOptions, extra="ultralytics", requires=("ultralytics",)
+)
 class UltralyticsBackend:
     """Options: ``weights`` (local .pt/.onnx of a pose model, required), ``tracker``
     (ultralytics tracker yaml, default bytetrack.yaml), ``conf``, ``imgsz``, ``device``,
@@ -80,37 +101,28 @@ class UltralyticsBackend:
 
     name = "ultralytics"
 
-    def __init__(
-        self,
-        *,
-        weights: str | os.PathLike[str] | None = None,
-        tracker: str = "bytetrack.yaml",
-        conf: float = 0.25,
-        imgsz: int = 640,
-        device: str = "cpu",
-        min_keypoint_conf: float = 0.3,
-        depth_radius_px: float = DEFAULT_RADIUS_PX,
-    ) -> None:
+    def __init__(self, options: UltralyticsOptions | None = None) -> None:
+        o = options or UltralyticsOptions()
         try:
             from ultralytics import YOLO
         except ImportError as err:
             raise MissingExtraError(
                 "the ultralytics pose backend", "ultralytics", "ultralytics"
             ) from err
-        if weights is None or not Path(weights).is_file():
+        if o.weights is None or not Path(o.weights).is_file():
             raise ConfigError(
-                f"ultralytics backend: weights {weights!r} is not a local file; pass "
+                f"ultralytics backend: weights {o.weights!r} is not a local file; pass "
                 "--option weights=PATH/yolo11n-pose.pt (nothing is downloaded)"
             )
         self._yolo_cls = YOLO
-        self.weights = str(weights)
+        self.weights = str(o.weights)
         self._model = YOLO(self.weights)
-        self.tracker = tracker
-        self.conf = conf
-        self.imgsz = imgsz
-        self.device = device
-        self.min_keypoint_conf = min_keypoint_conf
-        self.depth_radius_px = depth_radius_px
+        self.tracker = o.tracker
+        self.conf = o.conf
+        self.imgsz = o.imgsz
+        self.device = o.device
+        self.min_keypoint_conf = o.min_keypoint_conf
+        self.depth_radius_px = o.depth_radius_px
 
     def process(self, frame: Frame) -> FramePeople:
         bgr = np.ascontiguousarray(frame.rgb[:, :, ::-1])

@@ -17,14 +17,17 @@ from __future__ import annotations
 import bisect
 import math
 import os
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from readtheroom.errors import ConfigError, PerceptionError
+from readtheroom.options import PluginOptions, option
 from readtheroom.records import Frame, FramePeople, PersonObservation
 
+from .base import POSE_BACKENDS
 from .coco import N_COCO
 from .distance import DEFAULT_RADIUS_PX
 from .people import build_people
@@ -112,6 +115,20 @@ def _format_name(value: int) -> str:
     )
 
 
+@dataclass(frozen=True)
+class ZedOptions(PluginOptions):
+    recording: Any = option(None, "the bag: a path or an open bag recording (required)")
+    topic: str | None = option(None, "ObjectsStamped topic (default: the bag's only one)")
+    body_format: str | None = option(
+        None, "skeleton layout, overriding the message's", choices=BODY_FORMATS
+    )
+    max_dt_s: float | None = option(
+        None, "farthest message from a frame (default half a frame)", unit="s", min=0.0
+    )
+    depth_radius_px: float = option(DEFAULT_RADIUS_PX, "depth sampling radius", unit="px", min=0.0)
+
+
+@POSE_BACKENDS.register("zed", options=ZedOptions)
 class ZedBackend:
     """Options: ``recording`` (a bag path or an open bag recording, required),
     ``topic`` (default: the bag's only ObjectsStamped topic), ``body_format``
@@ -120,19 +137,9 @@ class ZedBackend:
     name = "zed"
     needs_recording = True  # extract_keypoints passes the open recording
 
-    def __init__(
-        self,
-        *,
-        recording: Any = None,
-        topic: str | None = None,
-        body_format: str | None = None,
-        max_dt_s: float | None = None,
-        depth_radius_px: float = DEFAULT_RADIUS_PX,
-    ) -> None:
-        if body_format is not None and body_format not in ZED_TO_COCO:
-            raise ConfigError(
-                f"zed backend: body_format {body_format!r}; choose one of {', '.join(BODY_FORMATS)}"
-            )
+    def __init__(self, options: ZedOptions | None = None) -> None:
+        o = options or ZedOptions()
+        recording = o.recording
         if recording is None:
             raise ConfigError("zed backend: needs the bag; pass --option recording=PATH")
         self._owned = isinstance(recording, (str, os.PathLike))
@@ -146,11 +153,11 @@ class ZedBackend:
                 f"zed backend: {getattr(recording, 'path', recording)} is not a bag; "
                 "the ZED's skeletons are only in bags (topic of type zed_msgs/msg/ObjectsStamped)"
             )
-        self.topic = topic or self._find_topic()
-        self.body_format = body_format
-        self.depth_radius_px = depth_radius_px
+        self.topic = o.topic or self._find_topic()
+        self.body_format = o.body_format
+        self.depth_radius_px = o.depth_radius_px
         fps = float(getattr(recording, "fps", 15.0) or 15.0)
-        self.max_dt_s = max_dt_s if max_dt_s is not None else 0.5 / fps
+        self.max_dt_s = o.max_dt_s if o.max_dt_s is not None else 0.5 / fps
         self._msgs = list(recording.messages(self.topic))
         self._times = [t for t, _ in self._msgs]
 

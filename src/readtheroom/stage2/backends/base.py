@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Protocol, TypeVar, runtime_checkable
 
 from readtheroom.errors import BackendError, ConfigError
+from readtheroom.options import PluginOptions, option
 from readtheroom.registry import Registry
 
 if TYPE_CHECKING:
@@ -73,20 +74,37 @@ class VLMBackend(Protocol):
     async def aclose(self) -> None: ...
 
 
-VLM_BACKENDS: Registry[VLMBackend] = Registry("VLM backend")
-VLM_BACKENDS.register_lazy("heuristic", "readtheroom.stage2.backends.heuristic:HeuristicBackend")
-VLM_BACKENDS.register_lazy("gemini", "readtheroom.stage2.backends.gemini:GeminiBackend")
-VLM_BACKENDS.register_lazy("openai", "readtheroom.stage2.backends.openai_compat:OpenAIBackend")
-VLM_BACKENDS.register_lazy("replay", "readtheroom.stage2.backends.replay:ReplayBackend")
+# Every module of this package registers its backend as it is imported; third-party
+# backends join through the entry-point group (docs/extending.md).
+VLM_BACKENDS: Registry[VLMBackend] = Registry(
+    "VLM backend", discover="readtheroom.stage2.backends", entry_points="readtheroom.vlm_backends"
+)
+
+DEFAULT_BACKEND = "heuristic"
+
+
+@dataclass(frozen=True)
+class RemoteOptions(PluginOptions):
+    """What every backend that calls a server shares (the CLI gives them one flag each)."""
+
+    api_key_file: str | os.PathLike[str] | None = option(
+        None, "file holding the API key (else the environment)"
+    )
+    base_url: str | None = option(None, "server URL (else the backend's environment variable)")
+    timeout_s: float = option(120.0, "per-request timeout", unit="s", min=0.0)
+    retries: int = option(4, "retries after 429 / 5xx / timeout", min=0)
+    retry_initial_delay_s: float = option(
+        1.0, "first retry delay, doubling", unit="s", min=0.0, cli=False
+    )
+    prices_per_mtok: tuple[float, float] | None = option(
+        None, "USD per million tokens (in, out), for cost estimates", cli=False
+    )
+    max_concurrency: int = option(8, "requests in flight at once", min=1)
 
 
 def create_backend(name: str, **options: object) -> VLMBackend:
-    """A backend by name; ``options`` go to its constructor (unknown ones: ConfigError)."""
-    factory = VLM_BACKENDS.factory(name)
-    try:
-        return factory(**options)
-    except TypeError as err:
-        raise ConfigError(f"VLM backend {name!r}: bad option ({err}); see docs/stage2.md") from err
+    """A backend by name, built from its validated options (a bad one: ConfigError)."""
+    return VLM_BACKENDS.create(name, **options)
 
 
 # Prices in USD per million tokens (input, output), for cost estimates only.

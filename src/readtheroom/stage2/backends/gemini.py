@@ -12,15 +12,17 @@ from __future__ import annotations
 
 import asyncio
 import logging
-import os
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from readtheroom.errors import BackendError, ConfigError
+from readtheroom.options import option
 from readtheroom.stage2.backends.base import (
     VLM_BACKENDS,
     MalformedReplyError,
+    RemoteOptions,
     RetryPolicy,
     TransientError,
     VLMReply,
@@ -33,49 +35,43 @@ from readtheroom.stage2.backends.base import (
 
 log = logging.getLogger(__name__)
 _RETRY_STATUS = {408, 429, 500, 502, 503, 504, 529}
+SAMPLE_MODES = ("concurrent", "candidates")
 
 
-@VLM_BACKENDS.register("gemini")
+@dataclass(frozen=True)
+class GeminiOptions(RemoteOptions):
+    model: str = option("gemini-2.5-flash", "Gemini model name")
+    sample_mode: str = option(
+        "concurrent", "K samples as K requests or one candidate_count=K", choices=SAMPLE_MODES
+    )
+    thinking_budget: int | None = option(None, "thinking budget", unit="tokens", min=0)
+
+
+@VLM_BACKENDS.register("gemini", options=GeminiOptions)
 class GeminiBackend:
     name = "gemini"
 
-    def __init__(
-        self,
-        model: str = "gemini-2.5-flash",
-        *,
-        api_key_file: str | os.PathLike[str] | None = None,
-        base_url: str | None = None,
-        timeout_s: float = 120.0,
-        retries: int = 4,
-        retry_initial_delay_s: float = 1.0,
-        sample_mode: str = "concurrent",
-        thinking_budget: int | None = None,
-        prices_per_mtok: tuple[float, float] | None = None,
-        max_concurrency: int = 8,
-    ) -> None:
+    def __init__(self, options: GeminiOptions | None = None) -> None:
         from google import genai
         from google.genai import types
 
-        if sample_mode not in ("concurrent", "candidates"):
-            raise ConfigError(
-                f"gemini: sample_mode {sample_mode!r}; choose concurrent or candidates"
-            )
-        key = read_api_key(("GOOGLE_API_KEY", "GEMINI_API_KEY"), api_key_file)
+        o = options or GeminiOptions()
+        key = read_api_key(("GOOGLE_API_KEY", "GEMINI_API_KEY"), o.api_key_file)
         if key is None:
             raise ConfigError(
                 "gemini: no API key; set GEMINI_API_KEY (or GOOGLE_API_KEY) or pass --api-key-file"
             )
         self._secret = key
-        self.model = model
-        self.sample_mode = sample_mode
-        self.thinking_budget = thinking_budget
-        self.prices = prices_per_mtok
-        self.policy = RetryPolicy(attempts=retries + 1, initial_delay_s=retry_initial_delay_s)
+        self.model = o.model
+        self.sample_mode = o.sample_mode
+        self.thinking_budget = o.thinking_budget
+        self.prices = o.prices_per_mtok
+        self.policy = RetryPolicy(attempts=o.retries + 1, initial_delay_s=o.retry_initial_delay_s)
         self._types = types
-        self._limit = asyncio.Semaphore(max_concurrency)
-        http = types.HttpOptions(timeout=int(timeout_s * 1000))
-        if base_url:
-            http.base_url = base_url
+        self._limit = asyncio.Semaphore(o.max_concurrency)
+        http = types.HttpOptions(timeout=int(o.timeout_s * 1000))
+        if o.base_url:
+            http.base_url = o.base_url
         self._client = genai.Client(api_key=key, http_options=http)
         self._media: dict[str, bytes] = {}
 

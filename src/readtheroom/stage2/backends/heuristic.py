@@ -13,10 +13,12 @@ from __future__ import annotations
 import time
 import zlib
 from collections import Counter
+from dataclasses import dataclass
 
 import numpy as np
 
 from readtheroom.errors import ParseError, StageTwoError
+from readtheroom.options import PluginOptions, option
 from readtheroom.records import Intent
 from readtheroom.stage2.backends.base import VLM_BACKENDS, VLMReply, VLMRequest
 from readtheroom.stage2.cues import Cue, CueSummary, read_cues
@@ -48,7 +50,17 @@ _ANSWER = {
 }
 
 
-@VLM_BACKENDS.register("heuristic")
+@dataclass(frozen=True)
+class HeuristicOptions(PluginOptions):
+    """``noise``, ``margin`` and ``offset`` are tuned constants, not command-line flags."""
+
+    model: str = option("keypoint-cues-v2", "name recorded with its answers")
+    noise: float = option(0.5, "sd of the Gaussian noise on the cue logit", min=0.0, cli=False)
+    margin: float = option(1.0, "logit beyond which a sample decides", min=0.0, cli=False)
+    offset: float = option(1.0, "shift of the cue logit", cli=False)
+
+
+@VLM_BACKENDS.register("heuristic", options=HeuristicOptions)
 class HeuristicBackend:
     """Keypoint-cue reasoner (readtheroom.stage2.cues). Each sample reads the cue logit
     with Gaussian noise of sd ``noise`` (a VLM at temperature > 0 weighs the same clip
@@ -60,17 +72,12 @@ class HeuristicBackend:
 
     name = "heuristic"
 
-    def __init__(
-        self,
-        model: str = "keypoint-cues-v2",
-        noise: float = 0.5,
-        margin: float = 1.0,
-        offset: float = 1.0,
-    ) -> None:
-        self.model = model
-        self.noise = noise
-        self.margin = margin
-        self.offset = offset
+    def __init__(self, options: HeuristicOptions | None = None) -> None:
+        o = options or HeuristicOptions()
+        self.model = o.model
+        self.noise = o.noise
+        self.margin = o.margin
+        self.offset = o.offset
 
     @property
     def options_key(self) -> str:

@@ -13,18 +13,20 @@ from __future__ import annotations
 
 import asyncio
 import base64
-import os
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import av
 import cv2
 
-from readtheroom.errors import BackendError, ConfigError
+from readtheroom.errors import BackendError
+from readtheroom.options import option
 from readtheroom.stage2.backends.base import (
     VLM_BACKENDS,
     MalformedReplyError,
+    RemoteOptions,
     RetryPolicy,
     TransientError,
     VLMReply,
@@ -60,46 +62,41 @@ def sample_frames_jpeg(path: str, fps: float, max_frames: int) -> list[tuple[flo
     return out
 
 
-@VLM_BACKENDS.register("openai")
+@dataclass(frozen=True)
+class OpenAIOptions(RemoteOptions):
+    model: str = option("Qwen/Qwen2.5-VL-7B-Instruct", "model name the server serves")
+    video_mode: str = option(
+        "video", "the clip as one video_url or as image frames", choices=("video", "frames")
+    )
+    n_mode: str = option(
+        "concurrent", "K samples as n=K or K requests", choices=("n", "concurrent")
+    )
+    frames_fps: float = option(2.0, "frame rate of video_mode=frames", unit="fps", min=0.1)
+    max_frames: int = option(16, "most frames sent with video_mode=frames", min=1)
+    max_tokens: int | None = option(None, "reply length limit", unit="tokens", min=1)
+
+
+@VLM_BACKENDS.register("openai", options=OpenAIOptions)
 class OpenAIBackend:
     name = "openai"
 
-    def __init__(
-        self,
-        model: str = "Qwen/Qwen2.5-VL-7B-Instruct",
-        *,
-        base_url: str | None = None,
-        api_key_file: str | os.PathLike[str] | None = None,
-        video_mode: str = "video",
-        n_mode: str = "concurrent",
-        frames_fps: float = 2.0,
-        max_frames: int = 16,
-        max_tokens: int | None = None,
-        timeout_s: float = 120.0,
-        retries: int = 4,
-        retry_initial_delay_s: float = 1.0,
-        prices_per_mtok: tuple[float, float] | None = None,
-        max_concurrency: int = 8,
-    ) -> None:
+    def __init__(self, options: OpenAIOptions | None = None) -> None:
         import openai
 
-        if video_mode not in ("video", "frames"):
-            raise ConfigError(f"openai: video_mode {video_mode!r}; choose video or frames")
-        if n_mode not in ("n", "concurrent"):
-            raise ConfigError(f"openai: n_mode {n_mode!r}; choose n or concurrent")
-        key = read_api_key(("OPENAI_API_KEY",), api_key_file) or _NO_KEY
+        o = options or OpenAIOptions()
+        key = read_api_key(("OPENAI_API_KEY",), o.api_key_file) or _NO_KEY
         self._secret = key
-        self.model = model
-        self.video_mode = video_mode
-        self.n_mode = n_mode
-        self.frames_fps = frames_fps
-        self.max_frames = max_frames
-        self.max_tokens = max_tokens
-        self.prices = prices_per_mtok
-        self.policy = RetryPolicy(attempts=retries + 1, initial_delay_s=retry_initial_delay_s)
-        self._limit = asyncio.Semaphore(max_concurrency)
+        self.model = o.model
+        self.video_mode = o.video_mode
+        self.n_mode = o.n_mode
+        self.frames_fps = o.frames_fps
+        self.max_frames = o.max_frames
+        self.max_tokens = o.max_tokens
+        self.prices = o.prices_per_mtok
+        self.policy = RetryPolicy(attempts=o.retries + 1, initial_delay_s=o.retry_initial_delay_s)
+        self._limit = asyncio.Semaphore(o.max_concurrency)
         self._client = openai.AsyncOpenAI(
-            api_key=key, base_url=base_url, timeout=timeout_s, max_retries=0
+            api_key=key, base_url=o.base_url, timeout=o.timeout_s, max_retries=0
         )
         self._media: dict[str, list[dict[str, Any]]] = {}
 

@@ -7,24 +7,35 @@ against replies any backend stored, newest first (``model`` narrows it to one mo
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 
 from readtheroom.errors import ConfigError, StageTwoError
+from readtheroom.options import PluginOptions, option
 from readtheroom.stage2.backends.base import VLM_BACKENDS, VLMReply, VLMRequest
 from readtheroom.stage2.cache import ResponseCache
 
 
-@VLM_BACKENDS.register("replay")
+@dataclass(frozen=True)
+class ReplayOptions(PluginOptions):
+    """``cache`` is the reasoner's own cache, handed over by ``build_reasoner``."""
+
+    cache: ResponseCache | str | os.PathLike[str] | None = option(
+        None, "the response cache to answer from", cli=False
+    )
+    model: str | None = option(None, "answer only with replies of this model (default: any)")
+
+
+@VLM_BACKENDS.register("replay", options=ReplayOptions)
 class ReplayBackend:
     name = "replay"
 
-    def __init__(
-        self, cache: ResponseCache | str | os.PathLike[str] | None = None, model: str | None = None
-    ) -> None:
-        if cache is None:
+    def __init__(self, options: ReplayOptions | None = None) -> None:
+        o = options or ReplayOptions()
+        if o.cache is None:
             raise ConfigError("replay backend needs a response cache; pass --cache PATH")
-        self.cache = cache if isinstance(cache, ResponseCache) else ResponseCache(cache)
-        self.source_model = model
-        self.model = model or "any"
+        self.cache = o.cache if isinstance(o.cache, ResponseCache) else ResponseCache(o.cache)
+        self.source_model = o.model
+        self.model = o.model or "any"
 
     @property
     def options_key(self) -> str:
