@@ -221,7 +221,7 @@ def test_eval_policies_cli_end_to_end(
 
     sim, model = tiny_dataset
     out = tmp_path / "eval"
-    assert main(["eval", "policies", str(sim), "--model", str(model), "--out", str(out)]) == 0
+    assert main(["eval", "policies", str(sim), "--detector", str(model), "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     assert "| prompt | preamble |" in printed.splitlines()[2]  # the paper's row first
     rows = json.loads((out / "policies.json").read_text())
@@ -255,7 +255,7 @@ def test_eval_policies_cli_bad_model(tmp_path: Path, capsys: pytest.CaptureFixtu
             "eval",
             "policies",
             str(tmp_path),
-            "--model",
+            "--detector",
             str(tmp_path / "none.skops"),
             "--out",
             str(tmp_path / "o"),

@@ -172,7 +172,7 @@ def test_cli_run_writes_the_run_directory(sim_bags, sim_model, tmp_path, capsys)
         [
             "run",
             str(ds.path(ep, "bag")),
-            "--model",
+            "--detector",
             str(sim_model),
             "--keypoints",
             str(ds.path(ep, "keypoints")),
@@ -198,7 +198,7 @@ def test_cli_run_writes_the_run_directory(sim_bags, sim_model, tmp_path, capsys)
 
 def test_cli_run_bad_path_is_one_line(tmp_path, sim_model, capsys):
     code = main(
-        ["run", str(tmp_path / "nothing"), "--model", str(sim_model), "--out", str(tmp_path / "o")]
+        ["run", str(tmp_path / "nothing"), "--detector", str(sim_model), "--out", str(tmp_path / "o")]
     )
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "nothing" in err[0]
@@ -242,7 +242,7 @@ def test_run_with_a_real_sdk_over_loopback_http(sim_bags, sim_model, tmp_path, m
     out = tmp_path / "run"
     with FakeVLMServer() as server:
         url = server.url if vlm == "gemini" else server.openai_base_url
-        argv = ["run", str(ds.path(ep, "bag")), "--model", str(sim_model)]
+        argv = ["run", str(ds.path(ep, "bag")), "--detector", str(sim_model)]
         argv += ["--keypoints", str(ds.path(ep, "keypoints")), "--vlm", vlm, "--base-url", url]
         argv += ["--out", str(out), "--no-progress"]
         assert main(argv) == 0

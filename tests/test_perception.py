@@ -290,7 +290,7 @@ def test_cli_keypoints_bad_input_is_one_line_exit_2(
     assert main(["keypoints", str(missing), "--out", str(tmp_path / "o.parquet")]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "nope.mp4" in err
-    assert main(["keypoints", str(missing), "--backend", "nope", "--out", "o.parquet"]) == 2
+    assert main(["keypoints", str(missing), "--pose", "nope", "--out", "o.parquet"]) == 2
     assert "choose one of" in capsys.readouterr().err
     assert main(["keypoints", str(missing), "--option", "novalue", "--out", "o.parquet"]) == 2
     assert "KEY=VALUE" in capsys.readouterr().err

@@ -8,18 +8,22 @@ recordings typestore and round-tripped through CDR, as they come out of a bag.
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
+import sys
 from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 import pytest
 
-from readtheroom.perception import ByteTracker, create_backend
+from readtheroom.errors import ConfigError, MissingExtraError, PerceptionError
+from readtheroom.options import OptionSpec, PluginOptions, option_specs
+from readtheroom.perception import POSE_BACKENDS, ByteTracker, PoseBackend, create_backend
 from readtheroom.perception.rtmlib_backend import people_from_rtmlib
 from readtheroom.perception.ultralytics_backend import people_from_ultralytics
 from readtheroom.perception.zed_backend import ZED_TO_COCO, people_from_zed
-from readtheroom.records import KP
+from readtheroom.records import KP, Frame, FramePeople
 
 # -- rtmlib ----------------------------------------------------------------------------
 
@@ -274,3 +278,82 @@ def test_zed_backend_serves_the_message_nearest_in_time() -> None:
     assert [len(g.people) for g in got] == [1, 1, 0, 1, 0]  # frames 2, 4: no message near
     assert got[3].people[0].keypoints_xy_px[KP["nose"], 0] == pytest.approx(303)
     backend.close()
+
+
+# -- contract: every registered backend, built in or added as a module or entry point ---
+
+REGISTERED = POSE_BACKENDS.names()
+
+
+def _bad_values(spec: OptionSpec) -> list[Any]:
+    bad: list[Any] = []
+    if spec.choices:
+        bad.append(f"not-{spec.choices[0]}")
+    if spec.min is not None:
+        bad.append(spec.min - 1)
+    if spec.max is not None:
+        bad.append(spec.max + 1)
+    if spec.kind in (int, float):
+        bad.append("three")
+    return bad
+
+
+@pytest.mark.parametrize("name", REGISTERED)
+def test_contract_declares_its_name_and_options_once(name: str) -> None:
+    plugin = POSE_BACKENDS.plugin(name)
+    assert plugin.factory.name == name  # type: ignore[attr-defined]
+    assert plugin.options is not None and issubclass(plugin.options, PluginOptions)
+    defaults = plugin.options()
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        setattr(defaults, dataclasses.fields(defaults)[0].name, None)
+    assert all(spec.help for spec in option_specs(plugin.options)), "every option needs a help"
+
+
+@pytest.mark.parametrize("name", REGISTERED)
+def test_contract_options_are_checked_with_one_line_naming_them(name: str) -> None:
+    with pytest.raises(
+        ConfigError, match=rf"{name}.*bad option.*'no_such_option'.*its options are"
+    ):
+        create_backend(name, no_such_option=1)
+    options = POSE_BACKENDS.plugin(name).options
+    assert options is not None
+    for spec in option_specs(options):
+        for value in _bad_values(spec):
+            with pytest.raises(ConfigError, match=rf"'{name}': option {spec.name}=") as err:
+                create_backend(name, **{spec.name: value})
+            assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("name", REGISTERED)
+def test_contract_missing_extra_names_the_pip_extra(
+    name: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    plugin = POSE_BACKENDS.plugin(name)
+    if not plugin.requires:
+        pytest.skip(f"{name} needs no optional dependency")
+    for module in plugin.requires:
+        monkeypatch.setitem(sys.modules, module, None)  # as if not installed
+    with pytest.raises(MissingExtraError, match=rf"pip install 'readtheroom\[{plugin.extra}\]'"):
+        create_backend(name)
+
+
+@pytest.mark.parametrize("name", REGISTERED)
+def test_contract_streams_frames(name: str) -> None:
+    """``process`` on frames in time order, ``reset``, ``close`` twice. Backends that
+    cannot run here on their defaults (an input file to name, an extra or weights not
+    installed) skip; their own tests above cover them."""
+    try:
+        backend = create_backend(name)
+    except (ConfigError, PerceptionError) as err:
+        pytest.skip(f"{name} needs more than its defaults here: {err}")
+    assert isinstance(backend, PoseBackend) and backend.name == name
+    blank = np.zeros((120, 160, 3), np.uint8)
+    try:
+        got = [backend.process(Frame(i, i / 15.0, blank)) for i in range(3)]
+        backend.reset()
+        again = backend.process(Frame(0, 0.0, blank))
+    finally:
+        backend.close()
+    backend.close()  # idempotent
+    assert [g.frame_index for g in got] == [0, 1, 2] and again.frame_index == 0
+    assert all(isinstance(g, FramePeople) and g.people == () for g in [*got, again])

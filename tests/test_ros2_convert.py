@@ -181,6 +181,6 @@ def test_cli_checks_the_model_before_waiting_for_frames(
     from readtheroom.cli.main import main
 
     missing = tmp_path / "nope.skops"
-    assert main(["ros2", "run", "--model", str(missing)]) == 2
+    assert main(["ros2", "run", "--detector", str(missing)]) == 2
     err = capsys.readouterr().err.strip()
-    assert err == f"readtheroom ros2: error: --model {missing}: no such file; check the path"
+    assert err == f"readtheroom ros2: error: --detector {missing}: no such file; check the path"

@@ -71,7 +71,7 @@ def test_detect_with_keypoints(dataset: Path, model: Path, tmp_path: Path) -> No
     out = tmp_path / "events.jsonl"
     kp = ds.path(ep, "keypoints")
     assert (
-        main(["detect", str(kp), "--model", str(model), "--keypoints", str(kp), "--out", str(out)])
+        main(["detect", str(kp), "--detector", str(model), "--keypoints", str(kp), "--out", str(out)])
         == 0
     )
     rows = read_jsonl(out)
@@ -81,7 +81,7 @@ def test_detect_with_keypoints(dataset: Path, model: Path, tmp_path: Path) -> No
 
 def test_eval_stage1(dataset: Path, model: Path, tmp_path: Path) -> None:
     out = tmp_path / "ev"
-    assert main(["eval", "stage1", str(dataset), "--model", str(model), "--out", str(out)]) == 0
+    assert main(["eval", "stage1", str(dataset), "--detector", str(model), "--out", str(out)]) == 0
     m = json.loads((out / "metrics.json").read_text())
     assert set(m) == METRIC_KEYS
     for name in ("gate", "distance_only"):
@@ -118,7 +118,7 @@ def test_cli_bad_input(
         [
             "detect",
             "x.mp4",
-            "--model",
+            "--detector",
             str(model),
             "--keypoints",
             str(broken),
@@ -137,7 +137,7 @@ def test_cli_bad_input(
         [
             "detect",
             "x.mp4",
-            "--model",
+            "--detector",
             str(model),
             "--keypoints",
             str(nan_ids),
@@ -152,7 +152,7 @@ def test_cli_bad_input(
             "eval",
             "stage1",
             str(dataset),
-            "--model",
+            "--detector",
             str(tmp_path / "nope.skops"),
             "--out",
             str(tmp_path / "o"),

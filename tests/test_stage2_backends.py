@@ -4,6 +4,7 @@ server (real HTTP on 127.0.0.1), through the Reasoner, the cache and the parsers
 from __future__ import annotations
 
 import base64
+import dataclasses
 import json
 import logging
 from collections.abc import Iterator
@@ -13,8 +14,17 @@ from typing import Any
 import pytest
 
 from readtheroom.errors import BackendError, ConfigError, StageTwoError
+from readtheroom.options import OptionSpec, PluginOptions, option_specs
 from readtheroom.records import Action, Clip, Intent
-from readtheroom.stage2 import Reasoner, ResponseCache, create_backend, cut_clip, result_to_dict
+from readtheroom.stage2 import (
+    VLM_BACKENDS,
+    Reasoner,
+    ResponseCache,
+    VLMBackend,
+    create_backend,
+    cut_clip,
+    result_to_dict,
+)
 from readtheroom.stage2.testing.loopback import FakeVLMServer, Fault
 from readtheroom.stage2.testing.tracks import synthetic_event, synthetic_frames, synthetic_track
 
@@ -426,3 +436,98 @@ def test_cli_reason_with_gemini_over_loopback(
     assert thinking.get("thinkingBudget", thinking.get("thinking_budget")) == 0
     assert analysis.headers["x-goog-api-key"] == SECRET
     assert SECRET not in (tmp_path / "out" / "calls.jsonl").read_text()
+
+
+# -- contract: every registered backend, built in or added as a module or entry point ---
+
+REGISTERED = VLM_BACKENDS.names()
+
+
+def _offline(name: str, server: FakeVLMServer, cache: ResponseCache) -> dict[str, Any]:
+    """Options that let backend ``name`` answer here, with no network and no key."""
+    if name == "gemini":
+        return {"base_url": server.url, **FAST}
+    if name == "openai":
+        return {"base_url": server.openai_base_url, **FAST}
+    if name == "replay":
+        return {"cache": cache}
+    return {}
+
+
+def _bad_values(spec: OptionSpec) -> list[Any]:
+    """Values each option must refuse, from what it declares it accepts."""
+    bad: list[Any] = []
+    if spec.choices:
+        bad.append(f"not-{spec.choices[0]}")
+    if spec.min is not None:
+        bad.append(spec.min - 1)
+    if spec.max is not None:
+        bad.append(spec.max + 1)
+    if spec.kind in (int, float):
+        bad.append("three")
+    return bad
+
+
+@pytest.mark.parametrize("name", REGISTERED)
+def test_contract_declares_its_name_and_options_once(name: str) -> None:
+    plugin = VLM_BACKENDS.plugin(name)
+    assert plugin.factory.name == name  # type: ignore[attr-defined]
+    assert plugin.options is not None and issubclass(plugin.options, PluginOptions)
+    defaults = plugin.options()
+    assert dataclasses.is_dataclass(defaults)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        setattr(defaults, dataclasses.fields(defaults)[0].name, None)
+    assert all(spec.help for spec in option_specs(plugin.options)), "every option needs a help"
+
+
+@pytest.mark.parametrize("name", REGISTERED)
+def test_contract_options_are_checked_with_one_line_naming_them(name: str) -> None:
+    with pytest.raises(
+        ConfigError, match=rf"{name}.*bad option.*'no_such_option'.*its options are"
+    ):
+        VLM_BACKENDS.options(name, no_such_option=1)
+    options = VLM_BACKENDS.plugin(name).options
+    assert options is not None
+    for spec in option_specs(options):
+        for value in _bad_values(spec):
+            with pytest.raises(ConfigError, match=rf"'{name}': option {spec.name}=") as err:
+                VLM_BACKENDS.options(name, **{spec.name: value})
+            assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("name", REGISTERED)
+def test_contract_cli_offers_its_options(name: str) -> None:
+    from readtheroom.cli.main import build_parser
+
+    reason = next(a for a in build_parser()._actions if a.dest == "command").choices["reason"]
+    text = reason.format_help()
+    assert name in text
+    options = VLM_BACKENDS.plugin(name).options
+    assert options is not None
+    for spec in option_specs(options):
+        if spec.cli and spec.kind:
+            flag = "--vlm-model" if spec.name == "model" else "--" + spec.name.replace("_", "-")
+            assert flag in reason._option_string_actions or f"--{name}-" in text, spec.name
+
+
+@pytest.mark.parametrize("name", REGISTERED)
+async def test_contract_answers_a_clip_through_the_reasoner(
+    name: str, server: FakeVLMServer, clip: Clip, tmp_path: Path
+) -> None:
+    from readtheroom.stage2 import ClipContext
+
+    context = ClipContext(synthetic_event(), synthetic_track("facing"), 15.0, (), 0.0, 6.0)  # type: ignore[arg-type]
+    cache = ResponseCache(tmp_path / "cache.sqlite")
+    if name == "replay":  # it answers only what another backend stored
+        await Reasoner(create_backend("heuristic"), cache=cache, k=3).reason(clip, context)
+    backend = create_backend(name, **_offline(name, server, cache))
+    assert isinstance(backend, VLMBackend) and backend.name == name
+    assert isinstance(backend.options_key, str) and isinstance(backend.model, str)
+    try:
+        result = await Reasoner(backend, cache=cache, k=3).reason(clip, context)
+    finally:
+        await backend.aclose()
+    assert not result.justification.startswith("backend failed"), result.justification
+    assert result.action in set(Action) and len(result.analyses) == 3
+    assert [c.purpose for c in result.calls].count("analysis") == 3
+    assert all(c.text for c in result.calls)

@@ -6,11 +6,11 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+HELP = "annotator agreement, merging, export of the 2 s interval labels"
+
 
 def register(sub: Any) -> None:
-    parser: argparse.ArgumentParser = sub.add_parser(
-        "annotations", help="annotator agreement, merging, export of the 2 s interval labels"
-    )
+    parser: argparse.ArgumentParser = sub.add_parser("annotations", help=HELP)
     cmds = parser.add_subparsers(dest="annotations_cmd", metavar="CMD", required=True)
 
     k = cmds.add_parser("kappa", help="Cohen's kappa between two annotators on decision timing")

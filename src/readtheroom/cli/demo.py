@@ -59,7 +59,9 @@ def _simulate(cfg: DemoConfig, data: Path) -> None:
 
     ds = simulate(data, days=cfg.days, episodes=cfg.episodes, seed=cfg.seed, progress=True)
     n_test = len(ds.split("test"))
-    print(f"{ds.root}: {len(ds.episodes)} episodes ({len(ds.episodes) - n_test} train, {n_test} test)")
+    print(
+        f"{ds.root}: {len(ds.episodes)} episodes ({len(ds.episodes) - n_test} train, {n_test} test)"
+    )
 
 
 def _train(data: Path, model: Path) -> None:

@@ -1,4 +1,4 @@
-"""``readtheroom detect RECORDING --model model.skops --out events.jsonl``: Stage I events."""
+"""``readtheroom detect RECORDING --detector model.skops --out events.jsonl``: Stage I events."""
 
 from __future__ import annotations
 
@@ -7,16 +7,22 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
+HELP = "run the Stage I gate over a recording: gaze-shift and proxemic events"
+
 
 def register(sub: Any) -> None:
+    from readtheroom.cli.run import add_detector_argument, add_pose_argument
+
     parser: argparse.ArgumentParser = sub.add_parser(
         "detect",
-        help="run the Stage I gate over a recording: gaze-shift and proxemic events",
-        description="Without --keypoints, runs perception (the default backend) first.",
+        help=HELP,
+        description="Without --keypoints, runs perception (the --pose backend) first.",
     )
     parser.add_argument("recording", help="bag or video")
-    parser.add_argument("--model", required=True, help="detector from `readtheroom train`")
-    parser.add_argument("--keypoints", help="keypoints Parquet of the recording (skips perception)")
+    add_detector_argument(parser)
+    pose = parser.add_mutually_exclusive_group()
+    add_pose_argument(pose, default=None)
+    pose.add_argument("--keypoints", help="keypoints Parquet of the recording (skips perception)")
     parser.add_argument("--out", required=True, help="events JSONL to write")
     parser.add_argument("--threshold", type=float, default=0.5, help="gaze probability threshold")
     parser.add_argument("--near-m", type=float, default=1.2, help="proxemic entry distance")
@@ -33,13 +39,13 @@ def run(args: argparse.Namespace) -> int:
     from readtheroom.formats import read_keypoints
     from readtheroom.stage1 import GateConfig, GazeShiftDetector, detect_events
 
-    detector = GazeShiftDetector.load(args.model)
+    detector = GazeShiftDetector.load(args.detector)
     if args.keypoints:
         keypoints = read_keypoints(args.keypoints)
     else:
-        from readtheroom.perception import extract_keypoints
+        from readtheroom.perception import DEFAULT_BACKEND, extract_keypoints
 
-        keypoints = extract_keypoints(args.recording)
+        keypoints = extract_keypoints(args.recording, args.pose or DEFAULT_BACKEND)
     config = GateConfig(
         fps=detector.fps,
         window_s=detector.window_s,

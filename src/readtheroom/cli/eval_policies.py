@@ -1,4 +1,4 @@
-"""``readtheroom eval policies DATASET_DIR --model model.skops --out DIR``: every decision
+"""``readtheroom eval policies DATASET_DIR --detector model.skops --out DIR``: every decision
 policy x VLM gate on the test split (calibrated on train), against the simulator's truth."""
 
 from __future__ import annotations
@@ -17,7 +17,9 @@ def register(sub: Any) -> None:
         "reliability.png. Stage II is the keypoint `heuristic` backend (no model, no clips).",
     )
     parser.add_argument("dataset_dir", type=Path, help="a dataset folder (dataset.json)")
-    parser.add_argument("--model", type=Path, required=True, help="Stage I gaze model (.skops)")
+    from readtheroom.cli.run import add_detector_argument
+
+    add_detector_argument(parser)
     parser.add_argument("--out", type=Path, required=True, help="output folder")
     parser.add_argument("--seed", type=int, default=0, help="Stage II sampling seed")
     parser.add_argument(
@@ -46,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
 
     costs = Costs(args.r_hit, args.c_intrude, args.c_miss, args.c_probe, args.c_vlm)
     result = evaluate_dataset(
-        args.dataset_dir, args.model, args.out, costs, seed=args.seed, strategy=args.strategy
+        args.dataset_dir, args.detector, args.out, costs, seed=args.seed, strategy=args.strategy
     )
     print(result)
     print(f"wrote {args.out / 'policies.json'}, calibration.json, policies.png, reliability.png")

@@ -1,4 +1,4 @@
-"""``readtheroom eval stage1 DATASET_DIR --model model.skops --out DIR``."""
+"""``readtheroom eval stage1 DATASET_DIR --detector model.skops --out DIR``."""
 
 from __future__ import annotations
 
@@ -14,7 +14,9 @@ def register(sub: Any) -> None:
         "and the figures baselines.png, preamble_distances.png, glance_velocities.png.",
     )
     parser.add_argument("dataset", help="dataset folder (with dataset.json)")
-    parser.add_argument("--model", required=True, help="detector from `readtheroom train`")
+    from readtheroom.cli.run import add_detector_argument
+
+    add_detector_argument(parser)
     parser.add_argument("--out", required=True, help="output folder")
     parser.add_argument("--split", default="test", help="episodes to evaluate (default test)")
     parser.add_argument("--threshold", type=float, default=0.5, help="gaze probability threshold")
@@ -27,7 +29,7 @@ def run(args: argparse.Namespace) -> int:
     from readtheroom.formats import read_dataset
     from readtheroom.stage1 import GateConfig, GazeShiftDetector
 
-    detector = GazeShiftDetector.load(args.model)
+    detector = GazeShiftDetector.load(args.detector)
     dataset = read_dataset(args.dataset)
     config = GateConfig(fps=detector.fps, window_s=detector.window_s, threshold=args.threshold)
     result = evaluate_stage1(dataset, detector, config, args.split, args.tolerance_s)

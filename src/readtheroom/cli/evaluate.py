@@ -10,10 +10,11 @@ from typing import Any
 EVAL_MODULES: tuple[str, ...] = ("eval_stage1", "eval_stage2", "eval_policies", "eval_decisions")
 
 
+HELP = "evaluate a stage against annotations (stage1, stage2, policies, decisions)"
+
+
 def register(sub: Any) -> None:
-    parser: argparse.ArgumentParser = sub.add_parser(
-        "eval", help="evaluate a stage against annotations (stage1, stage2, policies, decisions)"
-    )
+    parser: argparse.ArgumentParser = sub.add_parser("eval", help=HELP)
     kinds = parser.add_subparsers(dest="eval_kind", metavar="KIND", required=True)
     for name in EVAL_MODULES:
         importlib.import_module(f"readtheroom.cli.{name}").register(kinds)

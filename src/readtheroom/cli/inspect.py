@@ -7,13 +7,13 @@ import json
 import sys
 from typing import Any
 
-from readtheroom.recordings.inspect import inspect_recordings
+HELP = "describe bags and videos: topics, types, counts, rates, streams used"
 
 
 def register(sub: Any) -> None:
     parser = sub.add_parser(
         "inspect",
-        help="describe bags and videos: topics, types, counts, rates, streams used",
+        help=HELP,
         description=(
             "Describe ROS 2 / ROS 1 bags and videos: topics, message types, counts, duration, "
             "rates, and which streams the pipeline reads. A folder is searched for recordings."
@@ -25,6 +25,8 @@ def register(sub: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from readtheroom.recordings.inspect import inspect_recordings
+
     failed = 0
     reports: list[dict[str, Any]] = []
     for result in inspect_recordings(args.recordings):

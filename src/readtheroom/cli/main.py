@@ -1,7 +1,10 @@
 """``readtheroom`` entry point.
 
-Each subcommand lives in its own module under ``readtheroom.cli`` and exposes
-``register(subparsers)``, which adds its parser and sets ``func(args) -> int``.
+Each subcommand lives in its own module under ``readtheroom.cli`` and exposes ``HELP``
+(its one-line summary) and ``register(subparsers)``, which adds its parser and sets
+``func(args) -> int``. Only the command being run is registered in full (its flags come
+from the plug-in registries, which import the stages); the others get their ``HELP``
+line, so ``readtheroom --help`` imports no stage at all.
 Any :class:`~readtheroom.errors.ReadTheRoomError` becomes one line on stderr and exit 2.
 """
 
@@ -33,7 +36,8 @@ COMMAND_MODULES: tuple[str, ...] = (
 )
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None, *, full: bool = True) -> argparse.ArgumentParser:
+    """The parser; with ``full=False`` only ``command`` (if any) gets its flags."""
     parser = argparse.ArgumentParser(
         prog="readtheroom",
         description="Social timing for service robots: preamble detectors gate VLM reasoning.",
@@ -45,12 +49,26 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in COMMAND_MODULES:
         module = importlib.import_module(f"readtheroom.cli.{name}")
-        module.register(sub)
+        if full or _command_name(name) == command:
+            module.register(sub)
+        else:
+            sub.add_parser(_command_name(name), help=module.HELP, add_help=False)
     return parser
 
 
+def _command_name(module: str) -> str:
+    return "eval" if module == "evaluate" else module
+
+
+def _command_in(argv: Sequence[str]) -> str | None:
+    """The subcommand of ``argv``: its first word that is not a global option (the
+    global options take no value)."""
+    return next((a for a in argv if not a.startswith("-")), None)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(_command_in(argv), full=False)
     args = parser.parse_args(argv)
     level = logging.WARNING - 10 * min(args.verbose, 2)
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")

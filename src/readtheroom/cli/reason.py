@@ -3,15 +3,19 @@
 from __future__ import annotations
 
 import argparse
-import asyncio
 from pathlib import Path
 from typing import Any
+
+HELP = "Stage II: cut clips for Stage I events and ask a VLM (or the heuristic) what to do"
+
+# Where the backends' options live on a parsed Namespace (see cli.flags.chosen_options).
+VLM_OPTIONS = "_vlm_options"
 
 
 def register(sub: Any) -> None:
     p = sub.add_parser(
         "reason",
-        help="Stage II: cut clips for Stage I events and ask a VLM (or the heuristic) what to do",
+        help=HELP,
         description="Writes OUT/clips/<event_id>.mp4 and OUT/calls.jsonl (one row per event).",
     )
     p.add_argument("events", help="Stage I events, JSON lines")
@@ -19,78 +23,61 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--keypoints", help="keypoints Parquet (default: beside the recording, else perception)"
     )
-    p.add_argument("--vlm", default="heuristic", help="backend: heuristic, gemini, openai, replay")
-    p.add_argument("--strategy", default="consistency", help="consistency, critique or single")
     p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--prompts", default="paper", help="prompt set name (paper, explicit) or folder")
     p.add_argument(
         "--blur-bystanders", action="store_true", help="blur everyone's face but the focal person's"
     )
-    p.add_argument("--model", help="model name for the backend")
-    p.add_argument("--k", type=int, default=5, help="samples per event (default 5)")
-    p.add_argument("--temperature", type=float, default=0.7)
-    p.add_argument("--eta", type=float, default=0.4, help="defer (Probe) when u_SC > eta")
-    p.add_argument("--seed", type=int, default=0)
     p.add_argument("--cache", help="response cache (default OUT/cache.sqlite)")
     p.add_argument("--no-cache", action="store_true")
-    add_vlm_arguments(p)
+    add_vlm_arguments(p, old_model_flag="--model")
     p.set_defaults(func=run)
 
 
-def add_vlm_arguments(p: argparse.ArgumentParser) -> None:
-    """The remote backends' options (shared with ``run`` and ``ros2 run``)."""
-    p.add_argument("--api-key-file", help="file holding the API key (else the environment)")
-    p.add_argument("--base-url", help="server URL (else GOOGLE_GEMINI_BASE_URL / OPENAI_BASE_URL)")
-    p.add_argument(
-        "--video-mode", choices=("video", "frames"), help="openai: video_url or image frames"
+def add_vlm_arguments(p: argparse.ArgumentParser, *, old_model_flag: str | None = None) -> None:
+    """``--vlm``, every backend's options (from the registry), the prompting strategy
+    and the reasoner's sampling: shared by ``reason``, ``run`` and ``ros2 run``.
+    ``old_model_flag`` keeps a command's old spelling of ``--vlm-model`` working."""
+    from readtheroom.cli.flags import add_option_flags, add_plugin_choice
+    from readtheroom.stage2 import STRATEGIES, VLM_BACKENDS
+    from readtheroom.stage2.backends.base import DEFAULT_BACKEND
+
+    add_plugin_choice(p, "--vlm", VLM_BACKENDS, default=DEFAULT_BACKEND, what="VLM backend")
+    add_option_flags(
+        p,
+        VLM_BACKENDS,
+        key=VLM_OPTIONS,
+        rename={"model": "--vlm-model"},
+        deprecated={"--vlm-model": old_model_flag} if old_model_flag else None,
     )
-    p.add_argument("--n-mode", choices=("n", "concurrent"), help="openai: n=K or K requests")
+    add_plugin_choice(p, "--strategy", STRATEGIES, default="consistency", what="prompting strategy")
+    p.add_argument("--prompts", default="paper", help="prompt set name (paper, explicit) or folder")
+    p.add_argument("--k", type=int, default=5, help="samples per analysis (default 5, the paper's)")
     p.add_argument(
-        "--sample-mode",
-        choices=("concurrent", "candidates"),
-        help="gemini: K requests or candidate_count",
+        "--temperature", type=float, default=0.7, help="sampling temperature (default 0.7)"
     )
-    p.add_argument("--thinking-budget", type=int, help="gemini thinking budget (tokens)")
-    p.add_argument("--timeout-s", type=float, help="per-request timeout")
-    p.add_argument("--retries", type=int, help="retries after 429 / 5xx / timeout")
+    p.add_argument(
+        "--eta", type=float, default=0.4, help="defer (Probe) when u_SC > eta (default 0.4)"
+    )
+    p.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
 
 
 def backend_options(args: argparse.Namespace) -> dict[str, Any]:
-    """The backend's options from the shared VLM flags (the replay backend's cache is
-    wired by ``stage2.build_reasoner``)."""
-    opts: dict[str, Any] = {}
-    if args.vlm == "replay":
-        if args.model:
-            opts["model"] = args.model
-        return opts
-    if args.model:
-        opts["model"] = args.model
-    remote = args.vlm in ("gemini", "openai")
-    for flag, key in (
-        ("api_key_file", "api_key_file"),
-        ("base_url", "base_url"),
-        ("timeout_s", "timeout_s"),
-        ("retries", "retries"),
-    ):
-        if remote and getattr(args, flag) is not None:
-            opts[key] = getattr(args, flag)
-    if args.vlm == "openai":
-        for flag in ("video_mode", "n_mode"):
-            if getattr(args, flag) is not None:
-                opts[flag] = getattr(args, flag)
-    if args.vlm == "gemini":
-        if args.sample_mode is not None:
-            opts["sample_mode"] = args.sample_mode
-        if args.thinking_budget is not None:
-            opts["thinking_budget"] = args.thinking_budget
-    return opts
+    """The chosen backend's options given on the command line (the replay backend's
+    cache is wired by ``stage2.build_reasoner``)."""
+    from readtheroom.cli.flags import chosen_options
+    from readtheroom.stage2 import VLM_BACKENDS
+
+    return chosen_options(args, VLM_BACKENDS, args.vlm, VLM_OPTIONS)
 
 
 def run(args: argparse.Namespace) -> int:
+    import asyncio
+
     from readtheroom.errors import ConfigError
     from readtheroom.stage2 import ResponseCache, build_reasoner
     from readtheroom.stage2.batch import load_keypoints, read_events, reason_events
 
+    options = backend_options(args)  # checked before anything is read or computed
     out = Path(args.out)
     events = read_events(args.events)
     keypoints = load_keypoints(args.recording, args.keypoints)
@@ -99,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
     cache = None if args.no_cache else ResponseCache(args.cache or out / "cache.sqlite")
     reasoner = build_reasoner(
         args.vlm,
-        backend_options(args),
+        options,
         cache,
         strategy=args.strategy,
         prompts=args.prompts,

@@ -6,11 +6,13 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+HELP = "review a run's Stage II outputs in the browser (serves on 127.0.0.1 only)"
+
 
 def register(sub: Any) -> None:
     parser: argparse.ArgumentParser = sub.add_parser(
         "review",
-        help="review a run's Stage II outputs in the browser (serves on 127.0.0.1 only)",
+        help=HELP,
         description="Serve a page listing the run's events: clip, analyses, synthesis, action; "
         "the expert's verdicts are saved at once in RUN_DIR/verdicts.sqlite.",
     )

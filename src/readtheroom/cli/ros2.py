@@ -22,8 +22,11 @@ DEFAULT_RGB_TOPIC = "/zed/zed_node/rgb/image_rect_color/compressed"
 LIVE_HISTORY = 1000
 
 
+HELP = "the ROS 2 node (needs the ros2 extra)"
+
+
 def register(sub: Any) -> None:
-    p = sub.add_parser("ros2", help="the ROS 2 node (needs the ros2 extra)")
+    p = sub.add_parser("ros2", help=HELP)
     verbs = p.add_subparsers(dest="ros2_command", metavar="VERB", required=True)
 
     run = verbs.add_parser("run", help="run the pipeline on live camera topics")
@@ -85,7 +88,7 @@ def run_node(args: Any) -> int:
     _setup_ros(args)
     config = config_from_args(args)
     # The engine is built once the camera's rate is known; check its inputs before that.
-    for flag, path in (("--model", config.model_path), ("--keypoints", config.keypoints_path)):
+    for flag, path in (("--detector", config.model_path), ("--keypoints", config.keypoints_path)):
         if path is not None and not Path(path).is_file():
             raise ConfigError(f"{flag} {path}: no such file; check the path")
     from readtheroom.engine import Engine

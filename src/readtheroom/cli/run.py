@@ -13,27 +13,53 @@ if TYPE_CHECKING:
     from readtheroom.engine.config import EngineConfig
 
 
+HELP = "run the pipeline on a recording, a folder or a dataset"
+
+
+def add_detector_argument(parser: argparse.ArgumentParser, *, required: bool = True) -> None:
+    """``--detector model.skops`` (``--model`` before it was renamed)."""
+    from readtheroom.cli.flags import add_renamed
+
+    add_renamed(
+        parser,
+        "--detector",
+        "--model",
+        required=required,
+        type=Path,
+        metavar="MODEL",
+        help="gaze-shift detector from `readtheroom train` (.skops)",
+    )
+
+
+def add_pose_argument(parser: argparse.ArgumentParser | Any, *, default: str | None) -> None:
+    from readtheroom.cli.flags import add_plugin_choice
+    from readtheroom.perception import DEFAULT_BACKEND, POSE_BACKENDS
+
+    add_plugin_choice(
+        parser,
+        "--pose",
+        POSE_BACKENDS,
+        default=default,
+        what=f"pose backend (default: {DEFAULT_BACKEND})" if default is None else "pose backend",
+    )
+
+
 def add_engine_arguments(parser: argparse.ArgumentParser) -> None:
     """Options shared by ``run`` and ``ros2 run``."""
-    parser.add_argument("--model", type=Path, required=True, help="gaze-shift detector (.skops)")
+    add_detector_argument(parser)
     pose = parser.add_mutually_exclusive_group()
-    pose.add_argument("--pose", default=None, help="pose backend (default: mediapipe)")
+    add_pose_argument(pose, default=None)
     pose.add_argument("--keypoints", type=Path, default=None, help="precomputed keypoints Parquet")
-    parser.add_argument("--vlm", default="heuristic", help="VLM backend (default: heuristic)")
-    parser.add_argument("--vlm-model", default=None, help="model name for the VLM backend")
     add_vlm_arguments(parser)
-    parser.add_argument("--strategy", default="consistency", help="consistency | critique | single")
-    parser.add_argument("--prompts", default="paper", help="prompt set name or folder")
-    parser.add_argument("--k", type=int, default=5, help="samples per analysis (paper: 5)")
-    parser.add_argument("--temperature", type=float, default=0.7)
-    parser.add_argument("--eta", type=float, default=0.4, help="deferral threshold on u_SC")
-    parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
         "--blur-bystanders", action="store_true", help="blur faces of non-focal people in clips"
     )
-    parser.add_argument("--policy", default="prompt", help="prompt | threshold | pomdp")
-    parser.add_argument(
-        "--gate", dest="gate_kind", default="preamble", help="preamble | voi | both"
+    from readtheroom.cli.flags import add_plugin_choice
+    from readtheroom.decisions import GATES, POLICIES
+
+    add_plugin_choice(parser, "--policy", POLICIES, default="prompt", what="decision policy")
+    add_plugin_choice(
+        parser, "--gate", GATES, default="preamble", what="VLM gate", dest="gate_kind"
     )
     parser.add_argument(
         "--decision-model",
@@ -46,15 +72,12 @@ def add_engine_arguments(parser: argparse.ArgumentParser) -> None:
 def config_from_args(args: Any) -> EngineConfig:
     from readtheroom.engine.config import EngineConfig
 
-    # the same backend options as `reason` (its --model is our --vlm-model)
-    as_reason = argparse.Namespace(**{**vars(args), "model": args.vlm_model})
-    vlm_options = backend_options(as_reason)
     return EngineConfig(
-        model_path=args.model,
+        model_path=args.detector,
         pose=args.pose or "mediapipe",
         keypoints_path=args.keypoints,
         vlm=args.vlm,
-        vlm_options=vlm_options,
+        vlm_options=backend_options(args),
         strategy=args.strategy,
         prompts=args.prompts,
         k=args.k,
@@ -69,7 +92,7 @@ def config_from_args(args: Any) -> EngineConfig:
 
 
 def register(sub: Any) -> None:
-    p = sub.add_parser("run", help="run the pipeline on a recording, a folder or a dataset")
+    p = sub.add_parser("run", help=HELP)
     p.add_argument(
         "recording", type=Path, help="bag folder, video, folder of recordings, or dataset"
     )

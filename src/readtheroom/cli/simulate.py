@@ -5,11 +5,13 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+HELP = "simulate a café deployment: ROS 2 bags, keypoints, annotations, dataset.json"
+
 
 def register(sub: Any) -> None:
     parser: argparse.ArgumentParser = sub.add_parser(
         "simulate",
-        help="simulate a café deployment: ROS 2 bags, keypoints, annotations, dataset.json",
+        help=HELP,
         description="Simulate a café deployment in the shape of the paper's dataset. "
         "Deterministic for a seed; re-running resumes (complete episodes are kept).",
     )

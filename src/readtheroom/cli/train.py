@@ -6,11 +6,13 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+HELP = "train the Stage I gaze-shift detector on a dataset's annotations"
+
 
 def register(sub: Any) -> None:
     parser: argparse.ArgumentParser = sub.add_parser(
         "train",
-        help="train the Stage I gaze-shift detector on a dataset's annotations",
+        help=HELP,
         description="Five-fold cross-validated grid search on the training days (F1), "
         "evaluated once on the test days. Needs only keypoints and annotations. Writes the "
         "model (skops) and its metrics beside it (MODEL.metrics.json).",
