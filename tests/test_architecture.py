@@ -72,7 +72,9 @@ def _edges() -> list[tuple[str, str, str]]:
 
 def test_every_package_has_a_rank() -> None:
     packages = {_package(p) for p in SRC.rglob("*.py")} - {"__init__", "__main__"}
-    assert packages <= set(RANK), f"rank these in RANK and docs/architecture.md: {packages - set(RANK)}"
+    assert packages <= set(RANK), (
+        f"rank these in RANK and docs/architecture.md: {packages - set(RANK)}"
+    )
 
 
 def test_imports_go_downhill() -> None:
@@ -101,5 +103,7 @@ def test_known_exceptions_are_still_needed() -> None:
 
 def test_the_checker_sees_a_lazy_import(tmp_path: Path) -> None:
     module = tmp_path / "m.py"
-    module.write_text("def f():\n    from readtheroom.engine import Engine\n    import readtheroom.cli.main\n")
+    module.write_text(
+        "def f():\n    from readtheroom.engine import Engine\n    import readtheroom.cli.main\n"
+    )
     assert _imported_packages(module) == {"engine", "cli"}

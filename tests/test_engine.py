@@ -198,7 +198,14 @@ def test_cli_run_writes_the_run_directory(sim_bags, sim_model, tmp_path, capsys)
 
 def test_cli_run_bad_path_is_one_line(tmp_path, sim_model, capsys):
     code = main(
-        ["run", str(tmp_path / "nothing"), "--detector", str(sim_model), "--out", str(tmp_path / "o")]
+        [
+            "run",
+            str(tmp_path / "nothing"),
+            "--detector",
+            str(sim_model),
+            "--out",
+            str(tmp_path / "o"),
+        ]
     )
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "nothing" in err[0]

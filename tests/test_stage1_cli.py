@@ -71,7 +71,9 @@ def test_detect_with_keypoints(dataset: Path, model: Path, tmp_path: Path) -> No
     out = tmp_path / "events.jsonl"
     kp = ds.path(ep, "keypoints")
     assert (
-        main(["detect", str(kp), "--detector", str(model), "--keypoints", str(kp), "--out", str(out)])
+        main(
+            ["detect", str(kp), "--detector", str(model), "--keypoints", str(kp), "--out", str(out)]
+        )
         == 0
     )
     rows = read_jsonl(out)
