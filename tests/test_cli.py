@@ -151,3 +151,21 @@ def test_top_level_help_imports_no_stage():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip().splitlines()[-1] == "[]"
     assert "reason" in out.stdout and "keypoints" in out.stdout  # every command is listed
+
+
+@pytest.mark.parametrize(
+    ("flag", "value", "family"),
+    [
+        ("--pose", "openpose", "pose backend"),
+        ("--strategy", "vote", "prompting strategy"),
+        ("--policy", "greedy", "policy"),
+        ("--gate", "always", "gate"),
+        ("--vlm", "claude", "VLM backend"),
+    ],
+)
+def test_run_refuses_an_unknown_plugin_name_before_any_work(flag, value, family, tmp_path, capsys):
+    argv = ["run", str(tmp_path / "absent.mp4"), "--detector", str(tmp_path / "absent.skops")]
+    assert main([*argv, "--out", str(tmp_path / "o"), flag, value]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"unknown {family} {value!r}; choose one of" in err[0]
+    assert not (tmp_path / "o").exists()

@@ -60,15 +60,20 @@ class OptionSpec:
     min: float | None
     max: float | None
     cli: bool
+    is_path: bool = False
 
     def accepts(self) -> str:
-        """``int >= 1``, ``str, one of a, b``: what a value must be."""
+        """``int >= 1``, ``float in [0, 1]``, ``str, one of a, b``: what a value must be."""
         kind = self.kind.__name__ if self.kind else "object"
         if self.choices:
             return f"{kind}, one of {', '.join(map(str, self.choices))}"
-        bounds = [f">= {self.min:g}" if self.min is not None else "", ""]
-        bounds[1] = f"<= {self.max:g}" if self.max is not None else ""
-        return " ".join([kind, *filter(None, bounds)])
+        if self.min is not None and self.max is not None:
+            return f"{kind} in [{self.min:g}, {self.max:g}]"
+        if self.min is not None:
+            return f"{kind} >= {self.min:g}"
+        if self.max is not None:
+            return f"{kind} <= {self.max:g}"
+        return kind
 
     def describe(self) -> str:
         """``detect_every (int >= 1, default 5)``: for help texts."""
@@ -115,6 +120,7 @@ def option_specs(cls: type[PluginOptions]) -> tuple[OptionSpec, ...]:
                 min=meta.get("min"),
                 max=meta.get("max"),
                 cli=bool(meta.get("cli", True)),
+                is_path="PathLike" in str(hints[f.name]),
             )
         )
     _SPECS[cls] = tuple(specs)

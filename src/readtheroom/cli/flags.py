@@ -84,7 +84,9 @@ def add_option_flags(
             kwargs["action"] = argparse.BooleanOptionalAction
         else:
             kwargs["type"] = first.kind
-            kwargs["metavar"] = first.unit.upper() if first.unit else _METAVAR[first.kind or str]
+            kwargs["metavar"] = (
+                "PATH" if first.is_path else first.unit.upper() or _METAVAR[first.kind or str]
+            )
             choices = [c for _, spec in users for c in spec.choices]
             if choices and all(spec.choices for _, spec in users):
                 kwargs["choices"] = list(dict.fromkeys(choices))
@@ -104,6 +106,12 @@ def _clashes(users: list[tuple[str, OptionSpec]] | None, spec: OptionSpec) -> bo
 
 def _help(users: list[tuple[str, OptionSpec]]) -> str:
     first = users[0][1]
+    if len({spec.help for _, spec in users}) > 1:  # one flag, several meanings: say each
+        each = []
+        for name, spec in users:
+            default = "" if spec.default is None else f", default {_fmt(spec.default, spec.unit)}"
+            each.append(f"{name}: {spec.help}{default}")
+        return "; ".join(each).replace("%", "%%")
     defaults = {repr(spec.default) for _, spec in users}
     where = ", ".join(name for name, _ in users)
     if len(defaults) == 1:

@@ -70,11 +70,22 @@ def add_engine_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def config_from_args(args: Any) -> EngineConfig:
+    from readtheroom.decisions import GATES, POLICIES
     from readtheroom.engine.config import EngineConfig
+    from readtheroom.perception import DEFAULT_BACKEND, POSE_BACKENDS
+    from readtheroom.stage2 import STRATEGIES
 
+    # An unknown name fails now, in one line listing the known ones, not after perception.
+    for registry, name in (
+        (POSE_BACKENDS, args.pose or DEFAULT_BACKEND),
+        (STRATEGIES, args.strategy),
+        (POLICIES, args.policy),
+        (GATES, args.gate_kind),
+    ):
+        registry.plugin(name)
     return EngineConfig(
         model_path=args.detector,
-        pose=args.pose or "mediapipe",
+        pose=args.pose or DEFAULT_BACKEND,
         keypoints_path=args.keypoints,
         vlm=args.vlm,
         vlm_options=backend_options(args),
