@@ -22,8 +22,11 @@ def register(sub: Any) -> None:
     add_detector_argument(parser)
     parser.add_argument("--out", type=Path, required=True, help="output folder")
     parser.add_argument("--seed", type=int, default=0, help="Stage II sampling seed")
-    parser.add_argument(
-        "--strategy", default="consistency", help="Stage II strategy (consistency | critique)"
+    from readtheroom.cli.flags import add_plugin_choice
+    from readtheroom.stage2 import STRATEGIES
+
+    add_plugin_choice(
+        parser, "--strategy", STRATEGIES, default="consistency", what="Stage II strategy"
     )
     from readtheroom.decisions.costs import Costs  # numpy only: keeps --help quick
 
