@@ -88,3 +88,20 @@ def test_a_throwaway_backend_gets_the_contract_tests_and_the_cli(tmp_path: Path)
 def _mk(path: Path) -> Path:
     path.mkdir(parents=True)
     return path
+
+
+def test_discovering_every_backend_imports_no_sdk_or_model_library() -> None:
+    """The registries import every backend module to list them; the SDKs and model
+    libraries load only when a backend is built."""
+    code = (
+        "import sys\n"
+        "from readtheroom.perception import POSE_BACKENDS\n"
+        "from readtheroom.stage2 import VLM_BACKENDS\n"
+        "assert len(VLM_BACKENDS.names()) >= 4 and len(POSE_BACKENDS.names()) >= 5\n"
+        "heavy = ('google.genai', 'openai', 'mediapipe', 'ultralytics', 'rtmlib', 'torch')\n"
+        "print([m for m in heavy if m in sys.modules])\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip().splitlines()[-1] == "[]"
