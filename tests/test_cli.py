@@ -66,7 +66,12 @@ def test_vlm_flags_come_from_the_registry(command):
 
 
 def test_backend_options_reach_only_the_chosen_backend():
-    from readtheroom.cli.reason import backend_options
+    from readtheroom.cli.flags import chosen_options
+    from readtheroom.cli.reason import VLM_OPTIONS
+    from readtheroom.stage2 import VLM_BACKENDS
+
+    def backend_options(args):  # type: ignore[no-untyped-def]
+        return chosen_options(args, VLM_BACKENDS, args.vlm, VLM_OPTIONS)
 
     parser = _subparser("reason")
     given = [

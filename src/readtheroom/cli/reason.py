@@ -61,23 +61,17 @@ def add_vlm_arguments(p: argparse.ArgumentParser, *, old_model_flag: str | None 
     p.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
 
 
-def backend_options(args: argparse.Namespace) -> dict[str, Any]:
-    """The chosen backend's options given on the command line (the replay backend's
-    cache is wired by ``stage2.build_reasoner``)."""
-    from readtheroom.cli.flags import chosen_options
-    from readtheroom.stage2 import VLM_BACKENDS
-
-    return chosen_options(args, VLM_BACKENDS, args.vlm, VLM_OPTIONS)
-
-
 def run(args: argparse.Namespace) -> int:
     import asyncio
 
+    from readtheroom.cli.flags import chosen_options
     from readtheroom.errors import ConfigError
-    from readtheroom.stage2 import ResponseCache, build_reasoner
+    from readtheroom.stage2 import VLM_BACKENDS, ResponseCache, build_reasoner
     from readtheroom.stage2.batch import load_keypoints, read_events, reason_events
 
-    options = backend_options(args)  # checked before anything is read or computed
+    # the chosen backend's flags, checked before anything is read (the replay backend's
+    # cache is wired by build_reasoner)
+    options = chosen_options(args, VLM_BACKENDS, args.vlm, VLM_OPTIONS)
     out = Path(args.out)
     events = read_events(args.events)
     keypoints = load_keypoints(args.recording, args.keypoints)

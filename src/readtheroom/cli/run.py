@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from readtheroom.cli.reason import add_vlm_arguments, backend_options
+from readtheroom.cli.reason import VLM_OPTIONS, add_vlm_arguments
 
 if TYPE_CHECKING:
     from readtheroom.engine.config import EngineConfig
@@ -70,10 +70,11 @@ def add_engine_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def config_from_args(args: Any) -> EngineConfig:
+    from readtheroom.cli.flags import chosen_options
     from readtheroom.decisions import GATES, POLICIES
     from readtheroom.engine.config import EngineConfig
     from readtheroom.perception import DEFAULT_BACKEND, POSE_BACKENDS
-    from readtheroom.stage2 import STRATEGIES
+    from readtheroom.stage2 import STRATEGIES, VLM_BACKENDS
 
     # An unknown name fails now, in one line listing the known ones, not after perception.
     for registry, name in (
@@ -88,7 +89,7 @@ def config_from_args(args: Any) -> EngineConfig:
         pose=args.pose or DEFAULT_BACKEND,
         keypoints_path=args.keypoints,
         vlm=args.vlm,
-        vlm_options=backend_options(args),
+        vlm_options=chosen_options(args, VLM_BACKENDS, args.vlm, VLM_OPTIONS),
         strategy=args.strategy,
         prompts=args.prompts,
         k=args.k,
