@@ -101,7 +101,7 @@ def add_option_flags(
 
 def _clashes(users: list[tuple[str, OptionSpec]] | None, spec: OptionSpec) -> bool:
     """Two plug-ins can share a flag only if their option parses the same way."""
-    return bool(users) and users[0][1].kind is not spec.kind  # type: ignore[index]
+    return users is not None and users[0][1].kind is not spec.kind
 
 
 def _help(users: list[tuple[str, OptionSpec]]) -> str:
