@@ -5,7 +5,7 @@
     .venv/bin/python -m bench.bench_heuristic /tmp/e2/kp --model /tmp/e2/model.skops
     .venv/bin/python -m bench.bench_heuristic /tmp/e2/kp --model /tmp/e2/model.skops --fit
 
-The clips are the ones ``eval policies`` feeds Stage II (evaluation/policy_streams.py):
+The clips are the ones ``eval policies`` feeds Stage II (evaluation/streams.py):
 every Stage I event (gaze or proxemic) of each interactant, and every other 2 s tick.
 Scores, per split:
 
@@ -32,9 +32,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from readtheroom.evaluation.policy_streams import build_streams
 from readtheroom.evaluation.rundir import RunItem
 from readtheroom.evaluation.stage2 import GroundTruth
+from readtheroom.evaluation.streams import build_streams
 from readtheroom.formats import read_annotations, read_dataset
 from readtheroom.stage1 import GateConfig, GazeShiftDetector
 from readtheroom.stage2 import ClipContext, Reasoner, create_backend

@@ -50,7 +50,7 @@ from readtheroom.records import Action
 
 
 def _streams(work: Path, seed: int) -> tuple[list[PersonStream], Any, list[PersonStream]]:
-    from readtheroom.evaluation.policy_streams import build_streams
+    from readtheroom.evaluation.streams import build_streams
     from readtheroom.formats import read_dataset
     from readtheroom.sim import simulate
     from readtheroom.stage1 import GateConfig, train_detector

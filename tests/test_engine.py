@@ -316,13 +316,13 @@ def test_engine_with_a_fitted_decision_model(sim_bags, sim_model, tmp_path):
 
 
 def test_streaming_engine_follows_the_policy_replay(sim_bags, sim_model, tmp_path):
-    """`eval policies` replays per-person streams by the engine's rules; the engine, run
-    offline, makes the same calls and decisions for (nearly) every person."""
+    """`eval policies` drives the engine's own decision layer with per-person streams; the
+    engine, run offline, makes the same calls and decisions for every person."""
     import dataclasses
 
     from readtheroom.decisions import Costs
     from readtheroom.evaluation.policies import Fitted, run_person
-    from readtheroom.evaluation.policy_streams import build_streams
+    from readtheroom.evaluation.streams import build_streams
     from readtheroom.stage1 import GateConfig, GazeShiftDetector
     from readtheroom.stage2 import Reasoner, create_backend
 
@@ -349,7 +349,5 @@ def test_streaming_engine_follows_the_policy_replay(sim_bags, sim_model, tmp_pat
             o = run_person(s, "threshold", "voi", Fitted(model), Costs())
             agree += engine == (o.action.value, o.vlm_calls)
             total += 1
-    # All 16 people of this fixture agree (and all 74 of the default test split). The
-    # replay's idealisations (each step's distance and preamble from the keypoints table,
-    # not from the frames) could in principle part them for a person now and then.
-    assert total >= 10 and agree >= 0.9 * total
+    # The replay and the engine run the same DecisionLayer in the same order: no tolerance.
+    assert total >= 10 and agree == total

@@ -7,8 +7,8 @@ from dataclasses import replace
 import numpy as np
 
 from readtheroom.decisions import Costs, DecisionModel, SensorModel, TransitionModel
+from readtheroom.decisions.layer import DecisionLayer
 from readtheroom.decisions.voi import FOLLOWUP, TICK
-from readtheroom.engine.policy import DecisionLayer
 from readtheroom.records import (
     Action,
     FramePeople,
@@ -149,7 +149,7 @@ def test_the_last_steps_at_the_end_of_a_recording() -> None:
 
 
 def test_people_long_out_of_view_are_forgotten_unless_a_call_is_pending() -> None:
-    from readtheroom.engine.policy import FORGET_S
+    from readtheroom.decisions.layer import FORGET_S
 
     layer = DecisionLayer("threshold", "voi", MODEL, UNIT, recording="r")
     layer.admit(gaze := _gaze(1.0))

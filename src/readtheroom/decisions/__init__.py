@@ -12,7 +12,9 @@ Per person, the engine keeps a :class:`BeliefFilter` and calls, each step::
 
 Policies come from :data:`POLICIES` (prompt, threshold, pomdp), gates from :data:`GATES`
 (preamble, voi, both), calibrators from :data:`CALIBRATORS` (identity, temperature,
-platt, isotonic). See docs/decisions.md.
+platt, isotonic). :class:`DecisionLayer` runs them per person for the engine and the
+replay of ``eval policies``; :func:`fit_decision_model` fits a :class:`DecisionModel` on
+person streams (``readtheroom train decisions``). See docs/decisions.md.
 """
 
 from readtheroom.decisions.belief import BayesBridge, BeliefFilter, TransitionModel
@@ -35,6 +37,8 @@ from readtheroom.decisions.calibration_uncertainty import (
     leave_one_group_out,
 )
 from readtheroom.decisions.costs import ACTIONS, Costs
+from readtheroom.decisions.fit import Fitted, fit_decision_model
+from readtheroom.decisions.layer import DecisionLayer, load_decision_model
 from readtheroom.decisions.model import DecisionModel
 from readtheroom.decisions.policies import (
     POLICIES,
@@ -46,6 +50,7 @@ from readtheroom.decisions.policies import (
 )
 from readtheroom.decisions.pomdp import PomdpSolution, solve_pomdp
 from readtheroom.decisions.sensor import SensorModel
+from readtheroom.decisions.streams import ClipAnswer, PersonStream, Tick
 from readtheroom.decisions.voi import (
     GATES,
     BothGate,
@@ -65,13 +70,17 @@ __all__ = [
     "BothGate",
     "CalibrationChoice",
     "Choice",
+    "ClipAnswer",
     "Costs",
+    "DecisionLayer",
     "DecisionModel",
     "EceFloor",
+    "Fitted",
     "Gate",
     "HeldOutCalibration",
     "IdentityCalibrator",
     "IsotonicCalibrator",
+    "PersonStream",
     "PlattCalibrator",
     "Policy",
     "PomdpPolicy",
@@ -81,6 +90,7 @@ __all__ = [
     "SensorModel",
     "TemperatureCalibrator",
     "ThresholdPolicy",
+    "Tick",
     "TransitionModel",
     "VoiGate",
     "brier_score",
@@ -88,7 +98,9 @@ __all__ = [
     "ece_floor",
     "expected_calibration_error",
     "expected_value_of_information",
+    "fit_decision_model",
     "leave_one_group_out",
+    "load_decision_model",
     "reliability_diagram",
     "solve_pomdp",
 ]

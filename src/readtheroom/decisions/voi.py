@@ -35,7 +35,16 @@ from readtheroom.registry import Registry
 
 @runtime_checkable
 class Gate(Protocol):
+    """``should_call`` decides; the two flags are what the decision layer needs to know
+    about a gate without testing its name."""
+
     name: str
+    #: May call without a preamble: the layer then offers every person a plain 2 s clip
+    #: each step (the engine's ticks).
+    calls_without_preamble: bool
+    #: Still calls at the preambles of a person the robot has approached (the paper's
+    #: pipeline sends every Stage I event; the cost-aware gates stop there).
+    calls_after_approach: bool
 
     def should_call(
         self,
@@ -131,6 +140,8 @@ class PreambleGate:
     """Stage I alone (the paper)."""
 
     name = "preamble"
+    calls_without_preamble = False
+    calls_after_approach = True
 
     def __init__(self, **_: object) -> None:
         pass
@@ -152,6 +163,8 @@ class VoiGate:
     after a preamble's or a follow-up clip come from the follow-up sensor."""
 
     name = "voi"
+    calls_without_preamble = True
+    calls_after_approach = False
 
     def __init__(
         self,
@@ -192,7 +205,8 @@ class VoiGate:
 
 @GATES.register("both")
 class BothGate(VoiGate):
-    """Only at a preamble, and only when the preamble-informed EVOI exceeds c_vlm."""
+    """At a preamble when the preamble-informed EVOI exceeds c_vlm; on a follow-up clip
+    on the plain EVOI test (so it needs the layer's plain clips too)."""
 
     name = "both"
 

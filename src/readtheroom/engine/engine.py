@@ -20,9 +20,9 @@ from typing import Any
 
 import numpy as np
 
+from readtheroom.decisions.layer import DecisionLayer, clip_complete, load_decision_model
 from readtheroom.engine.config import EngineConfig
 from readtheroom.engine.live_clip import LiveClip
-from readtheroom.engine.policy import DecisionLayer, load_decision_model
 from readtheroom.engine.ring import FrameRing
 from readtheroom.engine.worker import BackgroundLoop
 from readtheroom.errors import ReadTheRoomError
@@ -121,11 +121,12 @@ class Engine:
         self.latest_people: FramePeople | None = None
         self.latest_action: dict[int, Action] = {}
         self.frame_times_s: deque[float] = deque(maxlen=keep)
-        # Offline (not paced to real time): a gate that weighs calls by the belief (voi,
-        # both) waits, at the start of each frame, for the answers launched so far and
-        # applies them in launch order, as if every answer came when its clip ended;
-        # otherwise which calls it makes would depend on how fast the machine is.
-        # `run_recording` sets it unless --realtime.
+        # Offline (not paced to real time): wait, at the start of each frame, for the
+        # answers launched so far and apply them in launch order, as if every answer came
+        # when its clip ended; otherwise which calls a gate makes and what the belief is
+        # when an answer lands would depend on how fast the machine is. `eval policies`
+        # replays this order (evaluation/replay.py). `run_recording` sets it unless
+        # --realtime.
         self.wait_for_answers = False
         self._loop = BackgroundLoop()
 
@@ -148,7 +149,7 @@ class Engine:
                         why="default: new person, no preamble yet",
                     )
                 )
-        settle = self.wait_for_answers and self.decider.ticks
+        settle = self.wait_for_answers
         if settle and self._futures:  # every answer launched so far, in launch order
             self._drain(time.monotonic() + 600.0)
         events = self.gate.update(people)
@@ -234,7 +235,7 @@ class Engine:
 
     def _launch_due(self, now_s: float) -> None:
         # the clip [start, end) is complete once the frame just before ``end`` is in
-        due = [p for p in self._pending if p.end_s <= now_s + 1.0 / self.fps]
+        due = [p for p in self._pending if clip_complete(p.end_s, now_s, 1.0 / self.fps)]
         if not due:
             return
         self._pending = [p for p in self._pending if p not in due]
@@ -334,23 +335,8 @@ def decide_outcome(
 ) -> Outcome:
     """The decision for one Stage II answer (streaming and batch paths alike): the
     policy's choice, or Probe with the reason when Stage II failed."""
-    result = answer.result
-    choice = layer.decide(event, result, t_s)
-    if result is None:
-        action, why = Action.PROBE, f"fallback: Stage II failed ({answer.error})"
-    else:
-        action, why = choice.action, choice.why
-    decision = Decision(
-        t_s=t_s,
-        track_id=event.track_id,
-        action=action,
-        why=why,
-        event_id=event.event_id,
-        intent=None if result is None else result.intent,
-        uncertainty=None if result is None else result.uncertainty,
-        latency_s=answer.latency_s,
-    )
-    return Outcome(event, answer.clip, result, answer.error, decision)
+    decision = layer.decision(event, answer.result, t_s, answer.error, answer.latency_s)
+    return Outcome(event, answer.clip, answer.result, answer.error, decision)
 
 
 @functools.lru_cache(maxsize=4)

@@ -15,6 +15,7 @@ from typing import Any
 
 import pandas as pd
 
+from readtheroom.decisions.layer import DecisionLayer, load_decision_model
 from readtheroom.engine.config import EngineConfig
 from readtheroom.engine.engine import (
     Answer,
@@ -23,7 +24,6 @@ from readtheroom.engine.engine import (
     decide_outcome,
     load_detector,
 )
-from readtheroom.engine.policy import DecisionLayer, load_decision_model
 from readtheroom.errors import ConfigError, ReadTheRoomError
 
 

@@ -15,6 +15,7 @@ may go on sending a decided person's preambles, as the paper's pipeline does).
 from __future__ import annotations
 
 import os
+from collections.abc import Iterable, Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -43,6 +44,19 @@ class RunDecisionScore:
 
     def to_dict(self) -> dict[str, Any]:
         return {**asdict(self), "errors": self.errors}
+
+
+def first_decision(rows: Iterable[Mapping[str, Any]]) -> tuple[Mapping[str, Any] | None, int]:
+    """One person's decision rows (``Decision.to_dict``, any order): the first Approach or
+    Leave (``None``: undecided) and the Stage II calls answered up to and with it (all of
+    them when undecided). ``eval policies``' replay scores its people with this too."""
+    mine = sorted(rows, key=lambda r: float(r.get("t_s", 0.0)))
+    staged = [r for r in mine if r.get("event_id")]
+    first = next((r for r in mine if r.get("action") in ("approach", "leave")), None)
+    if first is None:
+        return None, len(staged)
+    t_dec = float(first["t_s"])
+    return first, sum(float(r["t_s"]) <= t_dec for r in staged)
 
 
 def score_run_decisions(
@@ -77,7 +91,7 @@ def score_run_decisions(
                 continue
             wants = intents[track] == "interact"
             staged = [r for r in mine if r.get("event_id")]
-            first = next((r for r in mine if r.get("action") in ("approach", "leave")), None)
+            first, up_to = first_decision(mine)
             did_approach = first is not None and first["action"] == "approach"
             people += 1
             interactants += wants
@@ -87,12 +101,9 @@ def score_run_decisions(
             correct += did_approach == wants
             undecided += first is None
             calls_total += len(staged)
-            if first is None:
-                calls += len(staged)
-            else:
-                t_dec = float(first["t_s"])
-                calls += sum(float(r["t_s"]) <= t_dec for r in staged)
-                times.append(t_dec - float(mine[0].get("t_s", 0.0)))
+            calls += up_to
+            if first is not None:
+                times.append(float(first["t_s"]) - float(mine[0].get("t_s", 0.0)))
     if people == 0:
         raise EvaluationError(
             f"{rd.root}: no decision about a person of known intent in {ds.root}; "

@@ -1,5 +1,7 @@
-"""Per-person streams for ``eval policies``, from a dataset: Stage I events and the
-Stage II answer of every 2 s tick (the preamble's clip, or the last 2 s of the track).
+"""Per-person streams for ``eval policies`` and ``train decisions``, from a dataset:
+Stage I events and the Stage II answer of every 2 s tick (the preamble's clip, or the
+last 2 s of the track), and what the replay needs to drive the engine's decision layer
+(the person's frames, every Stage I event, the answer of every clip it may ask for).
 
 Stage II is any reasoner whose backend reasons from the :class:`ClipContext` alone (the
 keypoint ``heuristic``), so no video is cut: each clip is a record with no file behind it.
@@ -15,9 +17,9 @@ from typing import Any
 
 import numpy as np
 
+from readtheroom.decisions.streams import ClipAnswer, PersonStream, Tick
 from readtheroom.decisions.voi import clip_kind
 from readtheroom.errors import ReadTheRoomError
-from readtheroom.evaluation.policies import PersonStream, Tick
 from readtheroom.records import Action, Clip, PreambleEvent, ReasoningResult
 
 logger = logging.getLogger(__name__)
@@ -64,8 +66,16 @@ class _Pending:
     tick: int
     t_s: float
     preamble: PreambleEvent | None
-    ctx: Any  # stage2.ClipContext
+    clip_id: str  # the event id of the tick's clip (the preamble's or the plain clip's)
     kind: str  # decisions.voi.clip_kind
+
+
+def _seen_step_ends(track: Any) -> list[float]:
+    """Ends of the 2 s steps ``(end - 2, end)`` holding a frame of the track: the plain
+    clips the decision layer may ask for (it judges the distance itself)."""
+    t = np.sort(track["t_s"].to_numpy(dtype=float))
+    k = np.floor(t / TICK_S + 1e-9).astype(int) + 1
+    return [float(kk * TICK_S) for kk in np.unique(k)]
 
 
 def build_streams(
@@ -119,21 +129,24 @@ async def _episode_streams(
     from readtheroom.stage2.context import plain_clip_event
 
     pending: list[_Pending] = []
+    clips: dict[str, Any] = {}  # event id -> ClipContext: every clip is reasoned once
     people = {}
     for person in ep.people:
         if person.intent not in ("interact", "donot", "unaware"):
             continue
         track = kp[kp["track_id"] == person.person_id]
         ends = _tick_ends(track, far_m)
-        mine = [e for e in events if e.track_id == person.person_id]
+        mine = sorted(
+            (e for e in events if e.track_id == person.person_id), key=lambda e: e.t_trigger_s
+        )
         by_tick: dict[float, PreambleEvent] = {}
         for e in mine:  # the first preamble of each tick
             by_tick.setdefault(float(np.ceil(e.t_trigger_s / TICK_S - 1e-9) * TICK_S), e)
         ends = sorted(set(ends) | set(by_tick))
         if not ends:
             continue
-        people[person.person_id] = (person, ends)
-        triggers = sorted(e.t_trigger_s for e in mine)
+        people[person.person_id] = (person, ends, track, mine)
+        triggers = [e.t_trigger_s for e in mine]
         for i, t in enumerate(ends):
             pre = by_tick.get(t)
             before = [x for x in triggers if x < t - TICK_S + 1e-9]
@@ -143,33 +156,48 @@ async def _episode_streams(
             else:
                 tick_event = plain_clip_event(ep.episode_id, person.person_id, t)
                 ctx = ClipContext.for_event(tick_event, track, fps, window=(t - TICK_S, t))
-            pending.append(_Pending(person.person_id, i, t, pre, ctx, kind))
+            clips.setdefault(ctx.event.event_id, ctx)
+            pending.append(_Pending(person.person_id, i, t, pre, ctx.event.event_id, kind))
+        # What the decision layer may ask for besides: every preamble (a step may hold
+        # two) and the plain clip of every step the person is seen in.
+        for e in mine:
+            clips.setdefault(e.event_id, ClipContext.for_event(e, kp, fps))
+        for t in _seen_step_ends(track):
+            plain = plain_clip_event(ep.episode_id, person.person_id, t)
+            window = (max(0.0, t - TICK_S), t)
+            clips.setdefault(
+                plain.event_id, ClipContext.for_event(plain, track, fps, window=window)
+            )
 
-    async def answer(p: _Pending) -> ReasoningResult | None:
-        ev = p.ctx.event
+    async def answer(ctx: Any) -> ReasoningResult | None:
+        ev = ctx.event
         clip = Clip(
-            ev.event_id,
-            "",
-            ev.kind,
-            p.ctx.t_start_s,
-            p.ctx.t_end_s,
-            fps,
-            f"keypoints:{ev.event_id}",
+            ev.event_id, "", ev.kind, ctx.t_start_s, ctx.t_end_s, fps, f"keypoints:{ev.event_id}"
         )
         try:
-            result: ReasoningResult = await reasoner.reason(clip, p.ctx)
+            result: ReasoningResult = await reasoner.reason(clip, ctx)
         except ReadTheRoomError as err:
             logger.warning("eval policies: Stage II failed on %s: %s", ev.event_id, err)
             return None
         return result
 
-    answers = await asyncio.gather(*(answer(p) for p in pending))
+    ids = list(clips)
+    results = dict(zip(ids, await asyncio.gather(*(answer(clips[i]) for i in ids)), strict=True))
+    answers = {i: ClipAnswer(results[i], clips[i].t_end_s) for i in ids}
     ticks: dict[int, list[Tick]] = {pid: [] for pid in people}
-    for p, res in zip(pending, answers, strict=True):
-        ticks[p.person].append(Tick(p.t_s, p.preamble, res, max(p.t_s, p.ctx.t_end_s), p.kind))
+    for p in pending:
+        got = answers[p.clip_id]
+        ticks[p.person].append(Tick(p.t_s, p.preamble, got.result, max(p.t_s, got.t_end_s), p.kind))
     out = []
-    for pid, (person, ends) in people.items():
+    for pid, (person, ends, track, mine) in people.items():
         t_dec, seq = _annotation_views(ann, pid)
+        ids_of = {e.event_id for e in mine} | {
+            t.preamble.event_id for t in ticks[pid] if t.preamble
+        }
+        ids_of |= {
+            plain_clip_event(ep.episode_id, pid, t).event_id
+            for t in [*_seen_step_ends(track), *(t.t_s for t in ticks[pid] if not t.preamble)]
+        }
         stream = PersonStream(
             ep.episode_id,
             pid,
@@ -178,6 +206,17 @@ async def _episode_streams(
             tuple(ticks[pid]),
             t_dec,
             ep.day,
+            frames=tuple(
+                zip(
+                    track["t_s"].to_numpy(dtype=float).tolist(),
+                    track["distance_m"].to_numpy(dtype=float).tolist(),
+                    strict=True,
+                )
+            ),
+            preambles=tuple(mine),
+            answers={i: answers[i] for i in ids_of},
+            n_frames=round(ep.duration_s * fps),
+            fps=fps,
         )
         out.append((stream, seq))
     return out

@@ -1,9 +1,10 @@
-"""The decision layer of the engine: which moments earn a VLM call (the gate) and what
-to do with the answer (the policy), per person, with a belief carried across answers.
+"""The decision layer: which moments earn a VLM call (the gate) and what to do with the
+answer (the policy), per person, with a belief carried across answers.
 
 ``prompt`` + ``preamble`` is the paper's pipeline: every Stage I event is sent to Stage II
 and the action prompt's answer is the action. The cost-aware policies and the
-value-of-information gates of :mod:`readtheroom.decisions` plug in by name.
+value-of-information gates plug in by name. The streaming engine and ``eval policies``'
+replay both drive this one class, so they make the same calls and decisions.
 """
 
 from __future__ import annotations
@@ -15,12 +16,13 @@ from collections import deque
 from pathlib import Path
 from typing import Any
 
-from readtheroom.decisions import Costs, DecisionModel
 from readtheroom.decisions.belief import BeliefFilter
-from readtheroom.decisions.policies import Choice
-from readtheroom.decisions.voi import TICK, clip_kind
+from readtheroom.decisions.costs import Costs
+from readtheroom.decisions.model import DecisionModel
+from readtheroom.decisions.policies import Choice, Policy
+from readtheroom.decisions.voi import TICK, Gate, clip_kind
 from readtheroom.errors import ConfigError
-from readtheroom.records import Action, FramePeople, PreambleEvent, ReasoningResult
+from readtheroom.records import Action, Decision, FramePeople, PreambleEvent, ReasoningResult
 from readtheroom.stage2.context import plain_clip_event
 
 TICK_S = 2.0
@@ -28,8 +30,16 @@ TICK_S = 2.0
 FORGET_S = 300.0
 
 
+def clip_complete(end_s: float, t_s: float, frame_s: float) -> bool:
+    """Whether a clip ``[start, end_s)`` is complete with the frame at ``t_s``: its last
+    frame is the one just before ``end_s``. The engine launches Stage II then; the replay
+    counts the answer from the next frame on, as the offline engine applies it."""
+    return end_s <= t_s + frame_s
+
+
 def load_decision_model(path: Path | None) -> DecisionModel:
-    """The fitted model written by ``eval policies`` (decision_model.json), or the default."""
+    """The fitted model (decision_model.json, written by ``readtheroom train decisions``
+    or ``eval policies``), or the default."""
     if path is None:
         return DecisionModel()
     try:
@@ -37,18 +47,21 @@ def load_decision_model(path: Path | None) -> DecisionModel:
     except (OSError, json.JSONDecodeError) as err:
         raise ConfigError(
             f"{path}: cannot read the decision model ({err}); "
-            "write one with `readtheroom eval policies` or omit --decision-model"
+            "write one with `readtheroom train decisions` or omit --decision-model"
         ) from err
     return DecisionModel.from_dict(raw, source=str(path))
 
 
 class DecisionLayer:
-    """Per-track belief filters, the gate and the policy."""
+    """Per-track belief filters, the gate and the policy.
+
+    ``policy`` and ``gate`` are registry names (built from ``model``) or objects already
+    built (the replay builds each once for many episodes)."""
 
     def __init__(
         self,
-        policy: str = "prompt",
-        gate: str = "preamble",
+        policy: str | Policy = "prompt",
+        gate: str | Gate = "preamble",
         model: DecisionModel | None = None,
         costs: Costs | None = None,
         recording: str = "",
@@ -57,9 +70,8 @@ class DecisionLayer:
     ) -> None:
         self.model = model or DecisionModel()
         self.costs = costs or Costs()
-        self.policy_name, self.gate_name = policy, gate
-        self.policy = self.model.policy(policy, self.costs)
-        self.gate = self.model.gate(gate, self.costs)
+        self.policy = self.model.policy(policy, self.costs) if isinstance(policy, str) else policy
+        self.gate = self.model.gate(gate, self.costs) if isinstance(gate, str) else gate
         self.recording = recording
         self.far_m = far_m  # Stage I's range: no plain clip of a person beyond it
         self.frame_s = 1.0 / fps
@@ -79,8 +91,8 @@ class DecisionLayer:
     @property
     def ticks(self) -> bool:
         """Whether the gate may call without a preamble (then every person is considered
-        every ``TICK_S``): ``voi`` on any clip, ``both`` on follow-up clips."""
-        return self.gate_name in ("voi", "both")
+        every ``TICK_S``): the gate's own ``calls_without_preamble``."""
+        return bool(self.gate.calls_without_preamble)
 
     def _filter(self, track_id: int, t_s: float) -> tuple[BeliefFilter, float]:
         """The person's filter, and ``t_s`` clamped to its clock: an answer about an
@@ -218,7 +230,7 @@ class DecisionLayer:
         # a person first met at a preamble: the belief's clock starts with that 2 s step
         self._filter(event.track_id, (math.ceil(event.t_trigger_s / TICK_S - 1e-9) - 1) * TICK_S)
         approached = self._last_action.get(event.track_id) is Action.APPROACH
-        ok = not (approached and self.gate_name != "preamble") and self.wants_call(
+        ok = not (approached and not self.gate.calls_after_approach) and self.wants_call(
             event, event.track_id, event.t_trigger_s
         )
         last = self._last_preamble.get(event.track_id, -math.inf)
@@ -239,3 +251,30 @@ class DecisionLayer:
         if choice.action is not Action.PROBE:
             self._decided.add(event.track_id)
         return choice
+
+    def decision(
+        self,
+        event: PreambleEvent,
+        result: ReasoningResult | None,
+        t_s: float,
+        error: str | None = None,
+        latency_s: float | None = None,
+    ) -> Decision:
+        """The robot's decision on one Stage II answer at ``t_s`` (the clip's end), for
+        the engine and the replay alike: the policy's choice, or Probe with the reason
+        when Stage II failed (``result`` is ``None``)."""
+        choice = self.decide(event, result, t_s)
+        if result is None:
+            action, why = Action.PROBE, f"fallback: Stage II failed ({error})"
+        else:
+            action, why = choice.action, choice.why
+        return Decision(
+            t_s=t_s,
+            track_id=event.track_id,
+            action=action,
+            why=why,
+            event_id=event.event_id,
+            intent=None if result is None else result.intent,
+            uncertainty=None if result is None else result.uncertainty,
+            latency_s=latency_s,
+        )
