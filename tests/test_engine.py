@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from batch_reference import run_batch
 from readtheroom.atomic import read_jsonl
 from readtheroom.cli.main import main
 from readtheroom.engine import Engine, EngineConfig, FrameRing
-from readtheroom.engine.offline import run_batch
 from readtheroom.engine.run import run_many, run_recording
 from readtheroom.formats import read_dataset, read_keypoints
 from readtheroom.records import Action, Frame, Intent, ReasoningResult

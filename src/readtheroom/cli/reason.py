@@ -88,12 +88,13 @@ def backend_options(args: argparse.Namespace) -> dict[str, Any]:
 
 def run(args: argparse.Namespace) -> int:
     from readtheroom.errors import ConfigError
+    from readtheroom.perception import keypoints_for
     from readtheroom.stage2 import ResponseCache, build_reasoner
-    from readtheroom.stage2.batch import load_keypoints, read_events, reason_events
+    from readtheroom.stage2.event_file import read_events, reason_events
 
     out = Path(args.out)
     events = read_events(args.events)
-    keypoints = load_keypoints(args.recording, args.keypoints)
+    keypoints = keypoints_for(args.recording, args.keypoints)
     if args.no_cache and args.vlm == "replay":
         raise ConfigError("--vlm replay answers from the cache; drop --no-cache")
     cache = None if args.no_cache else ResponseCache(args.cache or out / "cache.sqlite")

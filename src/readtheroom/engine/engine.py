@@ -16,16 +16,16 @@ import time
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import pandas as pd
 
 from readtheroom.decisions.layer import DecisionLayer, clip_complete, load_decision_model
 from readtheroom.engine.config import EngineConfig
 from readtheroom.engine.live_clip import LiveClip
 from readtheroom.engine.ring import FrameRing
 from readtheroom.engine.worker import BackgroundLoop
-from readtheroom.errors import ReadTheRoomError
 from readtheroom.formats.keypoints import table_from_observations
 from readtheroom.records import (
     Action,
@@ -36,24 +36,23 @@ from readtheroom.records import (
     PreambleEvent,
     ReasoningResult,
 )
-from readtheroom.stage2.context import in_clip
+from readtheroom.stage2.job import ClipJob, ClipReasoner, JobResult, reason_job
+
+if TYPE_CHECKING:  # the protocols only: perception's package pulls in its backends
+    from readtheroom.perception.base import PoseBackend
+    from readtheroom.stage1.gate import WindowScorer
 
 log = logging.getLogger(__name__)
 
 
-@dataclass(frozen=True)
-class Answer:
-    """What the background loop hands back for one event."""
-
-    clip: Clip | None
-    result: ReasoningResult | None
-    error: str | None
-    latency_s: float
+#: What the background loop hands back for one event (the name before ``JobResult``).
+Answer = JobResult
 
 
 @dataclass(frozen=True)
-class Outcome:
-    """One finished Stage II job: the event, its clip and the reasoning (or the error)."""
+class CallRecord:
+    """One Stage II call of a run (a row of calls.jsonl): the event, its clip, the
+    reasoning (or the error) and the decision taken on it."""
 
     event: PreambleEvent
     clip: Clip | None
@@ -62,11 +61,25 @@ class Outcome:
     decision: Decision
 
 
+#: The name ``CallRecord`` had before (kept for one release).
+Outcome = CallRecord
+
+
 @dataclass
 class _Pending:
-    event: PreambleEvent
-    start_s: float
-    end_s: float
+    job: ClipJob
+
+    @property
+    def event(self) -> PreambleEvent:
+        return self.job.event
+
+    @property
+    def start_s(self) -> float:
+        return self.job.start_s
+
+    @property
+    def end_s(self) -> float:
+        return self.job.end_s
 
 
 class Engine:
@@ -82,9 +95,9 @@ class Engine:
         config: EngineConfig,
         fps: float,
         *,
-        pose: Any = None,
-        detector: Any = None,
-        reasoner: Any = None,
+        pose: PoseBackend | None = None,
+        detector: WindowScorer | None = None,
+        reasoner: ClipReasoner | None = None,
     ) -> None:
         from readtheroom.stage1 import PreambleGate
 
@@ -112,10 +125,10 @@ class Engine:
         self._scores: deque[tuple[float, dict[int, float]]] = deque(maxlen=self.ring.maxlen)
         self._pending: list[_Pending] = []
         self._live: dict[str, LiveClip] = {}
-        self._futures: list[tuple[_Pending, concurrent.futures.Future[Answer]]] = []
+        self._futures: list[tuple[_Pending, concurrent.futures.Future[JobResult]]] = []
         self._known_tracks: set[int] = set()
         self._ready: list[Decision] = []
-        self.outcomes: deque[Outcome] = deque(maxlen=keep)
+        self.outcomes: deque[CallRecord] = deque(maxlen=keep)  # the calls, answered
         self.events: deque[PreambleEvent] = deque(maxlen=keep)
         self.decisions: deque[Decision] = deque(maxlen=keep)
         self.latest_people: FramePeople | None = None
@@ -207,16 +220,18 @@ class Engine:
         return finished
 
     # -- internals ------------------------------------------------------------------
-    def _clip_window(self, event: PreambleEvent) -> tuple[float, float]:
-        from readtheroom.stage2 import clip_window
-
-        if self.decider.is_plain_clip(event):  # the last 2 s, as `eval policies` replays it
-            return max(0.0, event.t_start_s), event.t_end_s
-        return clip_window(event, pad_s=self.config.pad_s, proxemic_s=self.config.proxemic_s)
+    def _job(self, event: PreambleEvent) -> ClipJob:
+        return ClipJob.for_event(
+            event,
+            self.fps,
+            pad_s=self.config.pad_s,
+            proxemic_s=self.config.proxemic_s,
+            plain=self.decider.is_plain_clip(event),  # the last 2 s, as the replay has it
+        )
 
     def _start(self, event: PreambleEvent) -> None:
         """Admit an event: start encoding its clip with the frames already in the ring."""
-        p = _Pending(event, *self._clip_window(event))
+        p = _Pending(self._job(event))
         self._pending.append(p)
         live = LiveClip(
             self._clip_path(event),
@@ -241,13 +256,12 @@ class Engine:
         self._pending = [p for p in self._pending if p not in due]
         for p in due:
             clip_future = self._live.pop(p.event.event_id).finish()
-            people = [fp for fp in self._people if in_clip(fp.t_s, p.start_s, p.end_s, self.fps)]
-            table = table_from_observations(people)
-            green = tuple(
-                t
-                for t, scores in self._scores
-                if in_clip(t, p.start_s, p.end_s, self.fps)
-                and scores.get(p.event.track_id, 0.0) >= self.config.gate.threshold
+            table = table_from_observations([fp for fp in self._people if p.job.holds(fp.t_s)])
+            track = p.event.track_id
+            green = p.job.flagged(
+                [t for t, _ in self._scores],
+                [scores.get(track, 0.0) for _, scores in self._scores],
+                self.config.gate.threshold,
             )
             fut = self._loop.submit(self._stage_two(p, clip_future, table, green))
             self._futures.append((p, fut))
@@ -256,30 +270,15 @@ class Engine:
         self,
         p: _Pending,
         clip_future: concurrent.futures.Future[Clip],
-        table: Any,
+        table: pd.DataFrame,
         green: tuple[float, ...],
-    ) -> Answer:
-        from readtheroom.stage2 import ClipContext
-
-        t0 = time.perf_counter()
-        event = p.event
-        clip: Clip | None = None
-        ctx = ClipContext.for_event(
-            event,
-            table,
-            self.fps,
-            green,
-            pad_s=self.config.pad_s,
-            proxemic_s=self.config.proxemic_s,
-            window=(p.start_s, p.end_s),
+    ) -> JobResult:
+        done = await reason_job(
+            self.reasoner, asyncio.wrap_future(clip_future), p.job.context(table, green)
         )
-        try:
-            clip = await asyncio.wrap_future(clip_future)
-            result: ReasoningResult = await self.reasoner.reason(clip, ctx)
-        except ReadTheRoomError as err:
-            log.warning("event %s: Stage II failed: %s", event.event_id, err)
-            return Answer(clip, None, str(err), time.perf_counter() - t0)
-        return Answer(clip, result, None, time.perf_counter() - t0)
+        if done.error is not None:
+            log.warning("event %s: Stage II failed: %s", p.event.event_id, done.error)
+        return done
 
     def _clip_path(self, event: PreambleEvent) -> Path:
         if self.clip_dir is None:
@@ -290,7 +289,7 @@ class Engine:
         return self.clip_dir / f"{event.event_id}.mp4"
 
     def _collect(self) -> None:
-        still: list[tuple[_Pending, concurrent.futures.Future[Answer]]] = []
+        still: list[tuple[_Pending, concurrent.futures.Future[JobResult]]] = []
         for p, fut in self._futures:
             if not fut.done():
                 still.append((p, fut))
@@ -299,13 +298,13 @@ class Engine:
                 answer = fut.result()
             except Exception as err:  # a bug in a backend must not kill the robot's loop
                 log.exception("event %s: Stage II crashed", p.event.event_id)
-                answer = Answer(None, None, f"crashed: {type(err).__name__}: {err}", 0.0)
+                answer = JobResult(None, None, f"crashed: {type(err).__name__}: {err}", 0.0)
             outcome = self._outcome(p, answer)
             self.outcomes.append(outcome)
             self._emit(outcome.decision)
         self._futures = still
 
-    def _outcome(self, p: _Pending, answer: Answer) -> Outcome:
+    def _outcome(self, p: _Pending, answer: JobResult) -> CallRecord:
         # on the frame loop's thread: the decision layer keeps per-person state
         return decide_outcome(self.decider, p.event, p.end_s, answer)
 
@@ -331,12 +330,12 @@ class Engine:
 
 
 def decide_outcome(
-    layer: DecisionLayer, event: PreambleEvent, t_s: float, answer: Answer
-) -> Outcome:
+    layer: DecisionLayer, event: PreambleEvent, t_s: float, answer: JobResult
+) -> CallRecord:
     """The decision for one Stage II answer (streaming and batch paths alike): the
     policy's choice, or Probe with the reason when Stage II failed."""
     decision = layer.decision(event, answer.result, t_s, answer.error, answer.latency_s)
-    return Outcome(event, answer.clip, answer.result, answer.error, decision)
+    return CallRecord(event, answer.clip, answer.result, answer.error, decision)
 
 
 @functools.lru_cache(maxsize=4)
@@ -356,7 +355,7 @@ def load_detector(path: Path) -> Any:
     return _load_detector_cached(str(path), mtime)
 
 
-def _build_pose(config: EngineConfig) -> Any:
+def _build_pose(config: EngineConfig) -> PoseBackend:
     from readtheroom.perception import create_backend
 
     options = dict(config.pose_options)
@@ -365,7 +364,7 @@ def _build_pose(config: EngineConfig) -> Any:
     return create_backend(config.pose_backend, **options)
 
 
-def build_reasoner(config: EngineConfig) -> Any:
+def build_reasoner(config: EngineConfig) -> ClipReasoner:
     from readtheroom.stage2 import ResponseCache
     from readtheroom.stage2 import build_reasoner as build
 

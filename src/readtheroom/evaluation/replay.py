@@ -202,8 +202,8 @@ def _observation(track_id: int, distance_m: float) -> PersonObservation:
     return PersonObservation(
         track_id=track_id,
         bbox_xyxy_px=(0.0, 0.0, 1.0, 1.0),
-        keypoints_xy_px=np.zeros((17, 2)),
-        keypoint_conf=np.ones(17),
+        keypoints_xy_px=np.zeros((17, 2), dtype=np.float32),
+        keypoint_conf=np.ones(17, dtype=np.float32),
         distance_m=distance_m,
     )
 

@@ -12,7 +12,7 @@ from readtheroom.perception.base import (
     create_backend,
 )
 from readtheroom.perception.distance import shoulder_distance_m
-from readtheroom.perception.extract import extract_keypoints
+from readtheroom.perception.extract import extract_keypoints, keypoints_for
 from readtheroom.perception.tracking import ByteTracker
 
 __all__ = [
@@ -22,5 +22,6 @@ __all__ = [
     "PoseBackend",
     "create_backend",
     "extract_keypoints",
+    "keypoints_for",
     "shoulder_distance_m",
 ]

@@ -108,3 +108,18 @@ def _frame_total(rec: Any, start_s: float | None, end_s: float | None) -> int | 
     lo = max(start_s or 0.0, 0.0)
     hi = duration if end_s is None else min(end_s, duration)
     return max(round(float(hi - lo) * float(fps)), 0)
+
+
+def keypoints_for(
+    recording: str | os.PathLike[str], keypoints: str | os.PathLike[str] | None = None
+) -> pd.DataFrame:
+    """A recording's keypoints table: ``keypoints`` if given, else ``keypoints.parquet``
+    beside the recording, else this package's :func:`extract_keypoints` run over it."""
+    from readtheroom.formats.keypoints import read_keypoints
+
+    if keypoints is not None:
+        return read_keypoints(keypoints)
+    beside = Path(recording).with_name("keypoints.parquet")
+    if beside.is_file():
+        return read_keypoints(beside)
+    return extract_keypoints(recording)

@@ -1,13 +1,15 @@
-"""Offline Stage II over a file of Stage I events: cut each clip from the recording,
-reason, append one row per event to ``calls.jsonl``. Resumable (events already in
-``calls.jsonl`` are skipped) and a bad event is reported and skipped, not fatal."""
+"""``readtheroom reason``: Stage II over a file of Stage I events. Each event is one clip
+job (``stage2.job``): cut from the recording, reasoned, one row appended to
+``calls.jsonl``. Resumable (events already in ``calls.jsonl`` are skipped) and a bad
+event is reported and skipped, not fatal. The keypoints come from the caller (the CLI
+reads them, or runs perception): Stage II runs no perception."""
 
 from __future__ import annotations
 
 import json
 import logging
 import os
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -15,12 +17,10 @@ from typing import Any
 import pandas as pd
 
 from readtheroom.atomic import read_jsonl, write_jsonl
-from readtheroom.errors import FormatError, ReadTheRoomError, RecordingError
-from readtheroom.formats.keypoints import read_keypoints
-from readtheroom.records import PreambleEvent, TriggerKind
-from readtheroom.stage2.clips import cut_clip
-from readtheroom.stage2.context import ClipContext, clip_window
-from readtheroom.stage2.reasoner import Reasoner, result_to_dict
+from readtheroom.errors import FormatError, ReadTheRoomError
+from readtheroom.records import PreambleEvent
+from readtheroom.stage2.job import ClipJob, ClipReasoner, window_scores
+from readtheroom.stage2.reasoner import result_to_dict
 
 log = logging.getLogger(__name__)
 
@@ -43,36 +43,10 @@ def read_events(path: str | os.PathLike[str]) -> list[PreambleEvent]:
     return events
 
 
-def load_keypoints(
-    recording: str | os.PathLike[str], keypoints: str | os.PathLike[str] | None
-) -> pd.DataFrame:
-    """``--keypoints`` if given, else ``keypoints.parquet`` beside the recording, else
-    perception's ``extract_keypoints``."""
-    if keypoints is not None:
-        return read_keypoints(keypoints)
-    beside = Path(recording).with_name("keypoints.parquet")
-    if beside.is_file():
-        return read_keypoints(beside)
-    try:
-        from readtheroom.perception import extract_keypoints
-    except ImportError as err:
-        raise RecordingError(
-            f"{recording}: no keypoints given and perception's extract_keypoints is unavailable; pass --keypoints"
-        ) from err
-    result: pd.DataFrame = extract_keypoints(recording)
-    return result
-
-
-def default_green_t_s(event: PreambleEvent, kp_times: Iterable[float]) -> tuple[float, ...]:
-    """Offline, the frames the detector flagged are those of the preamble window that
-    fired (events carry no per-frame scores); a proxemic event flags none."""
-    if event.kind is not TriggerKind.GAZE:
-        return ()
-    return tuple(t for t in kp_times if event.t_start_s - 1e-6 <= t <= event.t_end_s + 1e-6)
-
-
 @dataclass
-class BatchSummary:
+class ReasonSummary:
+    """What ``reason_events`` did with an events file."""
+
     done: int = 0
     skipped: int = 0
     failed: list[tuple[str, str]] = field(default_factory=list)
@@ -83,17 +57,17 @@ async def reason_events(
     events: list[PreambleEvent],
     recording: str | os.PathLike[str],
     keypoints: pd.DataFrame,
-    reasoner: Reasoner,
+    reasoner: ClipReasoner,
     out_dir: str | os.PathLike[str],
     *,
     blur_bystanders: bool = False,
     open_recording: Callable[[str], Any] | None = None,
-) -> BatchSummary:
+) -> ReasonSummary:
     out = Path(out_dir)
     calls_path = out / "calls.jsonl"
     rows: list[dict[str, Any]] = read_jsonl(calls_path) if calls_path.is_file() else []
     seen = {str(r["event"]["event_id"]) for r in rows}
-    summary = BatchSummary()
+    summary = ReasonSummary()
     if open_recording is None:
         from readtheroom.recordings import open_recording as _open
 
@@ -105,24 +79,19 @@ async def reason_events(
                 summary.skipped += 1
                 continue
             try:
-                start, end = clip_window(event)
-                frames = [f for f in rec.frames(start_s=start, end_s=end) if f.t_s < end]
-                window = keypoints[(keypoints["t_s"] >= start - 1e-6) & (keypoints["t_s"] < end)]
-                focal = window[window["track_id"] == event.track_id]
-                others = window[window["track_id"] != event.track_id]
-                green = default_green_t_s(event, focal["t_s"].tolist())
-                clip = cut_clip(
+                job = ClipJob.for_event(event, fps)
+                rows_in = job.rows(keypoints)
+                focal_t = rows_in.loc[rows_in["track_id"] == event.track_id, "t_s"].tolist()
+                flagged = job.flagged(focal_t, window_scores(event, focal_t), threshold=0.5)
+                frames = list(rec.frames(start_s=job.start_s, end_s=job.end_s))
+                clip = job.cut(
                     frames,
-                    event,
-                    focal,
+                    rows_in,
                     out / "clips" / f"{event.event_id}.mp4",
-                    fps=fps,
-                    green_t_s=green,
-                    others=others,
+                    flagged,
                     blur_bystanders=blur_bystanders,
                 )
-                ctx = ClipContext(event, focal.reset_index(drop=True), fps, green, start, end)
-                result = await reasoner.reason(clip, ctx)
+                result = await reasoner.reason(clip, job.context(rows_in, flagged))
             except ReadTheRoomError as err:
                 log.error("event %s: %s", event.event_id, err)
                 summary.failed.append((event.event_id, str(err)))
@@ -136,3 +105,7 @@ async def reason_events(
     if not calls_path.exists():
         write_jsonl(calls_path, rows)
     return summary
+
+
+#: The name ``ReasonSummary`` had in ``stage2.batch`` (kept for one release).
+BatchSummary = ReasonSummary
