@@ -36,25 +36,25 @@ def run_batch(
     rsn = reasoner if reasoner is not None else build_reasoner(config)
     layer = DecisionLayer(
         config.policy,
-        config.gate_kind,
+        config.gate,
         load_decision_model(config.decision_model_path),
         recording=config.recording,
     )
     if layer.ticks:
-        raise ConfigError(f"gate {config.gate_kind!r} calls on plain 2 s clips; stream it")
+        raise ConfigError(f"gate {config.gate!r} calls on plain 2 s clips; stream it")
     events = [
         e
-        for e in detect_events(keypoints, det, config.gate, recording=config.recording)
+        for e in detect_events(keypoints, det, config.trigger, recording=config.recording)
         if layer.admit(e)
     ]
-    scores = score_frames(keypoints, det, config.gate)
+    scores = score_frames(keypoints, det, config.trigger)
     calls: list[CallRecord] = []
     with open_recording(recording) as rec:
         for event in events:
             job = ClipJob.for_event(
                 event, rec.fps, pad_s=config.pad_s, proxemic_s=config.proxemic_s
             )
-            flagged = job.flagged_from_table(scores, config.gate.threshold)
+            flagged = job.flagged_from_table(scores, config.trigger.threshold)
             frames = list(rec.frames(start_s=job.start_s, end_s=job.end_s))
             out_dir.mkdir(parents=True, exist_ok=True)
             try:

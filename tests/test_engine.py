@@ -214,7 +214,7 @@ def test_cost_aware_policies_and_gates_run_in_the_engine(
 
     ds, episodes = _episodes(sim_bags)
     ep = episodes[0]
-    cfg = dataclasses.replace(_config(sim_model, ds, ep), policy=policy, gate_kind=gate)
+    cfg = dataclasses.replace(_config(sim_model, ds, ep), policy=policy, gate=gate)
     result = run_recording(ds.path(ep, "bag"), cfg, tmp_path / "run")
     rows = read_jsonl(tmp_path / "run" / "decisions.jsonl")
     staged = [r for r in rows if r["event_id"]]
@@ -291,7 +291,7 @@ def test_engine_with_a_fitted_decision_model(sim_bags, sim_model, tmp_path):
     plain = 0
     for ep in episodes:
         cfg = dataclasses.replace(
-            _config(sim_model, ds, ep), policy="pomdp", gate_kind="both", decision_model_path=path
+            _config(sim_model, ds, ep), policy="pomdp", gate="both", decision_model_path=path
         )
         out = tmp_path / ep.episode_id
         result = run_recording(ds.path(ep, "bag"), cfg, out)
@@ -334,7 +334,7 @@ def test_streaming_engine_follows_the_policy_replay(sim_bags, sim_model, tmp_pat
     agree, total = 0, 0
     for ep in episodes:
         cfg = dataclasses.replace(
-            _config(sim_model, ds, ep), policy="threshold", gate_kind="voi",
+            _config(sim_model, ds, ep), policy="threshold", gate="voi",
             decision_model_path=path,
         )  # fmt: skip
         run_recording(ds.path(ep, "bag"), cfg, tmp_path / ep.episode_id)

@@ -9,14 +9,14 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from readtheroom.engine.ros2_convert import (
+from readtheroom.engine.ros2.convert import (
     FrameClock,
     StampPairer,
     decision_json,
     image_fields,
     stamp_s,
 )
-from readtheroom.engine.ros2_env import check_domain_id, restrict_discovery_to_localhost
+from readtheroom.engine.ros2.env import check_domain_id, restrict_discovery_to_localhost
 from readtheroom.errors import ConfigError
 from readtheroom.records import Action, Decision, Intent
 
@@ -146,7 +146,7 @@ def test_import_errors_name_the_extra_or_the_cause(monkeypatch: pytest.MonkeyPat
     import builtins
     import sys
 
-    from readtheroom.engine.ros2_env import import_rclpy
+    from readtheroom.engine.ros2.env import import_rclpy
     from readtheroom.errors import MissingExtraError
 
     monkeypatch.setitem(sys.modules, "rclpy", None)  # as if the extra were not installed

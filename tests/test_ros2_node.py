@@ -44,7 +44,7 @@ W, H = 64, 48
 @pytest.fixture(scope="module")
 def ros_isolated(tmp_path_factory: pytest.TempPathFactory) -> Iterator[int]:
     """A domain id for this test run, localhost-only discovery, logs under tmp."""
-    from readtheroom.engine.ros2_env import restrict_discovery_to_localhost
+    from readtheroom.engine.ros2.env import restrict_discovery_to_localhost
 
     saved = dict(os.environ)
     restrict_discovery_to_localhost()
@@ -137,8 +137,8 @@ def replay_into_node(bag: Path, domain_id: int, engine_factory: Any, **node_opti
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import qos_profile_sensor_data
 
-    from readtheroom.engine.ros2_node import NodeConfig, ReadTheRoomNode, init_context
-    from readtheroom.engine.ros2_play import BagPlayer, BagSource
+    from readtheroom.engine.ros2.node import NodeConfig, ReadTheRoomNode, init_context
+    from readtheroom.engine.ros2.play import BagPlayer, BagSource
 
     context = init_context(domain_id, ["--ros-args", "--disable-external-lib-logs"])
     executor = SingleThreadedExecutor(context=context)
@@ -290,7 +290,7 @@ def test_node_without_depth_and_with_a_given_rate(tmp_path: Path, ros_isolated: 
 NODE_SCRIPT = """
 import json, sys
 import numpy as np
-from readtheroom.engine.ros2_node import NodeConfig, run_node
+from readtheroom.engine.ros2.node import NodeConfig, run_node
 from readtheroom.records import Action, Decision
 
 class CountingEngine:  # stand-in: one Probe per frame count milestone, a Leave when drained
@@ -320,7 +320,7 @@ def test_ctrl_c_drains_and_exits_cleanly(tmp_path: Path, ros_isolated: int) -> N
     import subprocess
     import sys
 
-    from readtheroom.engine.ros2_play import BagSource, play_bag
+    from readtheroom.engine.ros2.play import BagSource, play_bag
 
     bag = make_bag(tmp_path / "bag", "jpeg")
     with BagSource(bag) as source:
@@ -410,7 +410,7 @@ def test_node_gives_the_offline_engines_decisions(
 def test_first_signal_asks_to_stop_and_a_second_abandons_the_drain() -> None:
     import signal
 
-    from readtheroom.engine.ros2_node import _Interrupts
+    from readtheroom.engine.ros2.node import _Interrupts
 
     before = signal.getsignal(signal.SIGINT)
     interrupts = _Interrupts()

@@ -15,7 +15,7 @@ from typing import Any
 from readtheroom.cli.run import add_engine_arguments, config_from_args
 from readtheroom.errors import ConfigError
 
-# The defaults of readtheroom.engine.ros2_node.NodeConfig, without importing rclpy here.
+# The defaults of readtheroom.engine.ros2.node.NodeConfig, without importing rclpy here.
 DEFAULT_RGB_TOPIC = "/zed/zed_node/rgb/image_rect_color/compressed"
 
 #: Events, outcomes and decisions the live engine keeps (its report is the topic).
@@ -73,7 +73,7 @@ def _add_ros_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _setup_ros(args: Any) -> None:
-    from readtheroom.engine.ros2_env import check_domain_id, restrict_discovery_to_localhost
+    from readtheroom.engine.ros2.env import check_domain_id, restrict_discovery_to_localhost
 
     if args.domain_id is not None:
         check_domain_id(args.domain_id)
@@ -89,8 +89,8 @@ def run_node(args: Any) -> int:
         if path is not None and not Path(path).is_file():
             raise ConfigError(f"{flag} {path}: no such file; check the path")
     from readtheroom.engine import Engine
-    from readtheroom.engine.ros2_node import NodeConfig
-    from readtheroom.engine.ros2_node import run_node as spin
+    from readtheroom.engine.ros2.node import NodeConfig
+    from readtheroom.engine.ros2.node import run_node as spin
 
     config = dataclasses.replace(
         config,
@@ -127,7 +127,7 @@ def run_node(args: Any) -> int:
 
 def play_bag(args: Any) -> int:
     _setup_ros(args)
-    from readtheroom.engine.ros2_play import play_bag as play
+    from readtheroom.engine.ros2.play import play_bag as play
 
     counts = play(args.bag, rate=args.rate, topics=args.topic, domain_id=args.domain_id)
     for topic, n in sorted(counts.items()):

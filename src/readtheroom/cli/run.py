@@ -63,7 +63,7 @@ def config_from_args(args: Any) -> EngineConfig:
         seed=args.seed,
         blur_bystanders=args.blur_bystanders,
         policy=args.policy,
-        gate_kind=args.gate_kind,
+        gate=args.gate_kind,
         decision_model_path=args.decision_model,
     )
 
@@ -85,6 +85,14 @@ def register(sub: Any) -> None:
     p.set_defaults(func=run)
 
 
+def write_report(run_dir: Path) -> Path:
+    """report.html of a run directory (one recording's or a batch's)."""
+    from readtheroom.evaluation.report import write_report as render
+    from readtheroom.evaluation.rundir import load_run
+
+    return render(load_run(run_dir))
+
+
 def run(args: Any) -> int:
     from readtheroom.engine.run import run_many
     from readtheroom.engine.sources import plan_items
@@ -103,6 +111,7 @@ def run(args: Any) -> int:
         result = run_recording(
             path, cfg, args.out, realtime=args.realtime, progress=not args.no_progress
         )
+        write_report(args.out)
         print(
             f"{name}: {result.frames} frames, {result.events} events "
             f"(gaze {result.calls['gaze']}, proxemic {result.calls['proxemic']}), "
@@ -114,7 +123,7 @@ def run(args: Any) -> int:
         "strategy": config.strategy,
         "vlm": config.vlm,
         "policy": config.policy,
-        "gate": config.gate_kind,
+        "gate": config.gate,
         "split": args.split,
     }
     if (args.recording / "dataset.json").is_file():
@@ -127,6 +136,7 @@ def run(args: Any) -> int:
         on_error=report,
         meta=meta,
     )
+    write_report(args.out)
     summary = batch.to_dict()
     print(
         f"{summary['recordings']} recordings ({len(batch.skipped)} resumed, {len(batch.failures)} failed): "

@@ -1,4 +1,6 @@
-"""``readtheroom train DATASET_DIR --out model.skops``: fit the gaze-shift detector."""
+"""``readtheroom train [detector] DATASET_DIR --out model.skops``: fit the gaze-shift
+detector; ``readtheroom train decisions DATASET_DIR --detector model.skops --out
+decision_model.json``: fit the decision model (what ``run --decision-model`` reads)."""
 
 from __future__ import annotations
 
@@ -10,13 +12,25 @@ from typing import Any
 def register(sub: Any) -> None:
     parser: argparse.ArgumentParser = sub.add_parser(
         "train",
-        help="train the Stage I gaze-shift detector on a dataset's annotations",
-        description="Five-fold cross-validated grid search on the training days (F1), "
-        "evaluated once on the test days. Needs only keypoints and annotations. Writes the "
-        "model (skops) and its metrics beside it (MODEL.metrics.json).",
+        usage="readtheroom train [detector | decisions] DATASET --out FILE [options]",
+        help="train the Stage I gaze-shift detector (or, `train decisions`, the decision model)",
+        description="`train DATASET` (or `train detector DATASET`): five-fold "
+        "cross-validated grid search on the training days (F1), evaluated once on the test "
+        "days. Needs only keypoints and annotations. Writes the model (skops) and its "
+        "metrics beside it (MODEL.metrics.json). `train decisions DATASET --detector "
+        "MODEL`: fit the decision model (calibrators, sensors, transitions) on the train "
+        "split's Stage II answers (the keypoint heuristic) and write decision_model.json.",
     )
-    parser.add_argument("dataset", help="dataset folder (with dataset.json)")
-    parser.add_argument("--out", required=True, help="model file to write (.skops)")
+    parser.add_argument(
+        "dataset", nargs="+", metavar="DATASET", help="[detector | decisions] dataset folder"
+    )
+    parser.add_argument("--out", required=True, help="file to write (.skops, or .json)")
+    parser.add_argument(
+        "--detector", type=Path, help="decisions: the Stage I gaze model (.skops) to run"
+    )
+    parser.add_argument(
+        "--strategy", default="consistency", help="decisions: Stage II strategy (consistency)"
+    )
     parser.add_argument(
         "--grid",
         choices=("small", "large", "tiny"),
@@ -43,11 +57,46 @@ def metrics_path(model: Path) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
+    from readtheroom.errors import ConfigError
+
+    what, dataset = ("detector", args.dataset[0]) if len(args.dataset) == 1 else args.dataset[:2]
+    if len(args.dataset) > 2 or what not in ("detector", "decisions"):
+        raise ConfigError(
+            f"train {' '.join(args.dataset)}: expected `train [detector | decisions] DATASET`"
+        )
+    if what == "decisions":
+        return _train_decisions(args, dataset)
+    return _train_detector(args, dataset)
+
+
+def _train_decisions(args: argparse.Namespace, dataset: str) -> int:
+    from readtheroom.atomic import write_json
+    from readtheroom.decisions import fit_decision_model
+    from readtheroom.errors import ConfigError
+    from readtheroom.evaluation.streams import split_streams
+
+    if args.detector is None:
+        raise ConfigError("train decisions: pass --detector MODEL (the Stage I gaze model)")
+    streams, sequences = split_streams(
+        dataset, args.detector, "train", seed=args.seed, strategy=args.strategy
+    )
+    fitted = fit_decision_model(streams, sequences)
+    out = Path(args.out)
+    write_json(out, fitted.model.to_dict())
+    print(
+        f"decision model from {len(streams)} train people "
+        f"(calibrator {fitted.calibration.get('calibrator')}, "
+        f"{fitted.calibration.get('train_clips')} clips) -> {out}"
+    )
+    return 0
+
+
+def _train_detector(args: argparse.Namespace, dataset: str) -> int:
     from readtheroom.atomic import write_json
     from readtheroom.stage1 import train_detector
 
     result = train_detector(
-        args.dataset,
+        dataset,
         grid=args.grid,
         train_days=args.train_days,
         test_days=args.test_days,

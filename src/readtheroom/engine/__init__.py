@@ -1,7 +1,8 @@
 """End to end: the streaming engine, offline and real-time runs, the ROS 2 node."""
 
 from readtheroom.engine.config import EngineConfig
-from readtheroom.engine.engine import Engine, Outcome
+from readtheroom.engine.engine import CallRecord, Engine, Outcome
 from readtheroom.engine.ring import FrameRing
 
-__all__ = ["Engine", "EngineConfig", "FrameRing", "Outcome"]
+# ``Outcome``: the name ``CallRecord`` had before (deprecated)
+__all__ = ["CallRecord", "Engine", "EngineConfig", "FrameRing", "Outcome"]

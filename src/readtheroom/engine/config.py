@@ -6,7 +6,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from readtheroom.stage1 import GateConfig
+from readtheroom.errors import ConfigError
+from readtheroom.stage1 import TriggerConfig
 
 
 @dataclass(frozen=True)
@@ -29,7 +30,7 @@ class EngineConfig:
     temperature: float = 0.7
     eta: float = 0.4
     seed: int = 0
-    gate: GateConfig = field(default_factory=GateConfig)
+    trigger: TriggerConfig = field(default_factory=TriggerConfig)  # Stage I
     pad_s: float = 2.0
     proxemic_s: float = 2.0
     clip_dir: Path | None = None
@@ -38,12 +39,19 @@ class EngineConfig:
     clip_preset: str = "ultrafast"  # libx264 preset: the clip must be ready as the padding ends
     recording: str = ""
     policy: str = "prompt"
-    gate_kind: str = "preamble"
+    gate: str = "preamble"  # the decision layer's call gate (decisions.GATES)
     decision_model_path: Path | None = None
     ring_s: float | None = None
     # Events, outcomes, decisions and frame times kept for the report: None keeps all (a
     # recording's run); a live node keeps the last ``history`` so memory stays flat.
     history: int | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.gate, str):  # the Stage I settings were called `gate` once
+            raise ConfigError(
+                f"EngineConfig.gate is the call gate's name (preamble, voi, both), not "
+                f"{type(self.gate).__name__}; pass Stage I's settings as trigger="
+            )
 
     @property
     def pose_backend(self) -> str:
@@ -54,4 +62,4 @@ class EngineConfig:
         """How far back the ring must reach: window + padding before + padding after."""
         if self.ring_s is not None:
             return self.ring_s
-        return self.gate.window_s + 2 * self.pad_s + max(self.proxemic_s, 0.0) + 0.5
+        return self.trigger.window_s + 2 * self.pad_s + max(self.proxemic_s, 0.0) + 0.5

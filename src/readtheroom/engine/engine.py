@@ -99,20 +99,20 @@ class Engine:
         detector: WindowScorer | None = None,
         reasoner: ClipReasoner | None = None,
     ) -> None:
-        from readtheroom.stage1 import PreambleGate
+        from readtheroom.stage1 import PreambleTrigger
 
         self.config = config
         self.fps = fps
         self.detector = detector if detector is not None else load_detector(config.model_path)
-        self.gate = PreambleGate(self.detector, config.gate, recording=config.recording)
+        self.trigger = PreambleTrigger(self.detector, config.trigger, recording=config.recording)
         self.pose = pose if pose is not None else _build_pose(config)
         self.reasoner = reasoner if reasoner is not None else build_reasoner(config)
         self.decider = DecisionLayer(
             config.policy,
-            config.gate_kind,
+            config.gate,
             load_decision_model(config.decision_model_path),
             recording=config.recording,
-            far_m=config.gate.far_m,
+            far_m=config.trigger.far_m,
             fps=fps,
         )
         # What happened, for the run's report; a live node bounds it (``config.history``)
@@ -165,10 +165,10 @@ class Engine:
         settle = self.wait_for_answers
         if settle and self._futures:  # every answer launched so far, in launch order
             self._drain(time.monotonic() + 600.0)
-        events = self.gate.update(people)
-        self._scores.append((frame.t_s, dict(self.gate.scores)))
+        events = self.trigger.update(people)
+        self._scores.append((frame.t_s, dict(self.trigger.scores)))
         for live in self._live.values():  # clips already being encoded get this frame
-            live.feed(frame, people, self.gate.scores.get(live.event.track_id, 0.0))
+            live.feed(frame, people, self.trigger.scores.get(live.event.track_id, 0.0))
         for event in events:
             self.events.append(event)
             if self.decider.admit(event):
@@ -239,7 +239,7 @@ class Engine:
             p.start_s,
             p.end_s,
             self.fps,
-            threshold=self.config.gate.threshold,
+            threshold=self.config.trigger.threshold,
             blur_bystanders=self.config.blur_bystanders,
             preset=self.config.clip_preset,
         )
@@ -261,7 +261,7 @@ class Engine:
             green = p.job.flagged(
                 [t for t, _ in self._scores],
                 [scores.get(track, 0.0) for _, scores in self._scores],
-                self.config.gate.threshold,
+                self.config.trigger.threshold,
             )
             fut = self._loop.submit(self._stage_two(p, clip_future, table, green))
             self._futures.append((p, fut))
@@ -326,7 +326,7 @@ class Engine:
         """The frame with every tracked person's box and current action, for monitoring."""
         from readtheroom.engine.overlay import draw_people
 
-        return draw_people(frame.rgb, self.latest_people, self.latest_action, self.gate.scores)
+        return draw_people(frame.rgb, self.latest_people, self.latest_action, self.trigger.scores)
 
 
 def decide_outcome(

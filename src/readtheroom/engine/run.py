@@ -1,6 +1,7 @@
 """``readtheroom run``: the engine over recorded bags or videos, writing a run directory.
 
-RUN_DIR/events.jsonl, calls.jsonl, decisions.jsonl, clips/, summary.json, report.html.
+RUN_DIR/events.jsonl, calls.jsonl, decisions.jsonl, clips/, summary.json (the CLI adds
+report.html: presentation is not the engine's business).
 A dataset folder (with dataset.json) or a folder of recordings runs one recording after
 the other into RUN_DIR/<name>/; a failed recording is reported and skipped; a finished
 one (its summary.json exists) is not run again, so an interrupted batch resumes.
@@ -20,7 +21,7 @@ from typing import Any
 
 from readtheroom.atomic import write_json, write_jsonl
 from readtheroom.engine.config import EngineConfig
-from readtheroom.engine.engine import Engine, Outcome
+from readtheroom.engine.engine import CallRecord, Engine
 from readtheroom.errors import ReadTheRoomError
 from readtheroom.records import Decision
 
@@ -64,10 +65,8 @@ def run_recording(
     realtime: bool = False,
     progress: bool = False,
     engine_factory: Callable[[EngineConfig, float], Engine] | None = None,
-    report: bool = True,
 ) -> RunResult:
-    """Run the streaming engine over one recording and write its run directory
-    (``report=False`` leaves report.html to the caller: a batch writes one for all)."""
+    """Run the streaming engine over one recording and write its run directory."""
     from readtheroom.recordings import open_recording
 
     out = Path(out_dir)
@@ -102,7 +101,7 @@ def run_recording(
         wall = time.perf_counter() - wall0
     duration = last_t + 1.0 / fps if n else 0.0
     result = _summarise(engine, name, out, duration, n, wall, realtime, after_padding)
-    _write_outputs(engine, result, out, report)
+    _write_outputs(engine, result, out)
     return result
 
 
@@ -176,7 +175,7 @@ def _summarise(
     )
 
 
-def outcome_row(outcome: Outcome, out: Path) -> dict[str, Any]:
+def outcome_row(outcome: CallRecord, out: Path) -> dict[str, Any]:
     """One calls.jsonl row: the event, its clip (relative path) and Stage II's output."""
     row: dict[str, Any] = {"event_id": outcome.event.event_id, "event": outcome.event.to_dict()}
     if outcome.clip is not None:
@@ -194,20 +193,19 @@ def outcome_row(outcome: Outcome, out: Path) -> dict[str, Any]:
     return row
 
 
-def _write_outputs(engine: Engine, result: RunResult, out: Path, report: bool) -> None:
+def _write_outputs(engine: Engine, result: RunResult, out: Path) -> None:
     write_jsonl(out / "events.jsonl", (e.to_dict() for e in engine.events))
     write_jsonl(out / "calls.jsonl", (outcome_row(o, out) for o in engine.outcomes))
     write_jsonl(out / "decisions.jsonl", (d.to_dict() for d in engine.decisions))
-    if report:
-        from readtheroom.engine.report import write_report
-
-        write_report(out)
     # summary.json last: its presence marks the recording as done (resume).
     write_json(out / "summary.json", result.to_dict())
 
 
 @dataclass
-class BatchResult:
+class MultiRunResult:
+    """What ``run_many`` produced: one result per recording run, the failures, the
+    recordings resumed (also written as the run directory's summary.json)."""
+
     results: list[RunResult]
     failures: dict[str, str]
     skipped: list[str]
@@ -240,7 +238,7 @@ def run_many(
     progress: bool = False,
     on_error: Callable[[str, str], None] | None = None,
     meta: dict[str, Any] | None = None,
-) -> BatchResult:
+) -> MultiRunResult:
     """Run several recordings into ``out_dir/<name>/``; a failure is reported and skipped.
 
     ``meta`` (the dataset folder, the strategy ...) is written to ``out_dir/run.json``
@@ -264,19 +262,19 @@ def run_many(
                     sub,
                     realtime=realtime,
                     progress=progress,
-                    report=False,  # one report.html for the whole batch, below
                 )
             )
         except ReadTheRoomError as err:
             failures[name] = str(err)
             if on_error:
                 on_error(name, str(err))
-    batch = BatchResult(results, failures, skipped)
-    from readtheroom.engine.report import write_report
-
-    write_report(out_dir)
+    batch = MultiRunResult(results, failures, skipped)
     write_json(out_dir / "summary.json", batch.to_dict())
     return batch
+
+
+#: The name ``MultiRunResult`` had before (kept for one release).
+BatchResult = MultiRunResult
 
 
 def _load_result(sub: Path) -> RunResult:

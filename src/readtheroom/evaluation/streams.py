@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import os
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -19,7 +21,7 @@ import numpy as np
 
 from readtheroom.decisions.streams import ClipAnswer, PersonStream, Tick
 from readtheroom.decisions.voi import clip_kind
-from readtheroom.errors import ReadTheRoomError
+from readtheroom.errors import EvaluationError, ReadTheRoomError
 from readtheroom.records import Action, Clip, PreambleEvent, ReasoningResult
 
 logger = logging.getLogger(__name__)
@@ -220,3 +222,29 @@ async def _episode_streams(
         )
         out.append((stream, seq))
     return out
+
+
+def split_streams(
+    dataset_dir: str | os.PathLike[str],
+    detector_path: str | os.PathLike[str],
+    split: str,
+    *,
+    seed: int = 0,
+    strategy: str = "consistency",
+) -> tuple[list[PersonStream], list[list[tuple[bool, Action | None]]]]:
+    """The person streams (and annotation sequences) of one split of a dataset, with
+    Stage I from ``detector_path`` and Stage II the keypoint ``heuristic``."""
+    from readtheroom.formats import read_dataset
+    from readtheroom.stage1 import GateConfig, GazeShiftDetector
+    from readtheroom.stage2 import Reasoner, create_backend
+
+    ds = read_dataset(dataset_dir)
+    episodes = ds.split(split)
+    if not episodes:
+        raise EvaluationError(
+            f"{ds.root}: no {split!r} episodes (episodes by split: "
+            f"{dict(Counter(e.split for e in ds.episodes))}); set 'split' in dataset.json"
+        )
+    detector = GazeShiftDetector.load(detector_path)
+    reasoner = Reasoner(create_backend("heuristic"), strategy=strategy, seed=seed)
+    return build_streams(ds, episodes, detector, reasoner, GateConfig(fps=ds.fps))

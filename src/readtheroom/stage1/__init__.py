@@ -4,14 +4,15 @@ Public API::
 
     head_features, window_features         # the paper's 7 head features, 21 statistics
     GazeShiftDetector                      # scikit-learn estimator (HistGradientBoosting)
-    GateConfig, PreambleGate               # thresholds; streaming gate (update/reset/scores)
+    TriggerConfig, PreambleTrigger         # thresholds; streaming trigger (update/reset/scores)
+    GateConfig, PreambleGate               # their names before (deprecated aliases)
     detect_events, score_frames            # batch: same events as streaming
     build_training_set, train_detector     # windows from annotations; grid search
     distance_only_events, every_2s_calls   # the paper's baselines
 """
 
 from readtheroom.stage1.baselines import distance_only_events, every_2s_calls
-from readtheroom.stage1.config import GateConfig
+from readtheroom.stage1.config import GateConfig, TriggerConfig
 from readtheroom.stage1.dataset import TrainingSet, build_training_set
 from readtheroom.stage1.detector import GazeShiftDetector
 from readtheroom.stage1.features import (
@@ -21,7 +22,7 @@ from readtheroom.stage1.features import (
     head_features,
     window_features,
 )
-from readtheroom.stage1.gate import PreambleGate, detect_events, score_frames
+from readtheroom.stage1.gate import PreambleGate, PreambleTrigger, detect_events, score_frames
 from readtheroom.stage1.training import TrainResult, train_detector
 
 __all__ = [
@@ -31,8 +32,10 @@ __all__ = [
     "GateConfig",
     "GazeShiftDetector",
     "PreambleGate",
+    "PreambleTrigger",
     "TrainResult",
     "TrainingSet",
+    "TriggerConfig",
     "build_training_set",
     "detect_events",
     "distance_only_events",

@@ -8,8 +8,8 @@ from readtheroom.errors import ConfigError
 
 
 @dataclass(frozen=True, slots=True)
-class GateConfig:
-    """Thresholds of the preamble gate (paper, "Stage I Implementation").
+class TriggerConfig:
+    """Thresholds of the preamble trigger (paper, "Stage I Implementation").
 
     - ``window_s``: length of a scored window (2 s); ``fps``: the detector's time grid
       (15 fps, the robot's camera rate); ``window_len = round(window_s * fps)`` samples.
@@ -56,3 +56,8 @@ class GateConfig:
     @property
     def window_len(self) -> int:
         return round(self.window_s * self.fps)
+
+
+#: The name ``TriggerConfig`` had before ("gate" is the decision layer's call gate now;
+#: kept for one release).
+GateConfig = TriggerConfig

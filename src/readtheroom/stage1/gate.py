@@ -232,7 +232,7 @@ class _Track:
         self.buf[self.pos - length : self.pos] = np.nan
 
 
-class PreambleGate:
+class PreambleTrigger:
     """Streaming Stage I: one per recording; ``update`` once per frame, in time order.
 
     ``scores`` maps each track id to the probability of its latest scored window (the
@@ -346,3 +346,8 @@ __all__ = [
     "score_frames",
     "score_table",
 ]
+
+
+#: The name ``PreambleTrigger`` had before (``decisions.voi.PreambleGate`` is the call
+#: gate of the paper's pipeline; kept for one release).
+PreambleGate = PreambleTrigger

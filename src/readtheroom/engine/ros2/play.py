@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from readtheroom.engine.ros2_env import import_rclpy
+from readtheroom.engine.ros2.env import import_rclpy
 from readtheroom.errors import RecordingError
 
 rclpy = import_rclpy()
@@ -28,7 +28,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 
-from readtheroom.engine.ros2_node import init_context  # noqa: E402
+from readtheroom.engine.ros2.node import init_context  # noqa: E402
 from readtheroom.recordings.topics import select_streams  # noqa: E402
 from readtheroom.recordings.typestore import default_typestore  # noqa: E402
 

@@ -28,7 +28,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from readtheroom.engine.ros2_convert import (
+from readtheroom.engine.ros2.convert import (
     FrameClock,
     Paired,
     StampPairer,
@@ -37,7 +37,7 @@ from readtheroom.engine.ros2_convert import (
     make_frame,
     stamp_s,
 )
-from readtheroom.engine.ros2_env import import_rclpy
+from readtheroom.engine.ros2.env import import_rclpy
 from readtheroom.errors import ReadTheRoomError
 from readtheroom.records import Decision, FloatArray, Frame, Twist
 
@@ -102,7 +102,7 @@ class NodeConfig:
     ``rgb_compressed=None`` takes CompressedImage when the topic ends in ``/compressed``
     (the image_transport convention). ``fps=None`` measures the rate from the first
     ``fps_probe_frames`` stamps; depth pairs with RGB within half a frame period, as in
-    the bag reader (:class:`~readtheroom.engine.ros2_convert.StampPairer`). ``reliable`` subscribes RELIABLE with ``queue_depth``
+    the bag reader (:class:`~readtheroom.engine.ros2.convert.StampPairer`). ``reliable`` subscribes RELIABLE with ``queue_depth``
     (replays that must not drop a frame); the default is the sensor-data profile (best
     effort, shallow queue: under load the node drops frames instead of falling behind).
     """
