@@ -265,3 +265,33 @@ def test_eval_policies_cli_bad_model(tmp_path: Path, capsys: pytest.CaptureFixtu
     )
     err = capsys.readouterr().err
     assert code == 2 and "none.skops" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.slow
+def test_train_decisions_writes_what_eval_policies_fits(
+    tiny_dataset: tuple[Path, Path], tmp_path: Path
+) -> None:
+    """`train decisions` fits the production model on the train split, as `eval policies`
+    does before it replays the test split: the same decision_model.json."""
+    from readtheroom.cli.main import main
+    from readtheroom.decisions import DecisionModel
+
+    sim, model = tiny_dataset
+    out = tmp_path / "decision_model.json"
+    args = ["train", "decisions", str(sim), "--detector", str(model), "--out", str(out)]
+    assert main(args) == 0
+    fitted = DecisionModel.from_dict(json.loads(out.read_text()))
+    assert fitted.kind_sensors and 0.0 < fitted.prior_interact < 1.0
+    evald = tmp_path / "eval"
+    assert main(["eval", "policies", str(sim), "--model", str(model), "--out", str(evald)]) == 0
+    assert json.loads(out.read_text()) == json.loads((evald / "decision_model.json").read_text())
+
+
+def test_train_decisions_needs_a_detector(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from readtheroom.cli.main import main
+
+    code = main(["train", "decisions", str(tmp_path), "--out", str(tmp_path / "m.json")])
+    err = capsys.readouterr().err
+    assert code == 2 and "--detector" in err and len(err.strip().splitlines()) == 1

@@ -169,3 +169,29 @@ def test_people_long_out_of_view_are_forgotten_unless_a_call_is_pending() -> Non
         layer.due_ticks(other(i / 15))
     assert layer.tracked == 2  # person 1 is gone; person 3 still waits for an answer
     assert layer.belief(1, FORGET_S + 10) == MODEL.prior_interact  # a new encounter
+
+
+class _EveryStepGate:
+    """A gate the layer has never heard of: it says what it needs, not its name."""
+
+    name = "every-step"
+    calls_without_preamble = True
+    calls_after_approach = False
+
+    def should_call(self, p_interact, preamble, t_s, kind=None):  # type: ignore[no-untyped-def]
+        return True
+
+
+class _PreamblesOnlyGate(_EveryStepGate):
+    calls_without_preamble = False
+
+
+def test_a_gate_is_known_by_its_capabilities_not_its_name() -> None:
+    layer = DecisionLayer("threshold", _EveryStepGate(), MODEL, UNIT)
+    assert layer.ticks and [t.t_end_s for t in _feed(layer, 0.0, 2.0)] == [2.0]
+    quiet = DecisionLayer("threshold", _PreamblesOnlyGate(), MODEL, UNIT)
+    assert not quiet.ticks and _feed(quiet, 0.0, 6.0) == []
+    # approached: a gate that does not call after an approach sends no more preambles
+    assert quiet.admit(_gaze(1.0))
+    assert quiet.decide(_gaze(1.0), _answer(0.99), 2.0).action is Action.APPROACH
+    assert not quiet.admit(_gaze(3.0))

@@ -172,3 +172,30 @@ def test_clip_from_real_footage(realdata: Path, tmp_path: Path) -> None:
     assert top_level_boxes(Path(clip.path).read_bytes()).index("moov") < top_level_boxes(
         Path(clip.path).read_bytes()
     ).index("mdat")
+
+
+def test_clip_job_holds_flags_and_contexts_one_way() -> None:
+    """One rule for a clip's frames ([start, end) with a quarter-frame tolerance) and one
+    for its flagged frames (the focal person's p_gaze at or above the threshold)."""
+    import pandas as pd
+
+    from readtheroom.records import PreambleEvent, TriggerKind
+    from readtheroom.stage2.job import ClipJob, window_scores
+
+    event = PreambleEvent("e", 1, TriggerKind.GAZE, 3.0, 5.0, 5.0, 0.9)
+    job = ClipJob.for_event(event, 15.0)
+    assert (job.start_s, job.end_s) == (1.0, 7.0)
+    # frame times that differ from the grid in the last bits still fall on the same side
+    assert job.holds(1.0 - 1e-12) and job.holds(7.0 - 1 / 15) and not job.holds(7.0 - 1e-12)
+    t = [i / 15 for i in range(0, 120)]
+    p = [0.9 if 4.0 <= x <= 4.5 else 0.2 for x in t]
+    flagged = job.flagged(t, p, threshold=0.5)
+    assert flagged and all(4.0 <= x <= 4.5 for x in flagged)
+    assert len(flagged) == sum(4.0 <= x <= 4.5 for x in t)
+    # an events file has no per-frame scores: the preamble window that fired is flagged
+    assert set(job.flagged(t, window_scores(event, t), 0.5)) == {x for x in t if 3.0 <= x <= 5.0}
+    plain = PreambleEvent("p", 1, TriggerKind.GAZE, 3.0, 5.0, 5.0, 0.0)
+    assert (ClipJob.for_event(plain, 15.0, plain=True).start_s, job.end_s) == (3.0, 7.0)
+    table = pd.DataFrame({"t_s": t, "track_id": [1] * len(t), "distance_m": [2.0] * len(t)})
+    ctx = job.context(table, flagged)
+    assert ctx.green_t_s == flagged and len(ctx.focal_track) == len(job.rows(table)) == 90

@@ -136,7 +136,13 @@ def _verdict(stream: PersonStream, decisions: Sequence[Decision]) -> PersonDecis
         return PersonDecision(
             Action(first["action"]), float(first["t_s"]), calls, False, first["why"]
         )
-    t_end = max([stream.t_first_s, *(d.t_s for d in decisions)])
+    # undecided: when the person left, i.e. their last step (or its preamble), or the
+    # last answer if later (time to decision counts these too)
+    last = stream.ticks[-1] if stream.ticks else None
+    t_left = stream.t_first_s if last is None else last.t_s
+    if last is not None and last.preamble is not None:
+        t_left = last.preamble.t_trigger_s
+    t_end = max([t_left, *(d.t_s for d in decisions)])
     return PersonDecision(
         Action.LEAVE, t_end, calls, True, "no decision before the person left: the robot moves on"
     )
