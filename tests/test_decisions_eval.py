@@ -71,7 +71,7 @@ B = PersonStream(
     False,
     0.0,
     (
-        Tick(2.0, _pre(TriggerKind.PROXEMIC, 1.9), _answer(0.4, Action.APPROACH), 2.0),
+        Tick(2.0, _pre(TriggerKind.PROXEMIC, 2.0), _answer(0.4, Action.APPROACH), 2.0),
         Tick(4.0, None, _answer(0.2, Action.LEAVE), 4.0),
     ),
 )
@@ -110,7 +110,7 @@ def test_replay_by_hand() -> None:
     assert tv.mean_time_to_decision_s == pytest.approx(3.0)
     assert len(rows) == 4
     # both: at preambles and on follow-up clips. A at 4 s: gaze LR 3 from 0.5 -> 0.75,
-    # EVOI > 0.02: call. B at 1.9 s: its proxemic entry; at 4 s: a follow-up clip (within
+    # EVOI > 0.02: call. B at 2 s: its proxemic entry; at 4 s: a follow-up clip (within
     # 8 s of the entry, as the engine's decision layer classes it): a third call.
     both = evaluate_streams([A, B], FITTED, UNIT, policies=("threshold",), gates=("both",))[0]
     assert both.vlm_calls == paper.vlm_calls + 1

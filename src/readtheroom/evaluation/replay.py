@@ -161,12 +161,19 @@ class _EngineView:
         answers = dict(stream.answers)
         seen = list(stream.frames)
         preambles = list(stream.preambles)
+        # the first frame at or after each trigger (frame and table times differ in bits)
+        at = {e.event_id: math.ceil(e.t_trigger_s * self.fps - 0.25) for e in preambles}
         if not seen:  # built by hand: the ticks are all there is
             for tick in stream.ticks:
                 if tick.preamble is not None:  # about this person, whatever track it names
                     pre = replace(tick.preamble, track_id=stream.person_id)
                     preambles.append(pre)
                     answers[pre.event_id] = ClipAnswer(tick.answer, tick.answer_t_s)
+                    # it fired in its tick: by the tick's last frame at the latest
+                    last_in_tick = math.ceil(tick.t_s * self.fps - 0.25) - 1
+                    at[pre.event_id] = min(
+                        math.ceil(pre.t_trigger_s * self.fps - 0.25), last_in_tick
+                    )
                 else:
                     plain = plain_clip_event(stream.episode_id, stream.person_id, tick.t_s)
                     answers[plain.event_id] = ClipAnswer(tick.answer, tick.answer_t_s)
@@ -177,8 +184,7 @@ class _EngineView:
         self._seen = {round(t * self.fps): (t, d) for t, d in seen}
         self._events: dict[int, list[PreambleEvent]] = {}
         for e in sorted(preambles, key=lambda e: e.t_trigger_s):
-            # the first frame at or after the trigger (frame and table times differ in bits)
-            self._events.setdefault(math.ceil(e.t_trigger_s * self.fps - 0.25), []).append(e)
+            self._events.setdefault(at[e.event_id], []).append(e)
         ends = [a.t_end_s for a in answers.values()]
         last_k = max([*self._seen, *self._events, math.ceil(max(ends, default=0.0) * self.fps)])
         self.n_frames = max(stream.n_frames, last_k + 2)
