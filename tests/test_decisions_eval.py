@@ -109,9 +109,11 @@ def test_replay_by_hand() -> None:
     assert (tv.vlm_calls, tv.accuracy, tv.intrusions, tv.misses, tv.undecided) == (3, 1.0, 0, 0, 1)
     assert tv.mean_time_to_decision_s == pytest.approx(3.0)
     assert len(rows) == 4
-    # both: only at preambles. A at 4 s: gaze LR 3 from 0.5 -> 0.75, EVOI > 0.02: call.
+    # both: at preambles and on follow-up clips. A at 4 s: gaze LR 3 from 0.5 -> 0.75,
+    # EVOI > 0.02: call. B at 2 s: its proxemic entry; at 4 s: a follow-up clip (within
+    # 8 s of the entry, as the engine's decision layer classes it): a third call.
     both = evaluate_streams([A, B], FITTED, UNIT, policies=("threshold",), gates=("both",))[0]
-    assert both.vlm_calls <= paper.vlm_calls
+    assert both.vlm_calls == paper.vlm_calls + 1
 
 
 def test_follow_up_clips_are_where_the_gates_spend() -> None:
@@ -263,3 +265,33 @@ def test_eval_policies_cli_bad_model(tmp_path: Path, capsys: pytest.CaptureFixtu
     )
     err = capsys.readouterr().err
     assert code == 2 and "none.skops" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.slow
+def test_train_decisions_writes_what_eval_policies_fits(
+    tiny_dataset: tuple[Path, Path], tmp_path: Path
+) -> None:
+    """`train decisions` fits the production model on the train split, as `eval policies`
+    does before it replays the test split: the same decision_model.json."""
+    from readtheroom.cli.main import main
+    from readtheroom.decisions import DecisionModel
+
+    sim, model = tiny_dataset
+    out = tmp_path / "decision_model.json"
+    args = ["train", "decisions", str(sim), "--detector", str(model), "--out", str(out)]
+    assert main(args) == 0
+    fitted = DecisionModel.from_dict(json.loads(out.read_text()))
+    assert fitted.kind_sensors and 0.0 < fitted.prior_interact < 1.0
+    evald = tmp_path / "eval"
+    assert main(["eval", "policies", str(sim), "--model", str(model), "--out", str(evald)]) == 0
+    assert json.loads(out.read_text()) == json.loads((evald / "decision_model.json").read_text())
+
+
+def test_train_decisions_needs_a_detector(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from readtheroom.cli.main import main
+
+    code = main(["train", "decisions", str(tmp_path), "--out", str(tmp_path / "m.json")])
+    err = capsys.readouterr().err
+    assert code == 2 and "--detector" in err and len(err.strip().splitlines()) == 1

@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from batch_reference import run_batch
 from readtheroom.atomic import read_jsonl
 from readtheroom.cli.main import main
 from readtheroom.engine import Engine, EngineConfig, FrameRing
-from readtheroom.engine.offline import run_batch
 from readtheroom.engine.run import run_many, run_recording
 from readtheroom.formats import read_dataset, read_keypoints
 from readtheroom.records import Action, Frame, Intent, ReasoningResult
@@ -221,7 +221,7 @@ def test_cost_aware_policies_and_gates_run_in_the_engine(
 
     ds, episodes = _episodes(sim_bags)
     ep = episodes[0]
-    cfg = dataclasses.replace(_config(sim_model, ds, ep), policy=policy, gate_kind=gate)
+    cfg = dataclasses.replace(_config(sim_model, ds, ep), policy=policy, gate=gate)
     result = run_recording(ds.path(ep, "bag"), cfg, tmp_path / "run")
     rows = read_jsonl(tmp_path / "run" / "decisions.jsonl")
     staged = [r for r in rows if r["event_id"]]
@@ -298,7 +298,7 @@ def test_engine_with_a_fitted_decision_model(sim_bags, sim_model, tmp_path):
     plain = 0
     for ep in episodes:
         cfg = dataclasses.replace(
-            _config(sim_model, ds, ep), policy="pomdp", gate_kind="both", decision_model_path=path
+            _config(sim_model, ds, ep), policy="pomdp", gate="both", decision_model_path=path
         )
         out = tmp_path / ep.episode_id
         result = run_recording(ds.path(ep, "bag"), cfg, out)
@@ -323,13 +323,13 @@ def test_engine_with_a_fitted_decision_model(sim_bags, sim_model, tmp_path):
 
 
 def test_streaming_engine_follows_the_policy_replay(sim_bags, sim_model, tmp_path):
-    """`eval policies` replays per-person streams by the engine's rules; the engine, run
-    offline, makes the same calls and decisions for (nearly) every person."""
+    """`eval policies` drives the engine's own decision layer with per-person streams; the
+    engine, run offline, makes the same calls and decisions for every person."""
     import dataclasses
 
     from readtheroom.decisions import Costs
     from readtheroom.evaluation.policies import Fitted, run_person
-    from readtheroom.evaluation.policy_streams import build_streams
+    from readtheroom.evaluation.streams import build_streams
     from readtheroom.stage1 import GateConfig, GazeShiftDetector
     from readtheroom.stage2 import Reasoner, create_backend
 
@@ -341,7 +341,7 @@ def test_streaming_engine_follows_the_policy_replay(sim_bags, sim_model, tmp_pat
     agree, total = 0, 0
     for ep in episodes:
         cfg = dataclasses.replace(
-            _config(sim_model, ds, ep), policy="threshold", gate_kind="voi",
+            _config(sim_model, ds, ep), policy="threshold", gate="voi",
             decision_model_path=path,
         )  # fmt: skip
         run_recording(ds.path(ep, "bag"), cfg, tmp_path / ep.episode_id)
@@ -356,7 +356,5 @@ def test_streaming_engine_follows_the_policy_replay(sim_bags, sim_model, tmp_pat
             o = run_person(s, "threshold", "voi", Fitted(model), Costs())
             agree += engine == (o.action.value, o.vlm_calls)
             total += 1
-    # All 16 people of this fixture agree (and all 74 of the default test split). The
-    # replay's idealisations (each step's distance and preamble from the keypoints table,
-    # not from the frames) could in principle part them for a person now and then.
-    assert total >= 10 and agree >= 0.9 * total
+    # The replay and the engine run the same DecisionLayer in the same order: no tolerance.
+    assert total >= 10 and agree == total

@@ -89,7 +89,7 @@ def _run(cfg: DemoConfig, data: Path, model: Path, run_dir: Path) -> None:
         "strategy": config.strategy,
         "vlm": config.vlm,
         "policy": config.policy,
-        "gate": config.gate_kind,
+        "gate": config.gate,
         "split": "test",
         "dataset": str(data.resolve()),
     }

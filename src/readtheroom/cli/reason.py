@@ -66,15 +66,16 @@ def run(args: argparse.Namespace) -> int:
 
     from readtheroom.cli.flags import chosen_options
     from readtheroom.errors import ConfigError
+    from readtheroom.perception import keypoints_for
     from readtheroom.stage2 import VLM_BACKENDS, ResponseCache, build_reasoner
-    from readtheroom.stage2.batch import load_keypoints, read_events, reason_events
+    from readtheroom.stage2.event_file import read_events, reason_events
 
     # the chosen backend's flags, checked before anything is read (the replay backend's
     # cache is wired by build_reasoner)
     options = chosen_options(args, VLM_BACKENDS, args.vlm, VLM_OPTIONS)
     out = Path(args.out)
     events = read_events(args.events)
-    keypoints = load_keypoints(args.recording, args.keypoints)
+    keypoints = keypoints_for(args.recording, args.keypoints)
     if args.no_cache and args.vlm == "replay":
         raise ConfigError("--vlm replay answers from the cache; drop --no-cache")
     cache = None if args.no_cache else ResponseCache(args.cache or out / "cache.sqlite")
