@@ -68,3 +68,7 @@ class DecisionError(ReadTheRoomError):
 
 class EvaluationError(ReadTheRoomError):
     """Evaluation, reporting or review failed."""
+
+
+class ExportError(ReadTheRoomError):
+    """Exporting a run (MCAP, Rerun) or exchanging annotations (ELAN) failed."""
