@@ -163,7 +163,8 @@ def _people(rr: Any, rec: Any, view: EpisodeView, actions: ActionTimeline) -> in
             if math.isfinite(row.distance_m):
                 rec.log(distance_entity(tid), rr.Scalars(float(row.distance_m)))
         for tid in shown - here:  # gone from this frame: do not leave the last box up
-            rec.log(f"{IMAGE}/people/p{tid}", rr.Clear(recursive=True))
+            rec.log(box_entity(tid), rr.Clear(recursive=False))
+            rec.log(keypoints_entity(tid), rr.Clear(recursive=False))
         shown = here
     return int(people["track_id"].nunique())
 
