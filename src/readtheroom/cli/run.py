@@ -116,6 +116,7 @@ def run(args: Any) -> int:
         "policy": config.policy,
         "gate": config.gate_kind,
         "split": args.split,
+        "model": str(args.model.resolve()),  # the detector: timelines and exports rescore with it
     }
     if (args.recording / "dataset.json").is_file():
         meta["dataset"] = str(args.recording.resolve())

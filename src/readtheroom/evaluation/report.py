@@ -1,11 +1,12 @@
 """``RUN_DIR/report.html``: one self-contained page per run.
 
 Figures are embedded as base64 PNG; clips are embedded as ``data:video/mp4`` URIs while
-their total stays under ``max_embed_mb`` (so the page plays anywhere, mailed or copied),
-and beyond that referenced by their path relative to RUN_DIR (the page then plays
-beside the run folder). It holds the Stage I figures the run contains (``*.png`` in
+their total stays under ``max_embed_mb`` (5 MB: the page plays anywhere, mailed or
+copied), and beyond that referenced by their path relative to RUN_DIR (the page then
+plays beside the run folder). It holds the Stage I figures the run contains (``*.png`` in
 RUN_DIR, RUN_DIR/figures/ or RUN_DIR/stage1/, the folder to give ``readtheroom eval stage1 --out``),
-its comparison table and metrics JSON if present, the
+its comparison table (rendered as a table) and metrics JSON if present, per-person
+timelines (:mod:`.timeline`), the
 Stage II table and confusion matrices, and one card per event: clip, the K analyses,
 contradictions, synthesis, action and the expert's verdict.
 """
@@ -22,8 +23,10 @@ from typing import Any
 
 from readtheroom.atomic import write_text
 from readtheroom.errors import EvaluationError, ReadTheRoomError
+from readtheroom.evaluation.report_markdown import markdown_html
 from readtheroom.evaluation.rundir import RunDir, RunItem
 from readtheroom.evaluation.stage2 import GroundTruth, Stage2Metrics, stage2_metrics
+from readtheroom.evaluation.timeline import TIMELINE_CSS, timeline_section
 from readtheroom.evaluation.verdicts import VERDICTS_DB, Verdict, VerdictStore
 
 log = logging.getLogger(__name__)
@@ -52,6 +55,10 @@ def _png(fig: Any) -> str:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=100, bbox_inches="tight")
     return base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def _round(x: object, digits: int) -> str:
+    return f"{x:.{digits}f}" if isinstance(x, int | float) else "-"
 
 
 def _img(b64: str, alt: str) -> str:
@@ -104,7 +111,7 @@ def _stage1_section(run: RunDir) -> str:
     # `readtheroom eval stage1 ... --out RUN_DIR/stage1` writes comparison.md and metrics.json
     md = run.root / "stage1" / "comparison.md"
     if md.is_file():
-        parts.append(f"<pre>{_e(md.read_text(encoding='utf-8')[:20000])}</pre>")
+        parts.append(markdown_html(md.read_text(encoding="utf-8")[:20000]))
     for m1 in (run.root / "metrics_stage1.json", run.root / "stage1" / "metrics.json"):
         if not m1.is_file():
             continue
@@ -181,9 +188,9 @@ def _card(run: RunDir, item: RunItem, verdict: Verdict | None, embed: bool) -> s
     return (
         f'<div class="card" id="{_e(item.key)}">{video}'
         f"<h3>{_e(item.key)} <small>{_e(item.kind)} · track {_e(ev.get('track_id', '?'))} · "
-        f"t={_e(ev.get('t_trigger_s', '?'))} s · {_e(item.strategy)}</small></h3>"
+        f"t={_e(_round(ev.get('t_trigger_s'), 2))} s · {_e(item.strategy)}</small></h3>"
         f"<p><span class='tag'>intent: {_e(call.get('intent', '-'))}</span>"
-        f"<span class='tag'>uncertainty: {_e(call.get('uncertainty', '-'))}</span>"
+        f"<span class='tag'>uncertainty: {_e(_round(call.get('uncertainty'), 2))}</span>"
         f"<span class='tag'>action: <b>{_e(call.get('action', '-'))}</b></span>"
         + ("<span class='tag'>deferred</span>" if call.get("deferred") else "")
         + f"</p><p><b>Synthesis.</b> {_e(call.get('synthesis', ''))}</p>"
@@ -194,7 +201,7 @@ def _card(run: RunDir, item: RunItem, verdict: Verdict | None, embed: bool) -> s
 
 
 def build_report(
-    run: RunDir, metrics: Stage2Metrics | None = None, max_embed_mb: float = 64.0
+    run: RunDir, metrics: Stage2Metrics | None = None, max_embed_mb: float = 5.0
 ) -> str:
     """The report page as a string."""
     store = VerdictStore(run.root) if (run.root / VERDICTS_DB).is_file() else None
@@ -225,12 +232,13 @@ def build_report(
     meta = _e(json.dumps(run.meta)) if run.meta else "-"
     return (
         "<!doctype html><html><head><meta charset='utf-8'>"
-        f"<title>readtheroom report: {_e(run.root.name)}</title><style>{_CSS}</style></head><body>"
+        f"<title>readtheroom report: {_e(run.root.name)}</title><style>{_CSS}{TIMELINE_CSS}</style></head><body>"
         f"<h1>readtheroom run report: {_e(run.root.name)}</h1>"
         f"<p>{len(run.items)} events in {len(run.episodes)} recording(s); run: {meta}</p>"
         f"<h2>Stage I</h2>{_stage1_section(run)}"
         f"<h2>Stage II</h2><p>Judged by: {_e(metrics.truth_source)}.</p>{_table(metrics)}"
         f"{''.join(_confusion_figures(metrics))}"
+        f"<h2>Timelines</h2>{timeline_section(run)}"
         f"<h2>Events</h2>{note}{cards or '<p>No Stage II calls.</p>'}</body></html>"
     )
 
@@ -239,7 +247,7 @@ def write_report(
     run: RunDir,
     metrics: Stage2Metrics | None = None,
     out: str | Path | None = None,
-    max_embed_mb: float = 64.0,
+    max_embed_mb: float = 5.0,
 ) -> Path:
     path = Path(out) if out is not None else run.root / REPORT
     write_text(path, build_report(run, metrics, max_embed_mb))

@@ -6,7 +6,7 @@ dataset run names its dataset in ``run.json``, whose manifest gives each episode
 and keypoints Parquet. Without it (a single-recording run, or a dataset moved away) the
 frames are the clips' own, placed at the clip windows' recording times, and the people
 come only from a ``--keypoints`` file if one is given. The gaze probability per frame
-needs the detector (``--model``): the run does not store it.
+needs the detector: ``--model``, by default the one ``run.json`` names (dataset runs).
 """
 
 from __future__ import annotations
@@ -182,12 +182,14 @@ def episode_view(
     model: str | os.PathLike[str] | None = None,
 ) -> EpisodeView:
     """The episode's rows, people and frames; ``recording`` / ``keypoints`` override what
-    the run's dataset names; ``model`` (a .skops detector) adds the gaze probability."""
+    the run's dataset names; ``model`` (a .skops detector; default: run.json's) adds the gaze probability."""
     run = load_run(run_dir)
     ep = choose_episode(run, episode)
     items = [it for it in run.items if it.episode == ep]
     bag, kp = _dataset_files(run, ep)
     bag = Path(recording) if recording is not None else bag
+    if model is None and run.meta.get("model") and Path(str(run.meta["model"])).is_file():
+        model = str(run.meta["model"])  # the detector `readtheroom run` used
     kp = Path(keypoints) if keypoints is not None else kp
     if bag is not None:
         source, frames = "recording", _recording_frames(bag)
