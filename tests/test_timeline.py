@@ -117,8 +117,10 @@ def test_timeline_of_a_real_run_draws_the_gaze_curve(sim_bags, sim_model, tmp_pa
     events = [
         json.loads(x) for x in (out / ep.episode_id / "events.jsonl").read_text().splitlines()
     ]
-    marks = [e for e in svg.iter() if e.get("data-key") and e.tag != f"{SVG}rect"]
-    assert len(marks) == len(events)
+    marks = [e for e in svg.iter() if e.get("class") == "seek"]
+    calls = [e for e in svg.iter() if e.get("class") == "seek call"]
+    assert len(marks) == len(events) and {e["kind"] for e in events} == {"gaze", "proxemic"}
+    assert len(calls) == len((out / ep.episode_id / "calls.jsonl").read_text().splitlines())
     # without the detector in run.json, the lane falls back to the trigger scores
     meta_path = out / "run.json"
     meta_path.write_text(json.dumps({"dataset": str(sim_bags)}))

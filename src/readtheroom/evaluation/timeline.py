@@ -63,6 +63,11 @@ def _e(x: object) -> str:
     return html.escape(str(x))
 
 
+def _num(x: object) -> float:
+    """A row's number, NaN when missing or null (rows are the run's JSON, not validated)."""
+    return float(x) if isinstance(x, int | float) else math.nan
+
+
 @dataclass
 class Lane:
     """One person's rows on the recording's clock."""
@@ -145,7 +150,7 @@ def _span_s(lanes: Sequence[Lane]) -> float:
             if series is not None and len(series[0]):
                 ends.append(float(series[0][-1]))
         ends += [it.clip_window_s()[1] for it in ln.triggers]
-        ends += [float(d.get("t_s", 0.0)) for d in ln.decisions]
+        ends += [t for d in ln.decisions if math.isfinite(t := _num(d.get("t_s")))]
     return max(ends)
 
 
@@ -186,12 +191,15 @@ def _lane_svg(ln: Lane, top: float, x: Any, t_end: float) -> str:
         out.append(_poly("gaze", *ln.gaze, x, y_prob))
     for it in ln.triggers:
         ev, call = it.event, it.call or {}
-        t = float(ev.get("t_trigger_s", ev.get("t_end_s", 0.0)))
+        t = _num(ev.get("t_trigger_s", ev.get("t_end_s")))
+        if not math.isfinite(t):
+            continue
         c0, c1 = it.clip_window_s()
         seek = f'class="seek" data-key="{_e(it.key)}" data-t="{t:.3f}" data-t0="{max(0.0, c0):.3f}"'
+        seek_call = seek.replace('class="seek"', 'class="seek call"')
         tip = (
-            f"{it.kind} trigger at {t:.2f} s, score {float(ev.get('score', math.nan)):.2f}, "
-            f"{float(ev.get('distance_m', math.nan)):.2f} m"
+            f"{it.kind} trigger at {t:.2f} s, score {_num(ev.get('score')):.2f}, "
+            f"{_num(ev.get('distance_m')):.2f} m"
         )
         fill = KIND_FILL.get(it.kind, "#333")
         if it.call is not None:
@@ -202,7 +210,7 @@ def _lane_svg(ln: Lane, top: float, x: Any, t_end: float) -> str:
                 f"action {action}"
             )
             out.append(
-                f'<rect {seek} x="{x(max(0.0, c0)):.1f}" y="{bottom - 7}" '
+                f'<rect {seek_call} x="{x(max(0.0, c0)):.1f}" y="{bottom - 7}" '
                 f'width="{max(2.0, x(c1) - x(max(0.0, c0))):.1f}" height="6" fill="{fill}" '
                 f'fill-opacity="0.35"><title>{_e(ctip)}</title></rect>'
             )
@@ -213,11 +221,13 @@ def _lane_svg(ln: Lane, top: float, x: Any, t_end: float) -> str:
         )
         close = "</circle>" if it.kind == "gaze" else "</rect>"
         out.append(f'{shape} {seek} fill="{fill}"><title>{_e(tip)}</title>{close}')
-        score = float(ev.get("score", math.nan))
+        score = _num(ev.get("score"))
         if ln.gaze is None and math.isfinite(score):  # no curve: the score where it fired
             out.append(f'<circle cx="{x(t):.1f}" cy="{y_prob(score):.1f}" r="2.5" fill="#8e44ad"/>')
     for d in ln.decisions:
-        t = float(d.get("t_s", 0.0))
+        t = _num(d.get("t_s"))
+        if not math.isfinite(t):
+            continue
         action = str(d.get("action", "probe"))
         px = x(t)
         tip = f"decision at {t:.2f} s: {action}: {d.get('why', '')}"
