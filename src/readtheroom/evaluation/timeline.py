@@ -89,9 +89,25 @@ def _thin(t: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return t, v
 
 
-def _episode_tables(run: RunDir, episode: str) -> tuple[pd.DataFrame | None, dict[int, str]]:
-    """The episode's keypoints (with ``p_gaze`` when the detector is reachable) and a
-    label per person from the manifest; (None, {}) without a dataset."""
+def _detector(run: RunDir) -> Any:
+    """The detector ``run.json`` names (loaded once for all episodes), or None."""
+    model = run.meta.get("model")
+    if not model or not Path(str(model)).is_file():
+        return None
+    from readtheroom.stage1.detector import GazeShiftDetector
+
+    try:
+        return GazeShiftDetector.load(str(model))
+    except ReadTheRoomError as err:
+        log.warning("timelines without the gaze curve: %s", err)
+        return None
+
+
+def _episode_tables(
+    run: RunDir, episode: str, detector: Any
+) -> tuple[pd.DataFrame | None, dict[int, str]]:
+    """The episode's keypoints (with ``p_gaze`` when a detector is given) and a label
+    per person from the manifest; (None, {}) without a dataset."""
     root = run.dataset_path
     if root is None or not episode:
         return None, {}
@@ -107,21 +123,19 @@ def _episode_tables(run: RunDir, episode: str) -> tuple[pd.DataFrame | None, dic
     except ReadTheRoomError as err:
         log.warning("timeline of %s without per-frame data: %s", episode, err)
         return None, {}
-    model = run.meta.get("model")
-    if model and Path(str(model)).is_file():
-        from readtheroom.stage1.detector import GazeShiftDetector
+    if detector is not None:
         from readtheroom.stage1.gate import score_frames
 
         try:
-            scored = score_frames(kp, GazeShiftDetector.load(str(model)))
+            scored = score_frames(kp, detector)
             kp = kp.merge(scored[["frame", "track_id", "p_gaze"]], on=["frame", "track_id"])
         except ReadTheRoomError as err:
             log.warning("timeline of %s without the gaze curve: %s", episode, err)
     return kp, labels
 
 
-def lanes_of(run: RunDir, episode: str) -> list[Lane]:
-    kp, labels = _episode_tables(run, episode)
+def lanes_of(run: RunDir, episode: str, detector: Any = None) -> list[Lane]:
+    kp, labels = _episode_tables(run, episode, detector)
     lanes: dict[int, Lane] = {}
 
     def lane(tid: int) -> Lane:
@@ -239,8 +253,8 @@ def _lane_svg(ln: Lane, top: float, x: Any, t_end: float) -> str:
     return "".join(out)
 
 
-def episode_svg(run: RunDir, episode: str) -> str:
-    lanes = lanes_of(run, episode)
+def episode_svg(run: RunDir, episode: str, detector: Any = None) -> str:
+    lanes = lanes_of(run, episode, detector)
     if not lanes:
         return ""
     t_end = _span_s(lanes)
@@ -286,11 +300,11 @@ def _legend(has_curve: bool) -> str:
 def timeline_section(run: RunDir) -> str:
     """The report's timeline section: a legend, then one SVG per recording."""
     parts = []
-    has_curve = bool(run.meta.get("model")) and Path(str(run.meta.get("model"))).is_file()
+    detector = _detector(run)
     for ep in run.episodes:
-        svg = episode_svg(run, ep)
+        svg = episode_svg(run, ep, detector)
         if svg:
             parts.append(f"<h3 id='timeline-{_e(ep)}'>{_e(ep or run.root.name)}</h3>{svg}")
     if not parts:
         return "<p>No tracked people in this run.</p>"
-    return _legend(has_curve) + "".join(parts) + f"<script>{TIMELINE_JS}</script>"
+    return _legend(detector is not None) + "".join(parts) + f"<script>{TIMELINE_JS}</script>"
