@@ -29,7 +29,7 @@ from readtheroom.evaluation.rundir import RunDir, RunItem
 
 log = logging.getLogger(__name__)
 
-WIDTH, LEFT, RIGHT = 1100, 120, 40
+WIDTH, LEFT, RIGHT = 1100, 150, 40
 LANE_H, GAP, AXIS_H = 64, 8, 24
 MAX_DISTANCE_M = 6.0
 NEAR_M, FAR_M = 1.2, 4.0  # the gate's defaults (stage1.config.GateConfig)
