@@ -89,6 +89,16 @@ def _thin(t: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return t, v
 
 
+def with_gaze_probability(keypoints: pd.DataFrame, detector: Any) -> pd.DataFrame:
+    """The keypoints rows plus ``p_gaze``: the detector's probability of the 2 s window
+    ending at each row (NaN where no full window exists yet)."""
+    from readtheroom.stage1.gate import score_frames
+
+    scored = score_frames(keypoints, detector)[["frame", "track_id", "p_gaze"]]
+    base = keypoints.drop(columns="p_gaze", errors="ignore")
+    return base.merge(scored, on=["frame", "track_id"], how="left")
+
+
 def _detector(run: RunDir) -> Any:
     """The detector ``run.json`` names (loaded once for all episodes), or None."""
     model = run.meta.get("model")
@@ -124,11 +134,8 @@ def _episode_tables(
         log.warning("timeline of %s without per-frame data: %s", episode, err)
         return None, {}
     if detector is not None:
-        from readtheroom.stage1.gate import score_frames
-
         try:
-            scored = score_frames(kp, detector)
-            kp = kp.merge(scored[["frame", "track_id", "p_gaze"]], on=["frame", "track_id"])
+            kp = with_gaze_probability(kp, detector)
         except ReadTheRoomError as err:
             log.warning("timeline of %s without the gaze curve: %s", episode, err)
     return kp, labels

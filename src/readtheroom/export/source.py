@@ -121,17 +121,13 @@ def _people(keypoints: Path | None, model: Path | None) -> pd.DataFrame:
         df["p_gaze"] = pd.Series(dtype="float64")
         return df
     df = read_keypoints(keypoints)
-    df["p_gaze"] = np.nan
-    if model is not None and len(df):
-        from readtheroom.stage1.detector import GazeShiftDetector
-        from readtheroom.stage1.gate import score_frames
+    if model is None or not len(df):
+        df["p_gaze"] = np.nan
+        return df
+    from readtheroom.evaluation.timeline import with_gaze_probability
+    from readtheroom.stage1.detector import GazeShiftDetector
 
-        scored = score_frames(df, GazeShiftDetector.load(model))
-        merged = df.drop(columns="p_gaze").merge(
-            scored[["frame", "track_id", "p_gaze"]], on=["frame", "track_id"], how="left"
-        )
-        df = merged
-    return df
+    return with_gaze_probability(df, GazeShiftDetector.load(model))
 
 
 def _recording_frames(path: Path) -> Callable[[], Iterator[ImageFrame]]:
