@@ -29,6 +29,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "evaluate",
     "annotations",
     "review",
+    "export",
     "reason",
     "run",
     "demo",

@@ -160,6 +160,7 @@ def run(args: Any) -> int:
         "policy": config.policy,
         "gate": config.gate,
         "split": args.split,
+        "model": str(args.model.resolve()),  # the detector: timelines and exports rescore with it
     }
     if (args.recording / "dataset.json").is_file():
         meta["dataset"] = str(args.recording.resolve())
