@@ -103,7 +103,7 @@ def test_parse_intent_rationale_and_missing() -> None:
             "The person waves at the robot and steps closer, showing a clear desire to interact.",
             Intent.INTERACT,
         ),
-        ("She keeps typing on the laptop.", None),
+        ("She keeps typing on the laptop.", Intent.INCONCLUSIVE),  # a cue, no verdict
     ],
 )
 def test_analysis_intent_reads_the_showing_clause(answer: str, intent: Intent | None) -> None:

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 from readtheroom.errors import ParseError
 from readtheroom.records import Action, Intent
+from readtheroom.stage2.reading import json_intent, read_intent
 
 _MARKDOWN = re.compile(r"[*`#>]+|(?<!\w)_+|_+(?!\w)")  # keeps video_check
 _STAMP = re.compile(
@@ -37,27 +38,6 @@ _POSITIVE = re.compile(
     r"|(?:looks?|turns?|glances?|gaz(?:e|es))\s+(?:\w+\s+){0,2}(?:at|toward|towards)\s+the\s+(?:robot|camera)",
     re.IGNORECASE,
 )
-
-
-def _lean(text: str) -> Intent | None:
-    """Which way a piece of free text leans: the class with the most cue words
-    (negated phrases are counted first and removed, as they contain positive words)."""
-    negatives = len(_NEGATIVE.findall(text))
-    unsure = len(_UNSURE.findall(text))
-    positives = len(_POSITIVE.findall(_UNSURE.sub(" ", _NEGATIVE.sub(" ", text))))
-    if negatives == unsure == positives == 0:
-        return None
-    best = max(negatives, unsure, positives)
-    winners = [
-        intent
-        for intent, n in (
-            (Intent.NO_INTENT, negatives),
-            (Intent.INCONCLUSIVE, unsure),
-            (Intent.INTERACT, positives),
-        )
-        if n == best
-    ]
-    return winners[0] if len(winners) == 1 else Intent.INCONCLUSIVE
 
 
 def _clean(text: str) -> str:
@@ -164,22 +144,17 @@ def analysis_intent(text: str) -> Intent | None:
     """The intent one independent analysis expresses.
 
     The paper's analysis prompt asks for ``Answer:`` and ``Evidence:`` only, yet its vote
-    needs an intent per analysis: a stated ``Overall intention`` wins, else the
-    ``Answer:`` text (or the whole reply) is read for interest / disinterest / doubt.
-    ``None`` when nothing in the reply says which.
+    needs an intent per analysis: a JSON reply's ``intent`` field (structured mode) or a
+    stated ``Overall intention`` wins, else :func:`~readtheroom.stage2.reading.read_intent`
+    reads the prose (negation, contrast, hedges). ``None`` when the reply holds nothing
+    to read.
     """
+    if (intent := json_intent(text)) is not None:
+        return intent
     try:
         return parse_intent(text).intent
     except ParseError:
-        pass
-    cleaned = _clean(text)
-    m = re.search(r"answer\s*:\s*(.*?)(?:\n\s*evidence\s*:|\Z)", cleaned, re.I | re.S)
-    body = m.group(1) if m else cleaned
-    # The paper's format ends the answer with "showing <the verdict>": read that first.
-    showing = re.search(r"\bshowing\b(.*)", body, re.I | re.S)
-    if showing is not None and (lean := _lean(showing.group(1))) is not None:
-        return lean
-    return _lean(body)
+        return read_intent(text)
 
 
 @dataclass(frozen=True, slots=True)
@@ -283,24 +258,34 @@ _ACTIONS = (
     (Action.LEAVE, re.compile(r"\bleave\b|\bleaving\b|\bdo\s+not\s+interact\b", re.I)),
     (Action.PROBE, re.compile(r"keep\s+probing|\bprob(?:e|ing)\b|\binconclusive\b", re.I)),
 )
+# "Do not approach; leave", "rather than approaching": a negated option is not the decision.
+_NEGATED_OPTION = re.compile(
+    r"(?:\bnot|n't|\bnever|\bno|\bnor|rather\s+than|instead\s+of|\bwithout)\s+(?:\w+\s+){0,2}$",
+    re.I,
+)
 
 
 def parse_action(text: str) -> tuple[Action, str]:
-    """The action the reply chooses (the earliest option named after any ``Decision:``
-    label) and its justification (the rest of the reply)."""
+    """The action the reply chooses: the earliest option named after any ``Decision:``
+    label that is not negated ("Do not approach; leave" is Leave), and its justification
+    (the rest of the reply)."""
     cleaned = "\n".join(
         line for line in _clean(text).splitlines() if line.count("'") < 6
     )  # drops an echoed "either 'Approach to interact', 'Leave...', or '...'" line
     m = re.search(r"(?:decision|action)\s*:\s*", cleaned, re.I)
     region = cleaned[m.end() :] if m else cleaned
-    hits = [(pat.search(region), action) for action, pat in _ACTIONS]
-    found = [(h.start(), action, h) for h, action in hits if h is not None]
+    found = [
+        (h.start(), action)
+        for action, pat in _ACTIONS
+        for h in pat.finditer(region)
+        if not _NEGATED_OPTION.search(region[max(0, h.start() - 40) : h.start()])
+    ]
     if not found:
         raise ParseError(
             "reply names none of 'Approach to interact', 'Leave, do not interact', "
             "'Inconclusive, Keep probing'"
         )
-    _, action, _ = min(found, key=lambda f: f[0])
+    _, action = min(found, key=lambda f: f[0])
     justification = re.sub(
         r"^\W*(?:approach\s+to\s+interact|leave,?\s+do\s+not\s+interact|inconclusive,?\s+keep\s+probing)\W*",
         "",
