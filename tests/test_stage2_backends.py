@@ -13,7 +13,7 @@ from typing import Any
 import pytest
 
 from readtheroom.errors import BackendError, ConfigError, StageTwoError
-from readtheroom.records import Action, Clip, Intent
+from readtheroom.records import Action, Clip, Intent, ReasoningStatus
 from readtheroom.stage2 import Reasoner, ResponseCache, create_backend, cut_clip, result_to_dict
 from readtheroom.stage2.testing.loopback import FakeVLMServer, Fault
 from readtheroom.stage2.testing.tracks import synthetic_event, synthetic_frames, synthetic_track
@@ -196,7 +196,8 @@ async def test_timeout_is_retried_then_gives_up_to_probe(
             await stubborn.aclose()
     finally:
         await backend.aclose()
-    assert failed.action is Action.PROBE and failed.deferred
+    assert failed.action is Action.PROBE and not failed.deferred  # a failure, not doubt
+    assert (failed.status, failed.failure) == (ReasoningStatus.FAILED, "backend")
     assert (
         failed.justification.startswith("backend failed") and "2 attempts" in failed.justification
     )
@@ -216,7 +217,8 @@ async def test_malformed_body_one_retry_then_probe(
         failed = await Reasoner(backend, strategy="single", temperature=0.6).reason(clip)
     finally:
         await backend.aclose()
-    assert failed.action is Action.PROBE and failed.deferred
+    assert failed.action is Action.PROBE and not failed.deferred
+    assert (failed.status, failed.failure) == (ReasoningStatus.FAILED, "backend")
     assert "unreadable reply after 1 retry" in failed.justification
     assert server.count() == 3 + 2  # no more attempts after the retry
 
@@ -236,7 +238,8 @@ async def test_unparseable_action_one_retry_then_probe(
         await backend.aclose()
     assert recovered.action is Action.APPROACH
     assert [c.purpose for c in recovered.calls] == ["analysis", "action", "action"]
-    assert failed.action is Action.PROBE and failed.deferred
+    assert failed.action is Action.PROBE and not failed.deferred
+    assert (failed.status, failed.failure) == (ReasoningStatus.FAILED, "parse")
     assert "action reply unparseable after 1 retry" in failed.justification
 
 
@@ -253,6 +256,7 @@ async def test_unparseable_analyses_are_retried_then_probe(
             await backend.aclose()
         assert bad.count("analysis") == 6 and bad.count("synthesis") == 0
     assert result.action is Action.PROBE and "no analysis stated an intent" in result.justification
+    assert (result.status, result.failure) == (ReasoningStatus.FAILED, "parse")
 
 
 async def test_analyses_run_concurrently(clip: Clip) -> None:

@@ -195,6 +195,16 @@ class Action(enum.StrEnum):
     PROBE = "probe"
 
 
+class ReasoningStatus(enum.StrEnum):
+    """How Stage II ended for one event. Only ``deferred`` is the paper's uncertainty
+    deferral; ``failed`` is a backend or an unreadable reply (``ReasoningResult.failure``
+    says which), also ending in Probe but counted apart."""
+
+    ANSWERED = "answered"
+    DEFERRED = "deferred"
+    FAILED = "failed"
+
+
 @dataclass(frozen=True, slots=True)
 class VLMCall:
     """One request to a VLM backend and its reply, with what it cost."""
@@ -210,6 +220,7 @@ class VLMCall:
     cost_usd: float | None = None
     cached: bool = False
     request_key: str = ""
+    structured: bool = False  # the reply came as JSON under a response schema
 
 
 @dataclass(frozen=True, slots=True)
@@ -230,6 +241,15 @@ class ReasoningResult:
     calls: tuple[VLMCall, ...] = ()
     timings_s: dict[str, float] = field(default_factory=dict)
     p_interact: float | None = None  # vote fraction or stated probability, uncalibrated
+    status: ReasoningStatus = ReasoningStatus.ANSWERED
+    failure: str = ""  # "backend" | "parse" when status is FAILED
+
+    def __post_init__(self) -> None:
+        if self.deferred != (self.status is ReasoningStatus.DEFERRED):
+            raise ValueError(
+                f"event {self.event_id}: deferred={self.deferred} but status={self.status}; "
+                "deferred is True exactly when the status is deferred"
+            )
 
 
 @dataclass(frozen=True, slots=True)

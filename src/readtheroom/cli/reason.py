@@ -29,7 +29,9 @@ def register(sub: Any) -> None:
     p.add_argument("--model", help="model name for the backend")
     p.add_argument("--k", type=int, default=5, help="samples per event (default 5)")
     p.add_argument("--temperature", type=float, default=0.7)
-    p.add_argument("--eta", type=float, default=0.4, help="defer (Probe) when u_SC > eta")
+    p.add_argument(
+        "--eta", type=float, default=0.3, help="defer (Probe) when u_SC > eta (0.3: the 4+/5 rule)"
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--cache", help="response cache (default OUT/cache.sqlite)")
     p.add_argument("--no-cache", action="store_true")

@@ -26,7 +26,9 @@ def add_engine_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--prompts", default="paper", help="prompt set name or folder")
     parser.add_argument("--k", type=int, default=5, help="samples per analysis (paper: 5)")
     parser.add_argument("--temperature", type=float, default=0.7)
-    parser.add_argument("--eta", type=float, default=0.4, help="deferral threshold on u_SC")
+    parser.add_argument(
+        "--eta", type=float, default=0.3, help="deferral threshold on u_SC (0.3: the 4+/5 rule)"
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
         "--blur-bystanders", action="store_true", help="blur faces of non-focal people in clips"

@@ -27,7 +27,7 @@ class EngineConfig:
     prompts: str = "paper"
     k: int = 5
     temperature: float = 0.7
-    eta: float = 0.4
+    eta: float = 0.3  # the paper's 4+/5 rule (stage2.strategies.DEFAULT_ETA)
     seed: int = 0
     gate: GateConfig = field(default_factory=GateConfig)
     pad_s: float = 2.0

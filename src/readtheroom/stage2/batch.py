@@ -15,7 +15,7 @@ from typing import Any
 import pandas as pd
 
 from readtheroom.atomic import read_jsonl, write_jsonl
-from readtheroom.errors import FormatError, ReadTheRoomError, RecordingError
+from readtheroom.errors import ConfigError, FormatError, ReadTheRoomError, RecordingError
 from readtheroom.formats.keypoints import read_keypoints
 from readtheroom.records import PreambleEvent, TriggerKind
 from readtheroom.stage2.clips import cut_clip
@@ -77,6 +77,7 @@ class BatchSummary:
     skipped: int = 0
     failed: list[tuple[str, str]] = field(default_factory=list)
     actions: dict[str, int] = field(default_factory=dict)
+    statuses: dict[str, int] = field(default_factory=dict)  # answered / deferred / failed
 
 
 async def reason_events(
@@ -123,6 +124,8 @@ async def reason_events(
                 )
                 ctx = ClipContext(event, focal.reset_index(drop=True), fps, green, start, end)
                 result = await reasoner.reason(clip, ctx)
+            except ConfigError:
+                raise  # a bad key or model name fails every event alike: stop at the first
             except ReadTheRoomError as err:
                 log.error("event %s: %s", event.event_id, err)
                 summary.failed.append((event.event_id, str(err)))
@@ -133,6 +136,7 @@ async def reason_events(
             write_jsonl(calls_path, rows)  # after every event: an interrupted run resumes
             summary.done += 1
             summary.actions[result.action.value] = summary.actions.get(result.action.value, 0) + 1
+            summary.statuses[result.status.value] = summary.statuses.get(result.status.value, 0) + 1
     if not calls_path.exists():
         write_jsonl(calls_path, rows)
     return summary

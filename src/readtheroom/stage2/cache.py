@@ -35,7 +35,8 @@ CREATE TABLE IF NOT EXISTS replies (
     tokens_in INTEGER,
     tokens_out INTEGER,
     cost_usd REAL,
-    created_unix_s REAL NOT NULL
+    created_unix_s REAL NOT NULL,
+    structured INTEGER NOT NULL DEFAULT 0
 );
 CREATE INDEX IF NOT EXISTS replies_content ON replies (content_key);
 """
@@ -56,6 +57,12 @@ def request_key(backend: str, model: str, options: str, content: str) -> str:
     return hashlib.sha256(json.dumps([backend, model, options, content]).encode()).hexdigest()
 
 
+def sample_key(backend: str, model: str, options_key: str, seed: int, content: str) -> str:
+    """The key of one sample: :func:`request_key` with the seed among the options (the
+    heuristic samples locally from it). No strategy in it: strategies share samples."""
+    return request_key(backend, model, f"{options_key};seed={seed}", content)
+
+
 @dataclass(frozen=True, slots=True)
 class CachedReply:
     text: str
@@ -65,6 +72,7 @@ class CachedReply:
     cost_usd: float | None
     backend: str
     model: str
+    structured: bool = False
 
 
 class ResponseCache:
@@ -78,6 +86,11 @@ class ResponseCache:
             self._db = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None)
             self._db.execute("PRAGMA journal_mode=WAL")
             self._db.executescript(_SCHEMA)
+            columns = {row[1] for row in self._db.execute("PRAGMA table_info(replies)")}
+            if "structured" not in columns:  # a cache written before structured answers
+                self._db.execute(
+                    "ALTER TABLE replies ADD COLUMN structured INTEGER NOT NULL DEFAULT 0"
+                )
         except sqlite3.DatabaseError as err:
             raise StageTwoError(
                 f"{self.path}: not a readable response cache ({err}); delete it or pass another --cache"
@@ -92,11 +105,14 @@ class ResponseCache:
             self.misses += 1
             return None
         self.hits += 1
-        return CachedReply(*row)
+        text, latency_s, tokens_in, tokens_out, cost_usd, backend, model, structured = row
+        return CachedReply(
+            text, latency_s, tokens_in, tokens_out, cost_usd, backend, model, bool(structured)
+        )
 
     def get(self, key: str) -> CachedReply | None:
         return self._row(
-            "SELECT text, latency_s, tokens_in, tokens_out, cost_usd, backend, model "
+            "SELECT text, latency_s, tokens_in, tokens_out, cost_usd, backend, model, structured "
             "FROM replies WHERE key = ?",
             (key,),
         )
@@ -106,7 +122,7 @@ class ResponseCache:
         where = "content_key = ?" + ("" if model is None else " AND model = ?")
         args: tuple[object, ...] = (content,) if model is None else (content, model)
         return self._row(
-            "SELECT text, latency_s, tokens_in, tokens_out, cost_usd, backend, model "
+            "SELECT text, latency_s, tokens_in, tokens_out, cost_usd, backend, model, structured "
             f"FROM replies WHERE {where} ORDER BY created_unix_s DESC LIMIT 1",
             args,
         )
@@ -128,12 +144,13 @@ class ResponseCache:
         tokens_in: int | None,
         tokens_out: int | None,
         cost_usd: float | None,
+        structured: bool = False,
     ) -> None:
         with self._lock:
             self._db.execute("BEGIN IMMEDIATE")
             try:
                 self._db.execute(
-                    "INSERT OR REPLACE INTO replies VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)",
+                    "INSERT OR REPLACE INTO replies VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)",
                     (
                         key,
                         content,
@@ -150,6 +167,7 @@ class ResponseCache:
                         tokens_out,
                         cost_usd,
                         time.time(),
+                        int(structured),
                     ),
                 )
                 self._db.execute("COMMIT")

@@ -1,7 +1,11 @@
-"""The Stage II reasoner: a strategy's prompts through a backend and the cache, then the
-action prompt. Probe is the default and the fallback: deferral, an unparseable reply
-after its retry, or a backend that fails after its retries all end in Probe with the
-reason in ``justification``."""
+"""The Stage II reasoner: a strategy's prompts through a backend (wrapped by the response
+cache when there is one), then the action prompt. Probe is the default and the fallback.
+Each result carries an explicit status: ``answered`` (the action prompt chose),
+``deferred`` (the paper's uncertainty rules: u_SC > eta, unresolved contradictions or
+inconclusive claims) or ``failed`` (``failure`` = ``backend`` after its retries, or
+``parse`` for a reply still unreadable after its retry); both of the last end in Probe
+with the reason in ``justification``. A configuration error (bad key, unknown model) is
+not a failure of one event: it propagates."""
 
 from __future__ import annotations
 
@@ -11,13 +15,14 @@ from dataclasses import asdict
 from typing import Any
 
 from readtheroom.errors import BackendError, ConfigError, ParseError
-from readtheroom.records import Action, Clip, Intent, ReasoningResult, VLMCall
-from readtheroom.stage2.backends.base import VLMBackend, VLMReply, VLMRequest, create_backend
-from readtheroom.stage2.cache import ResponseCache, content_key, request_key
+from readtheroom.records import Action, Clip, Intent, ReasoningResult, ReasoningStatus, VLMCall
+from readtheroom.stage2.backends.base import VLMBackend, VLMRequest, create_backend
+from readtheroom.stage2.backends.cached import CachedBackend
+from readtheroom.stage2.cache import ResponseCache, content_key, sample_key
 from readtheroom.stage2.context import ClipContext
 from readtheroom.stage2.parsing import parse_action
 from readtheroom.stage2.prompts import PromptSet, load_prompt_set
-from readtheroom.stage2.strategies import STRATEGIES, Outcome, Session, Strategy
+from readtheroom.stage2.strategies import DEFAULT_ETA, STRATEGIES, Outcome, Session, Strategy
 
 log = logging.getLogger(__name__)
 
@@ -25,9 +30,11 @@ log = logging.getLogger(__name__)
 class Reasoner:
     """``await Reasoner(backend, strategy="consistency").reason(clip, ctx)``.
 
-    ``k`` samples at ``temperature``; ``eta`` is the u_SC deferral threshold. Replies go
-    through ``cache`` (the same run twice makes no second call). ``seed`` seeds the
-    backends that sample locally (heuristic); a VLM's own sampling is not seedable here.
+    ``k`` samples at ``temperature``; ``eta`` is the u_SC deferral threshold (default
+    0.3: the paper's 4+/5 rule, see ``strategies.DEFAULT_ETA``). With a ``cache`` the
+    backend is wrapped in :class:`CachedBackend` (the same run twice makes no second
+    call; strategies share the K analyses of a clip). ``seed`` seeds the backends that
+    sample locally (heuristic); a VLM's own sampling is not seedable here.
     """
 
     def __init__(
@@ -39,13 +46,15 @@ class Reasoner:
         *,
         k: int = 5,
         temperature: float = 0.7,
-        eta: float = 0.4,
+        eta: float = DEFAULT_ETA,
         seed: int = 0,
     ) -> None:
         if k < 1:
             raise ConfigError(f"k = {k}; the number of samples must be at least 1")
         if not 0.0 <= eta <= 1.0:
             raise ConfigError(f"eta = {eta}; the deferral threshold is a fraction in [0, 1]")
+        if cache is not None and not isinstance(backend, CachedBackend):
+            backend = CachedBackend(backend, cache)
         self.backend = backend
         self.strategy: Strategy = (
             STRATEGIES.create(strategy) if isinstance(strategy, str) else strategy
@@ -64,7 +73,7 @@ class Reasoner:
             purpose: str, prompt: str, indices: tuple[int, ...], video: bool, **fields: Any
         ) -> list[VLMCall]:
             media = clip.media_sha256 if video else ""
-            contents = [
+            contents = tuple(
                 content_key(
                     purpose=purpose,
                     prompt=prompt,
@@ -73,59 +82,22 @@ class Reasoner:
                     sample_index=i,
                 )
                 for i in indices
-            ]
-            options = f"{backend.options_key};seed={self.seed}"
-            keys = [request_key(backend.name, backend.model, options, c) for c in contents]
-            replies: dict[int, VLMReply] = {}
-            if self.cache is not None:
-                for i, key in zip(indices, keys, strict=True):
-                    hit = self.cache.get(key)
-                    if hit is not None:
-                        replies[i] = VLMReply(
-                            hit.text,
-                            hit.latency_s,
-                            hit.tokens_in,
-                            hit.tokens_out,
-                            hit.cost_usd,
-                            cached=True,
-                        )
-            missing = [j for j, i in enumerate(indices) if i not in replies]
-            if missing:
-                request = VLMRequest(
-                    purpose=purpose,
-                    prompt=prompt,
-                    event_id=clip.event_id,
-                    clip=clip if video else None,
-                    temperature=self.temperature,
-                    sample_indices=tuple(indices[j] for j in missing),
-                    context=ctx,
-                    content_keys=tuple(contents[j] for j in missing),
-                    seed=self.seed,
-                    **fields,
-                )
-                fresh = await backend.generate(request)
-                for j, reply in zip(missing, fresh, strict=True):
-                    replies[indices[j]] = reply
-                    if self.cache is not None and not reply.cached:
-                        self.cache.put(
-                            keys[j],
-                            content=contents[j],
-                            backend=backend.name,
-                            model=backend.model,
-                            purpose=purpose,
-                            sample_index=indices[j],
-                            temperature=self.temperature,
-                            media_sha256=media,
-                            prompt=prompt,
-                            text=reply.text,
-                            latency_s=reply.latency_s,
-                            tokens_in=reply.tokens_in,
-                            tokens_out=reply.tokens_out,
-                            cost_usd=reply.cost_usd,
-                        )
+            )
+            request = VLMRequest(
+                purpose=purpose,
+                prompt=prompt,
+                event_id=clip.event_id,
+                clip=clip if video else None,
+                temperature=self.temperature,
+                sample_indices=indices,
+                context=ctx,
+                content_keys=contents,
+                seed=self.seed,
+                **fields,
+            )
+            replies = await backend.generate(request)
             out = []
-            for i, key in zip(indices, keys, strict=True):
-                r = replies[i]
+            for i, content, r in zip(indices, contents, replies, strict=True):
                 call = VLMCall(
                     backend=backend.name,
                     model=backend.model,
@@ -137,7 +109,10 @@ class Reasoner:
                     tokens_out=r.tokens_out,
                     cost_usd=0.0 if r.cached else r.cost_usd,
                     cached=r.cached,
-                    request_key=key,
+                    request_key=sample_key(
+                        backend.name, backend.model, backend.options_key, self.seed, content
+                    ),
+                    structured=r.structured,
                 )
                 calls.append(call)
                 out.append(call)
@@ -160,10 +135,13 @@ class Reasoner:
             log.warning("event %s: %s; Probe", clip.event_id, err)
             timings["total"] = loop.time() - t0
             return self._result(
-                clip, None, Action.PROBE, f"backend failed: {err}", True, calls, timings
+                clip, None, Action.PROBE, f"backend failed: {err}", calls, timings, "backend"
             )
-        if outcome.deferred:
+        failure = outcome.failure
+        if outcome.status is ReasoningStatus.DEFERRED:
             action, why = Action.PROBE, f"deferred: {outcome.reason}"
+        elif outcome.status is ReasoningStatus.FAILED:
+            action, why = Action.PROBE, f"unreadable reply: {outcome.reason}"
         else:
             t1 = loop.time()
             try:
@@ -175,13 +153,12 @@ class Reasoner:
                     log_text=outcome.log_text,
                 )
             except ParseError as err:
-                action, why = Action.PROBE, f"fallback: {err}"
+                action, why, failure = Action.PROBE, f"unreadable reply: {err}", "parse"
             except BackendError as err:
-                action, why = Action.PROBE, f"backend failed: {err}"
+                action, why, failure = Action.PROBE, f"backend failed: {err}", "backend"
             timings["action"] = loop.time() - t1
         timings["total"] = loop.time() - t0
-        deferred = outcome.deferred or why.startswith(("fallback", "backend"))
-        return self._result(clip, outcome, action, why, deferred, calls, timings)
+        return self._result(clip, outcome, action, why, calls, timings, failure)
 
     def _result(
         self,
@@ -189,10 +166,16 @@ class Reasoner:
         outcome: Outcome | None,
         action: Action,
         why: str,
-        deferred: bool,
         calls: list[VLMCall],
         timings: dict[str, float],
+        failure: str = "",
     ) -> ReasoningResult:
+        if failure:
+            status = ReasoningStatus.FAILED
+        elif outcome is not None and outcome.status is ReasoningStatus.DEFERRED:
+            status = ReasoningStatus.DEFERRED
+        else:
+            status = ReasoningStatus.ANSWERED
         return ReasoningResult(
             event_id=clip.event_id,
             strategy=self.strategy.name,
@@ -204,10 +187,12 @@ class Reasoner:
             uncertainty=outcome.uncertainty if outcome else 1.0,
             action=action,
             justification=why,
-            deferred=deferred,
+            deferred=status is ReasoningStatus.DEFERRED,
             calls=tuple(calls),
             timings_s=dict(timings),
             p_interact=outcome.p_interact if outcome else None,
+            status=status,
+            failure=failure,
         )
 
 
@@ -217,12 +202,29 @@ def result_to_dict(result: ReasoningResult) -> dict[str, Any]:
     d["analysis_intents"] = [i.value for i in result.analysis_intents]
     d["intent"] = result.intent.value
     d["action"] = result.action.value
+    d["status"] = result.status.value
     d["analyses"] = list(result.analyses)
     d["calls"] = [asdict(c) for c in result.calls]
     return d
 
 
+def _status_of(d: dict[str, Any]) -> tuple[ReasoningStatus, str]:
+    """A row's status; rows written before statuses existed are read from their
+    ``deferred`` flag and justification prefix."""
+    if "status" in d:
+        return ReasoningStatus(d["status"]), str(d.get("failure", ""))
+    why = str(d.get("justification", ""))
+    if why.startswith("backend"):
+        return ReasoningStatus.FAILED, "backend"
+    if why.startswith("fallback"):
+        return ReasoningStatus.FAILED, "parse"
+    if d.get("deferred"):
+        return ReasoningStatus.DEFERRED, ""
+    return ReasoningStatus.ANSWERED, ""
+
+
 def result_from_dict(d: dict[str, Any]) -> ReasoningResult:
+    status, failure = _status_of(d)
     return ReasoningResult(
         event_id=str(d["event_id"]),
         strategy=str(d["strategy"]),
@@ -234,10 +236,12 @@ def result_from_dict(d: dict[str, Any]) -> ReasoningResult:
         uncertainty=float(d["uncertainty"]),
         action=Action(d["action"]),
         justification=str(d.get("justification", "")),
-        deferred=bool(d["deferred"]),
+        deferred=status is ReasoningStatus.DEFERRED,
         calls=tuple(VLMCall(**c) for c in d.get("calls", ())),
         timings_s={str(k): float(v) for k, v in d.get("timings_s", {}).items()},
         p_interact=None if d.get("p_interact") is None else float(d["p_interact"]),
+        status=status,
+        failure=failure,
     )
 
 
@@ -247,9 +251,10 @@ def build_reasoner(
     cache: ResponseCache | None = None,
     **reasoner_options: Any,
 ) -> Reasoner:
-    """A :class:`Reasoner` over the named backend. The ``replay`` backend answers from the
-    response cache alone, so it is handed the same ``cache`` as the reasoner."""
+    """A :class:`Reasoner` over the named backend, wrapped by ``cache``. The ``replay``
+    backend answers from the response cache alone: it is handed the cache instead."""
     options = dict(backend_options or {})
     if vlm == "replay":
         options.setdefault("cache", cache)
+        return Reasoner(create_backend(vlm, **options), **reasoner_options)
     return Reasoner(create_backend(vlm, **options), cache=cache, **reasoner_options)

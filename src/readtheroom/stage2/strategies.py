@@ -10,13 +10,14 @@ the action unless the outcome deferred.
 from __future__ import annotations
 
 import asyncio
+import re
 from collections import Counter
 from collections.abc import Awaitable, Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
 from readtheroom.errors import ParseError
-from readtheroom.records import Clip, Intent, VLMCall
+from readtheroom.records import Clip, Intent, ReasoningStatus, VLMCall
 from readtheroom.registry import Registry
 from readtheroom.stage2.parsing import (
     analysis_intent,
@@ -31,6 +32,15 @@ if TYPE_CHECKING:
 
 P = TypeVar("P")
 
+# The paper's synthesis rule keeps a claim at 4+/5 and calls 3 vs 2 inconclusive, and
+# defers when u_SC = 1 - max_s n_s / K > eta. With K = 5, u_SC is 0.2 for 4/5 and 0.4 for
+# 3/5, so any eta in [0.2, 0.4) defers exactly the splits the rule calls inconclusive;
+# 0.3 is the middle of that interval (no rounding edge). For another K it keeps "at
+# least 70% agree" (7/10, 3/4 but not 2/3).
+DEFAULT_ETA = 0.3
+# The self-critique verifier's final log marks claims it could not settle.
+_INCONCLUSIVE_CLAIM = re.compile(r"\binconclusive\b|\bunresolved\b|\bcannot\s+be\s+verified", re.I)
+
 # ask(purpose, prompt, sample_indices, attach_clip, **structured) -> one VLMCall per index
 AskFn = Callable[..., Awaitable[list[VLMCall]]]
 
@@ -43,10 +53,11 @@ class Outcome:
     contradictions: str
     intent: Intent
     uncertainty: float
-    deferred: bool
-    reason: str  # why deferred (empty when not)
+    status: ReasoningStatus  # ANSWERED: ask for the action; else Probe for ``reason``
+    reason: str  # why deferred or failed (empty when answered)
     p_interact: float | None
     log_text: str  # what the action prompt is given
+    failure: str = ""  # "parse" when an unreadable reply ended the strategy
 
 
 @dataclass
@@ -126,9 +137,10 @@ async def _timed(session: Session, stage: str, aw: Awaitable[P]) -> P:
         session.timings_s[stage] = loop.time() - t0
 
 
-def _fallback(
+def _unreadable(
     analyses: tuple[str, ...], intents: tuple[Intent, ...], reason: str, **kw: Any
 ) -> Outcome:
+    """A reply stayed unreadable after its retry: a parse failure, not an uncertain clip."""
     _, u_sc, p = vote(intents) if intents else (Intent.INCONCLUSIVE, 1.0, None)
     return Outcome(
         analyses=analyses,
@@ -137,17 +149,19 @@ def _fallback(
         contradictions=kw.get("contradictions", ""),
         intent=Intent.INCONCLUSIVE,
         uncertainty=kw.get("uncertainty", u_sc),
-        deferred=True,
+        status=ReasoningStatus.FAILED,
         reason=reason,
         p_interact=p,
         log_text="",
+        failure="parse",
     )
 
 
 @STRATEGIES.register("consistency")
 class SelfConsistency:
     """K analyses at temperature tau; the majority-vote synthesis gives the log and the
-    intent; the programmatic vote gives u_SC, deferring (Probe) when u_SC > eta."""
+    intent; the programmatic vote gives u_SC, deferring (Probe) when u_SC > eta (by
+    default a 3-vs-2 split defers: see ``DEFAULT_ETA``)."""
 
     name = "consistency"
 
@@ -155,7 +169,9 @@ class SelfConsistency:
         analyses, raw = await _timed(session, "analyses", session.analyses(session.k))
         intents = _settled(raw)
         if all(i is None for i in raw):
-            return _fallback(analyses, intents, "no analysis stated an intent, even after 1 retry")
+            return _unreadable(
+                analyses, intents, "no analysis stated an intent, even after 1 retry"
+            )
         _, u_sc, p = vote(raw, session.k)
         prompt = session.prompts.consistency(analyses)
         try:
@@ -167,7 +183,7 @@ class SelfConsistency:
                 ),
             )
         except ParseError as err:
-            return _fallback(analyses, intents, str(err))
+            return _unreadable(analyses, intents, str(err))
         deferred = u_sc > session.eta
         reason = (
             f"u_SC = {u_sc:.2f} > eta = {session.eta:.2f}: the analyses disagree"
@@ -181,7 +197,7 @@ class SelfConsistency:
             contradictions="",
             intent=verdict.intent,
             uncertainty=u_sc,
-            deferred=deferred,
+            status=ReasoningStatus.DEFERRED if deferred else ReasoningStatus.ANSWERED,
             reason=reason,
             p_interact=p,
             log_text=synthesis,
@@ -191,8 +207,10 @@ class SelfConsistency:
 @STRATEGIES.register("critique")
 class SelfCritique:
     """K analyses; the VLM lists their contradictions, then verifies each against the
-    video. Defers when a contradiction stays unresolved or the intention is Inconclusive.
-    ``uncertainty`` is the unresolved fraction of the contradictions (1 when Inconclusive)."""
+    video. Defers when a contradiction stays unresolved, the final log keeps inconclusive
+    key claims, or the intention is Inconclusive (paper: "if contradictions remain
+    unresolved or key claims are inconclusive"). ``uncertainty`` is the unresolved
+    fraction of the contradictions (1 when Inconclusive)."""
 
     name = "critique"
 
@@ -233,7 +251,7 @@ class SelfCritique:
                 ),
             )
         except ParseError as err:
-            return _fallback(analyses, intents, str(err))
+            return _unreadable(analyses, intents, str(err))
         n = len(verification.contradictions)
         unresolved = verification.unresolved
         inconclusive = verification.verdict.intent is Intent.INCONCLUSIVE
@@ -241,6 +259,9 @@ class SelfCritique:
         reasons = []
         if unresolved:
             reasons.append(f"{unresolved} of {n} contradiction(s) unresolved after verification")
+        open_claims = [e for e in verification.final_log if _INCONCLUSIVE_CLAIM.search(e.text)]
+        if open_claims:
+            reasons.append(f"the final log keeps {len(open_claims)} inconclusive claim(s)")
         if inconclusive:
             reasons.append("the verified overall intention is Inconclusive")
         return Outcome(
@@ -250,7 +271,7 @@ class SelfCritique:
             contradictions=contradictions,
             intent=verification.verdict.intent,
             uncertainty=uncertainty,
-            deferred=bool(reasons),
+            status=ReasoningStatus.DEFERRED if reasons else ReasoningStatus.ANSWERED,
             reason="; ".join(reasons),
             p_interact=p,
             log_text=synthesis,
@@ -267,7 +288,7 @@ class SinglePrompt:
         analyses, raw = await _timed(session, "analyses", session.analyses(1))
         intent = raw[0]
         if intent is None:
-            return _fallback(
+            return _unreadable(
                 analyses, _settled(raw), "the analysis states no intent, even after 1 retry"
             )
         p = {Intent.INTERACT: 1.0, Intent.NO_INTENT: 0.0}.get(intent, 0.5)
@@ -278,7 +299,7 @@ class SinglePrompt:
             contradictions="",
             intent=intent,
             uncertainty=0.0,
-            deferred=False,
+            status=ReasoningStatus.ANSWERED,
             reason="",
             p_interact=p,
             log_text=analyses[0],

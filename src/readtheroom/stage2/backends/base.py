@@ -54,6 +54,7 @@ class VLMReply:
     tokens_out: int | None = None
     cost_usd: float | None = None
     cached: bool = False
+    structured: bool = False  # JSON under a response schema (rendered as text)
 
 
 @runtime_checkable

@@ -1,0 +1,94 @@
+"""``CachedBackend(inner, cache)``: a backend that answers from the response cache and
+asks ``inner`` only for the samples it has not stored, the way an httpx transport wraps
+another. It is not in the registry: it wraps whichever backend was chosen.
+
+Replies are keyed per sample (:func:`~readtheroom.stage2.cache.sample_key`), and the key
+holds no strategy: the K analyses of a clip are one sample set, so ``consistency``,
+``critique`` and ``single`` over the same clip and cache share them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from readtheroom.stage2.backends.base import VLMBackend, VLMReply, VLMRequest
+from readtheroom.stage2.cache import ResponseCache, sample_key
+
+
+class CachedBackend:
+    """Same ``name``, ``model`` and ``options_key`` as ``inner`` (so keys do not depend on
+    the wrapper); ``cache.hits`` / ``cache.misses`` count what it saved."""
+
+    def __init__(self, inner: VLMBackend, cache: ResponseCache) -> None:
+        self.inner = inner
+        self.cache = cache
+        self.name = inner.name
+        self.model = inner.model
+
+    def __repr__(self) -> str:
+        return f"CachedBackend({self.inner!r}, {self.cache.path})"
+
+    @property
+    def options_key(self) -> str:
+        return self.inner.options_key
+
+    def key(self, request: VLMRequest, content_key: str) -> str:
+        return sample_key(self.name, self.model, self.options_key, request.seed, content_key)
+
+    async def preflight(self) -> None:
+        check = getattr(self.inner, "preflight", None)
+        if check is not None:
+            await check()
+
+    async def aclose(self) -> None:
+        await self.inner.aclose()
+
+    async def generate(self, request: VLMRequest) -> list[VLMReply]:
+        if len(request.content_keys) != len(request.sample_indices):
+            return await self.inner.generate(request)  # nothing to key on: pass through
+        keys = [self.key(request, c) for c in request.content_keys]
+        replies: list[VLMReply | None] = []
+        for key in keys:
+            hit = self.cache.get(key)
+            replies.append(
+                None
+                if hit is None
+                else VLMReply(
+                    hit.text,
+                    hit.latency_s,
+                    hit.tokens_in,
+                    hit.tokens_out,
+                    hit.cost_usd,
+                    cached=True,
+                    structured=hit.structured,
+                )
+            )
+        missing = [j for j, r in enumerate(replies) if r is None]
+        if missing:
+            ask = dataclasses.replace(
+                request,
+                sample_indices=tuple(request.sample_indices[j] for j in missing),
+                content_keys=tuple(request.content_keys[j] for j in missing),
+            )
+            fresh = await self.inner.generate(ask)
+            for j, reply in zip(missing, fresh, strict=True):
+                replies[j] = reply
+                if not reply.cached:
+                    self.cache.put(
+                        keys[j],
+                        content=request.content_keys[j],
+                        backend=self.name,
+                        model=self.model,
+                        purpose=request.purpose,
+                        sample_index=request.sample_indices[j],
+                        temperature=request.temperature,
+                        media_sha256=request.clip.media_sha256 if request.clip else "",
+                        prompt=request.prompt,
+                        text=reply.text,
+                        latency_s=reply.latency_s,
+                        tokens_in=reply.tokens_in,
+                        tokens_out=reply.tokens_out,
+                        cost_usd=reply.cost_usd,
+                        structured=reply.structured,
+                    )
+        return [r for r in replies if r is not None]
