@@ -53,6 +53,11 @@ def add_vlm_arguments(p: argparse.ArgumentParser) -> None:
         help="gemini: K requests or candidate_count",
     )
     p.add_argument("--thinking-budget", type=int, help="gemini thinking budget (tokens)")
+    p.add_argument(
+        "--structured",
+        choices=("auto", "on", "off"),
+        help="JSON-schema answers for analyses (auto: probe the server once, else text)",
+    )
     p.add_argument("--timeout-s", type=float, help="per-request timeout")
     p.add_argument("--retries", type=int, help="retries after 429 / 5xx / timeout")
 
@@ -73,6 +78,7 @@ def backend_options(args: argparse.Namespace) -> dict[str, Any]:
         ("base_url", "base_url"),
         ("timeout_s", "timeout_s"),
         ("retries", "retries"),
+        ("structured", "structured"),
     ):
         if remote and getattr(args, flag) is not None:
             opts[key] = getattr(args, flag)
@@ -95,7 +101,6 @@ def run(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     events = read_events(args.events)
-    keypoints = load_keypoints(args.recording, args.keypoints)
     if args.no_cache and args.vlm == "replay":
         raise ConfigError("--vlm replay answers from the cache; drop --no-cache")
     cache = None if args.no_cache else ResponseCache(args.cache or out / "cache.sqlite")
@@ -113,6 +118,8 @@ def run(args: argparse.Namespace) -> int:
 
     async def go() -> Any:
         try:
+            await reasoner.preflight()  # before perception: a wrong URL fails in seconds
+            keypoints = load_keypoints(args.recording, args.keypoints)
             return await reason_events(
                 events,
                 args.recording,
@@ -132,4 +139,11 @@ def run(args: argparse.Namespace) -> int:
     )
     for event_id, why in summary.failed:
         print(f"  failed {event_id}: {why}")
+    failed_vlm = summary.statuses.get("failed", 0)
+    if summary.done and failed_vlm == summary.done:
+        print(
+            f"every one of the {summary.done} event(s) failed in the VLM backend or its "
+            "replies were unreadable (status 'failed' in calls.jsonl); check the server"
+        )
+        return 1
     return 1 if summary.failed else 0

@@ -66,6 +66,13 @@ class Reasoner:
         self.eta = eta
         self.seed = seed
 
+    async def preflight(self) -> None:
+        """The backend's pre-flight check (server, key, model, media; remote backends
+        only): a one-line ConfigError before any clip is cut or perception runs."""
+        check = getattr(self.backend, "preflight", None)
+        if check is not None:
+            await check()
+
     def _asker(self, clip: Clip, ctx: ClipContext | None, calls: list[VLMCall]) -> Any:
         backend = self.backend
 

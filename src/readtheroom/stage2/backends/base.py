@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Protocol, TypeVar, runtime_checkable
 
 from readtheroom.errors import BackendError, ConfigError
 from readtheroom.registry import Registry
+from readtheroom.stage2.structured import render
 
 if TYPE_CHECKING:
     from readtheroom.records import Clip
@@ -122,15 +123,19 @@ def split_usage(
     tokens_out: int | None,
     model: str,
     prices: tuple[float, float] | None,
+    structured: bool = False,
 ) -> list[VLMReply]:
     """One reply per sample text; a request that returned several samples (``n`` or
-    ``candidate_count``) shares its token counts and cost evenly among them."""
+    ``candidate_count``) shares its token counts and cost evenly among them. Under a
+    response schema each JSON reply is rendered in the paper's text format (its
+    ``structured`` flag says whether it was JSON of the schema)."""
     if not texts and n == 1:
         texts = [""]  # a blocked or empty reply: the parser will say so
     share_in = None if tokens_in is None else tokens_in // max(1, len(texts))
     share_out = None if tokens_out is None else tokens_out // max(1, len(texts))
     cost = estimate_cost_usd(model, share_in, share_out, prices)
-    return [VLMReply(t, latency_s, share_in, share_out, cost) for t in texts]
+    rendered = [render(t) if structured else (t, False) for t in texts]
+    return [VLMReply(t, latency_s, share_in, share_out, cost, structured=ok) for t, ok in rendered]
 
 
 def read_api_key(env_vars: tuple[str, ...], key_file: str | os.PathLike[str] | None) -> str | None:
@@ -152,6 +157,27 @@ def read_api_key(env_vars: tuple[str, ...], key_file: str | os.PathLike[str] | N
 
 class TransientError(Exception):
     """A failure worth retrying (429, 5xx, timeout, dropped connection)."""
+
+
+class SchemaRefusedError(Exception):
+    """The server refused a response schema (HTTP 400 / 422 with one attached)."""
+
+
+def configuration_error(status: int, what: str, detail: str) -> ConfigError | None:
+    """The error that stops a run at its first request: credentials refused (401, 403,
+    or Gemini's 400 ``API key not valid``) or an unknown model / endpoint (404). Other
+    statuses are left to the caller (retries, or a per-event failure)."""
+    if status in (401, 403) or (status == 400 and "api key" in detail.lower()):
+        return ConfigError(
+            f"{what}: the server refused the credentials (HTTP {status}); "
+            "set the API key in the environment or pass --api-key-file"
+        )
+    if status == 404:
+        return ConfigError(
+            f"{what}: HTTP 404, no such model or endpoint ({detail[:120]}); "
+            "check --model (the server's model name) and --base-url"
+        )
+    return None
 
 
 @dataclass(frozen=True, slots=True)

@@ -3,7 +3,11 @@
 The clip goes inline (``inline_data`` with its MIME type) with ``VideoMetadata(fps)``.
 K samples are K concurrent requests by default; ``sample_mode="candidates"`` asks for
 ``candidate_count=K`` in one request instead (not every model accepts it). The SDK's own
-retries are off: ours (exponential backoff on 429, 5xx, timeouts) log and count them.
+retries are off: ours (exponential backoff on 429, 5xx, timeouts) log and count them; a
+refused key (401, 403) or an unknown model (404) is a ConfigError that stops the run.
+``structured`` (``auto``, ``on``, ``off``): analyses ask for ``response_mime_type=
+application/json`` with ``response_schema`` (stage2/structured.py); ``auto`` falls back
+to text for the rest of the run when the server refuses the schema.
 The key comes from ``api_key_file`` or GOOGLE_API_KEY / GEMINI_API_KEY (the SDK's
 order); the base URL from ``base_url`` or GOOGLE_GEMINI_BASE_URL, which the SDK reads.
 """
@@ -18,18 +22,22 @@ from pathlib import Path
 from typing import Any
 
 from readtheroom.errors import BackendError, ConfigError
+from readtheroom.stage2 import structured as schema
 from readtheroom.stage2.backends.base import (
     VLM_BACKENDS,
     MalformedReplyError,
     RetryPolicy,
+    SchemaRefusedError,
     TransientError,
     VLMReply,
     VLMRequest,
+    configuration_error,
     gather_samples,
     read_api_key,
     split_usage,
     with_retries,
 )
+from readtheroom.stage2.backends.preflight import SchemaSwitch, tiny_mp4, unreachable
 
 log = logging.getLogger(__name__)
 _RETRY_STATUS = {408, 429, 500, 502, 503, 504, 529}
@@ -52,6 +60,7 @@ class GeminiBackend:
         thinking_budget: int | None = None,
         prices_per_mtok: tuple[float, float] | None = None,
         max_concurrency: int = 8,
+        structured: str = "auto",
     ) -> None:
         from google import genai
         from google.genai import types
@@ -69,6 +78,8 @@ class GeminiBackend:
         self.model = model
         self.sample_mode = sample_mode
         self.thinking_budget = thinking_budget
+        self.schema = SchemaSwitch(schema.check_mode(structured))
+        self.base_url = base_url or os.environ.get("GOOGLE_GEMINI_BASE_URL") or "the Gemini API"
         self.prices = prices_per_mtok
         self.policy = RetryPolicy(attempts=retries + 1, initial_delay_s=retry_initial_delay_s)
         self._types = types
@@ -84,7 +95,7 @@ class GeminiBackend:
 
     @property
     def options_key(self) -> str:
-        return f"thinking_budget={self.thinking_budget}"
+        return f"thinking_budget={self.thinking_budget};structured={self.schema.mode}"
 
     async def aclose(self) -> None:
         await self._client.aio.aclose()
@@ -107,9 +118,12 @@ class GeminiBackend:
         parts.append(types.Part(text=request.prompt))
         return [types.Content(role="user", parts=parts)]
 
-    def _config(self, request: VLMRequest, n: int) -> Any:
+    def _config(self, request: VLMRequest, n: int, structured: bool = False) -> Any:
         types = self._types
         config = types.GenerateContentConfig(temperature=request.temperature)
+        if structured:
+            config.response_mime_type = "application/json"
+            config.response_schema = schema.gemini_schema()
         if n > 1:
             config.candidate_count = n
         if self.thinking_budget is not None:
@@ -119,10 +133,20 @@ class GeminiBackend:
     def _scrub(self, err: BaseException) -> str:
         return str(err).replace(self._secret, "***")[:300]
 
+    def _what(self, request: VLMRequest) -> str:
+        return f"gemini {self.model} ({request.purpose}, event {request.event_id})"
+
     async def _once(self, request: VLMRequest, n: int) -> list[VLMReply]:
+        return await self.schema.run(
+            request.purpose in schema.STRUCTURED_PURPOSES,
+            lambda use: self._send(request, n, use),
+            self._what(request),
+        )
+
+    async def _send(self, request: VLMRequest, n: int, structured: bool) -> list[VLMReply]:
         from google.genai import errors
 
-        what = f"gemini {self.model} ({request.purpose}, event {request.event_id})"
+        what = self._what(request)
 
         async def call() -> Any:
             async with self._limit:
@@ -130,11 +154,16 @@ class GeminiBackend:
                     return await self._client.aio.models.generate_content(
                         model=self.model,
                         contents=self._contents(request),
-                        config=self._config(request, n),
+                        config=self._config(request, n, structured),
                     )
                 except errors.APIError as err:
                     if err.code in _RETRY_STATUS:
                         raise TransientError(f"HTTP {err.code}") from err
+                    fatal = configuration_error(err.code, f"gemini {self.model}", self._scrub(err))
+                    if fatal is not None:
+                        raise fatal from err
+                    if structured and err.code in (400, 422):
+                        raise SchemaRefusedError(self._scrub(err)) from err
                     raise BackendError(f"{what}: HTTP {err.code}: {self._scrub(err)}") from err
                 except Exception as err:
                     # httpx / httpx2 transport errors: a timeout, a refused or dropped connection
@@ -157,7 +186,60 @@ class GeminiBackend:
         for cand in (response.candidates or [])[:n]:
             parts = cand.content.parts if cand.content and cand.content.parts else []
             texts.append("".join(p.text for p in parts if p.text and not p.thought))
-        return split_usage(texts, n, latency, tin, tout, self.model, self.prices)
+        return split_usage(texts, n, latency, tin, tout, self.model, self.prices, structured)
+
+    async def preflight(self) -> None:
+        """Before perception: the server answers, the key is accepted, the model exists
+        and takes a video; with ``structured="auto"`` the schema is probed once. Any
+        failure is a one-line ConfigError (no retries, a short timeout)."""
+        from google.genai import errors
+
+        types = self._types
+        who = f"gemini {self.model} at {self.base_url}"
+        quick = types.HttpOptions(timeout=4000)
+        try:
+            await self._client.aio.models.get(
+                model=self.model, config=types.GetModelConfig(http_options=quick)
+            )
+            video = types.Part(
+                inline_data=types.Blob(data=tiny_mp4(), mime_type="video/mp4"),
+                video_metadata=types.VideoMetadata(fps=2.0),
+            )
+            probe = [types.Content(role="user", parts=[video, types.Part(text="Reply OK.")])]
+            base = types.GenerateContentConfig(max_output_tokens=8)
+            await self._client.aio.models.generate_content(
+                model=self.model, contents=probe, config=base
+            )
+            if self.schema.mode == "auto":
+                structured = self._config(
+                    VLMRequest("analysis", "", "preflight", temperature=0.0), 1, True
+                )
+                structured.max_output_tokens = 64
+                try:
+                    await self._client.aio.models.generate_content(
+                        model=self.model,
+                        contents="Reply with an empty analysis.",
+                        config=structured,
+                    )
+                    self.schema.decide(True)
+                except errors.APIError as err:
+                    if err.code not in (400, 422):
+                        raise
+                    self.schema.decide(False, self._scrub(err))
+        except errors.APIError as err:
+            fatal = configuration_error(err.code, who, self._scrub(err))
+            if fatal is not None:
+                raise fatal from err
+            if err.code == 400:
+                raise ConfigError(
+                    f"{who}: the model refused a video request (HTTP 400: {self._scrub(err)[:120]}); "
+                    "choose a model that takes video (e.g. gemini-2.5-flash)"
+                ) from err
+            raise ConfigError(
+                f"{who}: pre-flight request failed (HTTP {err.code}); check the server"
+            ) from err
+        except Exception as err:
+            raise unreachable(who, err, self._scrub(err)) from err
 
     async def generate(self, request: VLMRequest) -> list[VLMReply]:
         return await gather_samples(

@@ -7,6 +7,9 @@ SDK (vLLM, Ollama, llama.cpp server, LM Studio, OpenAI).
 images). ``n_mode="n"`` asks for ``n=K`` in one request (vLLM); ``"concurrent"`` sends K
 requests (Ollama ignores ``n``, llama.cpp rejects it). OPENAI_BASE_URL and
 OPENAI_API_KEY are honoured; a local server without a key gets a placeholder.
+``structured`` (``auto``, ``on``, ``off``): analyses send ``response_format`` with the JSON
+schema of stage2/structured.py; ``auto`` falls back to text when the server refuses it.
+A refused key (401, 403) or an unknown model (404) is a ConfigError that stops the run.
 """
 
 from __future__ import annotations
@@ -22,18 +25,22 @@ import av
 import cv2
 
 from readtheroom.errors import BackendError, ConfigError
+from readtheroom.stage2 import structured as schema
 from readtheroom.stage2.backends.base import (
     VLM_BACKENDS,
     MalformedReplyError,
     RetryPolicy,
+    SchemaRefusedError,
     TransientError,
     VLMReply,
     VLMRequest,
+    configuration_error,
     gather_samples,
     read_api_key,
     split_usage,
     with_retries,
 )
+from readtheroom.stage2.backends.preflight import SchemaSwitch, tiny_jpeg, tiny_mp4, unreachable
 
 _RETRY_STATUS = {408, 409, 429, 500, 502, 503, 504}
 _NO_KEY = "not-needed"  # vLLM / Ollama accept any key; the SDK insists on one
@@ -80,6 +87,7 @@ class OpenAIBackend:
         retry_initial_delay_s: float = 1.0,
         prices_per_mtok: tuple[float, float] | None = None,
         max_concurrency: int = 8,
+        structured: str = "auto",
     ) -> None:
         import openai
 
@@ -95,6 +103,7 @@ class OpenAIBackend:
         self.frames_fps = frames_fps
         self.max_frames = max_frames
         self.max_tokens = max_tokens
+        self.schema = SchemaSwitch(schema.check_mode(structured))
         self.prices = prices_per_mtok
         self.policy = RetryPolicy(attempts=retries + 1, initial_delay_s=retry_initial_delay_s)
         self._limit = asyncio.Semaphore(max_concurrency)
@@ -111,7 +120,10 @@ class OpenAIBackend:
         frames = (
             f";fps={self.frames_fps};max={self.max_frames}" if self.video_mode == "frames" else ""
         )
-        return f"video_mode={self.video_mode}{frames};max_tokens={self.max_tokens}"
+        return (
+            f"video_mode={self.video_mode}{frames};max_tokens={self.max_tokens}"
+            f";structured={self.schema.mode}"
+        )
 
     async def aclose(self) -> None:
         await self._client.close()
@@ -146,15 +158,27 @@ class OpenAIBackend:
     def _scrub(self, err: BaseException) -> str:
         return str(err).replace(self._secret, "***")[:300]
 
+    def _what(self, request: VLMRequest) -> str:
+        return f"openai {self.model} ({request.purpose}, event {request.event_id})"
+
     async def _once(self, request: VLMRequest, n: int) -> list[VLMReply]:
+        return await self.schema.run(
+            request.purpose in schema.STRUCTURED_PURPOSES,
+            lambda use: self._send(request, n, use),
+            self._what(request),
+        )
+
+    async def _send(self, request: VLMRequest, n: int, structured: bool) -> list[VLMReply]:
         import openai
 
-        what = f"openai {self.model} ({request.purpose}, event {request.event_id})"
+        what = self._what(request)
         extra: dict[str, Any] = {}
         if n > 1:
             extra["n"] = n
         if self.max_tokens is not None:
             extra["max_tokens"] = self.max_tokens
+        if structured:
+            extra["response_format"] = schema.openai_response_format()
 
         async def call() -> Any:
             async with self._limit:
@@ -168,6 +192,13 @@ class OpenAIBackend:
                 except openai.APIStatusError as err:
                     if err.status_code in _RETRY_STATUS:
                         raise TransientError(f"HTTP {err.status_code}") from err
+                    fatal = configuration_error(
+                        err.status_code, f"openai {self.model}", self._scrub(err)
+                    )
+                    if fatal is not None:
+                        raise fatal from err
+                    if structured and err.status_code in (400, 422):
+                        raise SchemaRefusedError(self._scrub(err)) from err
                     raise BackendError(
                         f"{what}: HTTP {err.status_code}: {self._scrub(err)}"
                     ) from err
@@ -188,7 +219,74 @@ class OpenAIBackend:
         usage = getattr(response, "usage", None)
         tin = getattr(usage, "prompt_tokens", None)
         tout = getattr(usage, "completion_tokens", None)
-        return split_usage(texts, n, latency, tin, tout, self.model, self.prices)
+        return split_usage(texts, n, latency, tin, tout, self.model, self.prices, structured)
+
+    async def preflight(self) -> None:
+        """Before perception: the server answers, the key is accepted, the model is
+        served (``GET /models``) and takes the clip as this ``video_mode`` sends it; with
+        ``structured="auto"`` the schema is probed once. Failures are one-line
+        ConfigErrors (no retries, a 4 s timeout for the first contact)."""
+        import openai
+
+        who = f"openai {self.model} at {self._client.base_url}"
+        quick = self._client.with_options(timeout=4.0, max_retries=0)
+        try:
+            served = [m.id async for m in quick.models.list()]
+        except openai.APIStatusError as err:
+            fatal = configuration_error(err.status_code, who, self._scrub(err))
+            if fatal is not None and err.status_code != 404:
+                raise fatal from err
+            served = []  # a server without /models: the chat request below still checks
+        except Exception as err:
+            raise unreachable(who, err, self._scrub(err)) from err
+        if served and self.model not in served:
+            raise ConfigError(
+                f"{who}: the server does not serve this model; pass --model with one of "
+                + ", ".join(served[:8])
+            )
+        if self.video_mode == "video":
+            b64 = base64.b64encode(tiny_mp4()).decode()
+            media = {"type": "video_url", "video_url": {"url": f"data:video/mp4;base64,{b64}"}}
+            fix = "use --video-mode frames (Ollama, llama.cpp and most image models)"
+        else:
+            b64 = base64.b64encode(tiny_jpeg()).decode()
+            media = {"type": "image_url", "image_url": {"url": f"data:image/jpeg;base64,{b64}"}}
+            fix = "choose a vision model (the server refused an image)"
+        content = [media, {"type": "text", "text": "Reply OK."}]
+        probe = self._client.with_options(max_retries=0)
+        media_probe: dict[str, Any] = {
+            "model": self.model,
+            "messages": [{"role": "user", "content": content}],
+            "max_tokens": 8,
+        }
+        schema_probe: dict[str, Any] = {
+            "model": self.model,
+            "messages": [{"role": "user", "content": "Reply with an empty analysis."}],
+            "max_tokens": 64,
+            "response_format": schema.openai_response_format(),
+        }
+        try:
+            await probe.chat.completions.create(**media_probe)
+            if self.schema.mode == "auto":
+                try:
+                    await probe.chat.completions.create(**schema_probe)
+                    self.schema.decide(True)
+                except openai.APIStatusError as err:
+                    if err.status_code not in (400, 422):
+                        raise
+                    self.schema.decide(False, self._scrub(err)[:120])
+        except openai.APIStatusError as err:
+            fatal = configuration_error(err.status_code, who, self._scrub(err))
+            if fatal is not None:
+                raise fatal from err
+            if err.status_code in (400, 415, 422, 500):
+                raise ConfigError(
+                    f"{who}: the server refused the clip as {self.video_mode} "
+                    f"(HTTP {err.status_code}); {fix}"
+                ) from err
+            raise ConfigError(f"{who}: pre-flight request failed (HTTP {err.status_code})") from err
+        except Exception as err:
+            raise unreachable(who, err, self._scrub(err)) from err
 
     async def generate(self, request: VLMRequest) -> list[VLMReply]:
         return await gather_samples(

@@ -4,7 +4,12 @@ Gemini REST ``generateContent`` protocol and the OpenAI ``chat/completions`` pro
 No model behind it: replies are canned texts in the paper's formats, chosen by what the
 prompt asks for. It is scriptable (a delay per request, queued faults: 429, 503, a
 stall past the client's timeout, a malformed body, a garbage text) and records every
-request, so contract tests can run the real SDKs over real sockets.
+request, so contract tests can run the real SDKs over real sockets. Like a real server
+it can refuse what it does not offer: a response schema (``structured=False``: HTTP 400),
+video input (``accept_video=False``), a wrong key (``api_key``: 401) or an unknown model
+(``models``: 404); ``GET /v1/models`` and ``GET /v1beta/models/<name>`` list and look up
+models for pre-flight checks. A request with a response schema is answered from
+``structured_texts`` (JSON) when given.
 
     with FakeVLMServer(delay_s=0.5) as server:
         create_backend("gemini", base_url=server.url)
@@ -47,11 +52,15 @@ FAKE_TEXTS: dict[str, tuple[str, ...]] = {
     "contradictions": (FAKE_CONTRADICTIONS,),
     "critique": (FAKE_CRITIQUE,),
     "action": (FAKE_ACTION,),
+    "preflight": ("OK",),
 }
 
 
 def purpose_of(prompt: str) -> str:
-    """Which Stage II prompt this is, from its wording (paper prompt set)."""
+    """Which Stage II prompt this is, from its wording (paper prompt set); the backends'
+    pre-flight probes are ``preflight``."""
+    if prompt.strip() in ("Reply OK.", "Reply with an empty analysis."):
+        return "preflight"
     if "Majority Vote Synthesizer" in prompt:
         return "synthesis"
     if "ROLE: Verifier" in prompt:
@@ -103,6 +112,31 @@ def _prompt(protocol: str, body: Mapping[str, Any]) -> str:
     return "\n".join(texts)
 
 
+def _error(code: int, message: str) -> bytes:
+    status = {400: "INVALID_ARGUMENT", 401: "UNAUTHENTICATED", 404: "NOT_FOUND"}.get(code, "")
+    return json.dumps({"error": {"code": code, "message": message, "status": status}}).encode()
+
+
+def _model_of(protocol: str, path: str, body: Mapping[str, Any]) -> str:
+    if protocol == "openai":
+        return str(body.get("model", ""))
+    return path.split("/models/", 1)[-1].split(":", 1)[0]
+
+
+def _asks_schema(protocol: str, body: Mapping[str, Any]) -> bool:
+    if protocol == "openai":
+        return "response_format" in body or "format" in body
+    config = body.get("generationConfig", {})
+    return any(k in config for k in ("responseSchema", "responseJsonSchema", "response_schema"))
+
+
+def _has_video(protocol: str, body: Mapping[str, Any]) -> bool:
+    raw = json.dumps(body)
+    if protocol == "openai":
+        return '"video_url"' in raw
+    return '"video/' in raw
+
+
 @dataclass
 class FakeVLMServer:
     """FAKE: see the module docstring. ``texts`` overrides the canned replies per purpose
@@ -113,12 +147,18 @@ class FakeVLMServer:
     max_n: int | None = None
     texts: Mapping[str, Sequence[str]] = field(default_factory=dict)
     requests: list[RecordedRequest] = field(default_factory=list)
+    structured_texts: Mapping[str, Sequence[str]] = field(default_factory=dict)
+    structured: bool = True  # honours response_format / responseSchema
+    accept_video: bool = True
+    models: tuple[str, ...] | None = None  # None: any model name is served
+    api_key: str | None = None  # None: any key
 
     def __post_init__(self) -> None:
         self._lock = threading.Lock()
         self._faults: list[Fault] = []
         merged = {**FAKE_TEXTS, **{k: tuple(v) for k, v in self.texts.items()}}
         self._cycles = {k: itertools.cycle(v) for k, v in merged.items()}
+        self._json_cycles = {k: itertools.cycle(tuple(v)) for k, v in self.structured_texts.items()}
         self._httpd: ThreadingHTTPServer | None = None
         self._thread: threading.Thread | None = None
 
@@ -143,10 +183,44 @@ class FakeVLMServer:
         return self.url + "/v1"
 
     # --- serving ----------------------------------------------------------------
-    def _next(self, purpose: str) -> tuple[Fault | None, str]:
+    def _next(self, purpose: str, structured: bool = False) -> tuple[Fault | None, str]:
         with self._lock:
             fault = self._faults.pop(0) if self._faults else None
+            if structured and purpose in self._json_cycles:
+                return fault, next(self._json_cycles[purpose])
             return fault, next(self._cycles[purpose])
+
+    def _refusal(
+        self, protocol: str, path: str, headers: dict[str, str], body: Mapping[str, Any]
+    ) -> tuple[int, str] | None:
+        """What a real server would refuse before answering: key, model, schema, video."""
+        if self.api_key is not None:
+            given = headers.get("x-goog-api-key") or headers.get("authorization", "")
+            if given.removeprefix("Bearer ") != self.api_key:
+                return 401, "API key not valid"
+        model = _model_of(protocol, path, body)
+        if self.models is not None and model not in self.models:
+            return 404, f"model {model} not found"
+        if not self.structured and _asks_schema(protocol, body):
+            return 400, "response_format / responseSchema is not supported"
+        if not self.accept_video and _has_video(protocol, body):
+            return 400, "video input is not supported by this model"
+        return None
+
+    def handle_get(self, path: str, headers: dict[str, str]) -> tuple[int, bytes]:
+        """``GET /v1/models`` (OpenAI) and ``GET /v1beta/models/<name>`` (Gemini)."""
+        refused = self._refusal("get", path, headers, {})
+        if refused is not None and refused[0] == 401:
+            return 401, _error(401, refused[1])
+        names = self.models or ()  # serving any model: an empty list, nothing to check
+        if path.rstrip("/").endswith("/v1/models"):
+            data = [{"id": m, "object": "model", "owned_by": "fake"} for m in names]
+            return 200, json.dumps({"object": "list", "data": data}).encode()
+        name = path.split("?")[0].rsplit("/models/", 1)[-1]
+        if self.models is not None and name.removeprefix("models/") not in self.models:
+            return 404, _error(404, f"models/{name} is not found")
+        reply = {"name": f"models/{name}", "supportedGenerationMethods": ["generateContent"]}
+        return 200, json.dumps(reply).encode()
 
     def _cap(self, n: int) -> int:
         return n if self.max_n is None else min(n, self.max_n)
@@ -164,7 +238,10 @@ class FakeVLMServer:
             self.requests.append(
                 RecordedRequest(protocol, path, headers, body, purpose, time.monotonic())
             )
-        fault, text = self._next(purpose)
+        refused = self._refusal(protocol, path, headers, body)
+        if refused is not None:
+            return refused[0], _error(*refused), self.delay_s
+        fault, text = self._next(purpose, _asks_schema(protocol, body))
         delay = self.delay_s + (fault.delay_s if fault else 0.0)
         if fault is not None and fault.drop:
             return 0, b"", delay
@@ -232,6 +309,15 @@ class FakeVLMServer:
 
             def log_message(self, format: str, *args: Any) -> None:
                 return None  # tests stay quiet
+
+            def do_GET(self) -> None:
+                headers = {k.lower(): v for k, v in self.headers.items()}
+                status, body = server.handle_get(self.path, headers)
+                self.send_response(status)
+                self.send_header("content-type", "application/json")
+                self.send_header("content-length", str(len(body)))
+                self.end_headers()
+                self.wfile.write(body)
 
             def do_POST(self) -> None:
                 length = int(self.headers.get("content-length", 0))
