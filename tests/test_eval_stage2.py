@@ -28,10 +28,11 @@ def test_metrics_against_simulated_truth(tmp_path):
     assert run.episodes == ("ep1", "ep2")
     m = stage2_metrics(run, None, GroundTruth.for_run(run))
     gaze, prox, total = _group(m, "gaze"), _group(m, "proxemic"), _group(m, "all")
-    assert (gaze["calls"], gaze["log_correct"], gaze["log_judged"]) == (2, 2, 2)
+    assert (gaze["calls"], gaze["intent_correct"], gaze["intent_judged"]) == (2, 2, 2)
+    assert gaze["log_judged"] == 0  # the behaviour log: expert verdicts only
     assert (gaze["action_right"], gaze["action_ambiguous"], gaze["invented_total"]) == (1, 1, 2)
     assert gaze["events_with_invented"] == 1
-    assert (prox["calls"], prox["log_correct"], prox["action_right"]) == (2, 1, 1)
+    assert (prox["calls"], prox["intent_correct"], prox["action_right"]) == (2, 1, 1)
     assert (prox["deferred"], prox["deferred_appropriate"], prox["invented_total"]) == (1, 1, 0)
     assert total["action_accuracy"] == pytest.approx(0.5)
     assert total["action_accuracy_with_ambiguous"] == pytest.approx(0.75)
@@ -50,7 +51,8 @@ def test_expert_verdicts_take_precedence_and_exclusion(tmp_path):
     run = load_run(root)
     m = stage2_metrics(run, VerdictStore(root), GroundTruth.for_run(run))
     prox, gaze = _group(m, "proxemic"), _group(m, "gaze")
-    assert (prox["log_correct"], prox["action_right"], prox["invented_total"]) == (2, 2, 3)
+    assert (prox["intent_correct"], prox["action_right"], prox["invented_total"]) == (1, 2, 3)
+    assert (prox["log_correct"], prox["log_judged"]) == (1, 1)  # the expert's verdict
     assert prox["sources"] == {"auto": 1, "expert": 1}
     assert (gaze["calls"], gaze["excluded"], gaze["action_right"]) == (1, 1, 1)
 
@@ -144,3 +146,28 @@ def test_cli_two_runs_one_table(tmp_path, capsys):
     }
     assert len({e["key"] for e in data["events"]}) == 8
     assert set(data["confusion"]) == {"consistency", "critique"}
+
+
+def test_behaviour_grounding_by_time_and_kind():
+    from readtheroom.evaluation.behaviours import grounding
+
+    log = (
+        "Final log:\n - [00:01] looks at the robot\n - [00:04] waves at the camera\n"
+        " - [00:02] does not wave\n"  # negated: not a described behaviour
+    )
+    spans = [("look toward", 10.0, 12.0), ("wave", 20.0, 22.0)]
+    # clip starts at 10 s: the look (11 s) is grounded, the wave (14 s) is not (kind right,
+    # time wrong); moved to start at 18 s, the wave (22 s, within 1 s) is and the look is not
+    assert grounding(log, 10.0, spans) == (1, 2)
+    assert grounding(log, 18.0, spans) == (1, 2)
+    assert grounding(log, 40.0, spans) == (0, 2)
+    assert grounding("no stamps, just prose: looks at the robot", 10.0, spans) == (0, 0)
+
+
+def test_old_rows_count_failures_apart_from_deferrals(tmp_path):
+    from readtheroom.evaluation.stage2 import _status
+
+    assert _status({"deferred": True, "justification": "backend failed: HTTP 503"}) == "failed"
+    assert _status({"deferred": True, "justification": "fallback: unreadable"}) == "failed"
+    assert _status({"deferred": True, "justification": "deferred: u_SC = 0.4"}) == "deferred"
+    assert _status({"status": "answered", "deferred": False}) == "answered"

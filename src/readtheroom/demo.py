@@ -145,8 +145,8 @@ def format_summary(s: dict[str, Any]) -> str:
         if group.get("kind") == "all":
             rows.append(
                 (
-                    f"Stage II {group.get('strategy')}: log accuracy",
-                    _fmt(group.get("log_accuracy"), True),
+                    f"Stage II {group.get('strategy')}: intent accuracy",
+                    _fmt(group.get("intent_accuracy"), True),
                 )
             )
             rows.append(

@@ -76,3 +76,41 @@ def shown_behaviours(cues: Iterable[str], preambles: Iterable[str]) -> set[str]:
     if "gaze-shift" in set(preambles):
         shown.add(LOOK_TOWARD)
     return shown
+
+
+def behaviour_spans(
+    cues: Iterable[str],
+    preambles: Iterable[str],
+    starts_s: Iterable[float],
+    ends_s: Iterable[float],
+) -> tuple[tuple[str, float, float], ...]:
+    """``(behaviour, t_start_s, t_end_s)`` of each annotated interval that shows one."""
+    out = []
+    for cue, preamble, t0, t1 in zip(cues, preambles, starts_s, ends_s, strict=True):
+        for name in shown_behaviours([str(cue)], [str(preamble)]):
+            out.append((name, float(t0), float(t1)))
+    return tuple(out)
+
+
+def grounding(
+    text: str,
+    clip_t0_s: float,
+    spans: Iterable[tuple[str, float, float]],
+    tolerance_s: float = 1.0,
+) -> tuple[int, int]:
+    """``(grounded, described)`` for a log's timestamped behaviours: each ``[mm:ss]``
+    evidence line that claims a behaviour (by the patterns above) is described once per
+    behaviour, and grounded when an annotated interval of that behaviour overlaps its
+    time (clip-relative, so shifted by ``clip_t0_s``) within ``tolerance_s`` (the
+    annotations are 2 s intervals; a log cites whole seconds)."""
+    from readtheroom.stage2.parsing import parse_evidence
+
+    spans = tuple(spans)
+    grounded = described = 0
+    for ev in parse_evidence(text):
+        t0 = clip_t0_s + ev.t_s - tolerance_s
+        t1 = clip_t0_s + (ev.t_end_s if ev.t_end_s is not None else ev.t_s) + tolerance_s
+        for name in claimed_behaviours(ev.text):
+            described += 1
+            grounded += any(k == name and a < t1 and b > t0 for k, a, b in spans)
+    return grounded, described

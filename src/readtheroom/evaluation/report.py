@@ -125,18 +125,21 @@ def _table(metrics: Stage2Metrics) -> str:
 
     head = (
         "<tr><th>strategy</th><th>trigger</th><th>calls</th><th>excluded</th>"
-        "<th>behaviour log accuracy</th><th>action accuracy</th><th>ambiguous</th>"
+        "<th>intent accuracy</th><th>behaviour log accuracy (expert)</th>"
+        "<th>behaviours grounded</th><th>action accuracy</th><th>ambiguous</th>"
         "<th>invented behaviours (events)</th><th>probes from uncertainty</th>"
-        "<th>appropriate</th><th>judged by</th></tr>"
+        "<th>appropriate</th><th>failed</th><th>judged by</th></tr>"
     )
     rows = [
         f"<tr><td>{_e(g['strategy'])}</td><td>{_e(g['kind'])}</td><td class=n>{g['calls']}</td>"
-        f"<td class=n>{g['excluded']}</td><td>{pct(g['log_correct'], g['log_judged'])}</td>"
+        f"<td class=n>{g['excluded']}</td><td>{pct(g['intent_correct'], g['intent_judged'])}</td>"
+        f"<td>{pct(g['log_correct'], g['log_judged'])}</td>"
+        f"<td>{pct(g['behaviours_grounded'], g['behaviours_described'])}</td>"
         f"<td>{pct(g['action_right'], g['action_judged'])}</td>"
         f"<td class=n>{g['action_ambiguous']}</td>"
         f"<td class=n>{g['invented_total']} ({g['events_with_invented']})</td>"
         f"<td class=n>{g['deferred']}</td><td class=n>{g['deferred_appropriate']}</td>"
-        f"<td>{_e(', '.join(f'{k} {v}' for k, v in sorted(g['sources'].items())))}</td></tr>"
+        f"<td class=n>{g['failed']}</td><td>{_e(', '.join(f'{k} {v}' for k, v in sorted(g['sources'].items())))}</td></tr>"
         for g in metrics.groups
     ]
     return f"<table>{head}{''.join(rows)}</table>"

@@ -1,8 +1,11 @@
 """Stage II metrics in the layout of the paper's section "Stage II VLM Performance".
 
-Per strategy and trigger kind: calls evaluated, behaviour-log semantic accuracy, action
-accuracy, invented behaviours, probes caused by uncertainty (``deferred``) and how many
-of them were appropriate.
+Per strategy and trigger kind: calls evaluated, intent accuracy (against ground truth),
+behaviour-log accuracy (expert verdicts only: the paper's 60% is an expert reading the
+described behaviours, which no automatic rule reproduces), behaviour grounding
+(described behaviours against annotated cues, by time and kind), action accuracy,
+invented behaviours, probes caused by uncertainty (``deferred``), how many of them were
+appropriate, and calls that failed (backend or unreadable replies, counted apart).
 
 Each judgement of an event comes from the expert's verdict (the review page's SQLite
 store) when the expert gave it, otherwise from ground truth when the run has it (a
@@ -12,10 +15,15 @@ simulated dataset's annotations, or ``--annotations``). Matching rules for groun
 the clip's interval (gaze: the preamble window padded 2 s either side; proxemic: the 2 s
 after the entry).
 
-- Log: right when the parsed intent is one the annotated signals in the window mean
+- Intent: right when the intent is one the annotated signals in the window mean
   (request -> Interact; reject, ignoring, unaware -> No Intent to Interact); with no
   signal in the window, ``Inconclusive`` or the person's latent intent (dataset.json) is
-  right.
+  right (``intent_signal_*`` counts only windows with a signal, where that leniency is
+  absent).
+- Behaviour log: only an expert verdict judges it (``log_*``).
+- Grounding: each timestamped behaviour of the log is grounded when an annotated
+  interval of that kind overlaps its time (:func:`~readtheroom.evaluation.behaviours.grounding`);
+  ``grounding`` = grounded / described.
 - Action: the reference decision is the merged decision of the last interval the clip
   reaches into (what the annotators had seen when the robot acts, at the clip end). ``right`` when the action equals it (so
   Probe is right while the annotators still say probe); ``ambiguous`` when the
@@ -38,7 +46,12 @@ import pandas as pd
 
 from readtheroom.errors import EvaluationError, FormatError
 from readtheroom.evaluation.agreement import merge_earliest
-from readtheroom.evaluation.behaviours import claimed_behaviours, shown_behaviours
+from readtheroom.evaluation.behaviours import (
+    behaviour_spans,
+    claimed_behaviours,
+    grounding,
+    shown_behaviours,
+)
 from readtheroom.evaluation.rundir import RunDir, RunItem
 from readtheroom.evaluation.verdicts import Verdict, VerdictStore
 from readtheroom.formats.annotations import MERGED, read_annotations
@@ -60,6 +73,9 @@ class Truth:
     decision_now: str
     decision_later: str  # the person's last non-probe decision, or probe
     shown: frozenset[str]
+    clip_t0_s: float = 0.0
+    spans: tuple[tuple[str, float, float], ...] = ()  # annotated behaviours in the window
+    has_signal: bool = False
 
 
 @dataclass(frozen=True)
@@ -78,6 +94,11 @@ class EventScore:
     truth_action: str | None = None
     truth_intent: str | None = None
     claimed: tuple[str, ...] = ()
+    intent_correct: bool | None = None
+    intent_signal: bool = False  # the window holds an annotated signal
+    grounded: int | None = None
+    described: int | None = None
+    status: str = "answered"  # answered | deferred | failed
 
 
 @dataclass
@@ -102,17 +123,21 @@ class Stage2Metrics:
         if not self.groups:
             return "no Stage II calls in this run"
         lines = [
-            f"{'strategy':<18} {'kind':<9} {'calls':>5} {'log acc':>13} {'action acc':>13} "
-            f"{'ambig':>5} {'invented':>8} {'deferred':>8} {'approp.':>7}"
+            f"{'strategy':<18} {'kind':<9} {'calls':>5} {'intent acc':>13} {'log acc*':>13} "
+            f"{'grounded':>13} {'action acc':>13} {'ambig':>5} {'invented':>8} "
+            f"{'deferred':>8} {'approp.':>7} {'failed':>6}"
         ]
         for g in self.groups:
             lines.append(
                 f"{g['strategy']:<18} {g['kind']:<9} {g['calls']:>5} "
+                f"{_frac(g['intent_correct'], g['intent_judged']):>13} "
                 f"{_frac(g['log_correct'], g['log_judged']):>13} "
+                f"{_frac(g['behaviours_grounded'], g['behaviours_described']):>13} "
                 f"{_frac(g['action_right'], g['action_judged']):>13} "
                 f"{g['action_ambiguous']:>5} {g['invented_total']:>8} "
-                f"{g['deferred']:>8} {g['deferred_appropriate']:>7}"
+                f"{g['deferred']:>8} {g['deferred_appropriate']:>7} {g['failed']:>6}"
             )
+        lines.append("* log acc: expert verdicts from the review page only")
         return "\n".join(lines)
 
 
@@ -179,6 +204,7 @@ class GroundTruth:
         t0, t1 = item.clip_window_s()
         window = rows[(rows["t_start_s"] < t1) & (rows["t_end_s"] > t0)]
         expected = {SIGNAL_INTENT[s] for s in window["signal"] if s in SIGNAL_INTENT}
+        has_signal = bool(expected)
         if not expected:
             expected = {INCONCLUSIVE}
             latent = self._latent(ep, person)
@@ -194,6 +220,11 @@ class GroundTruth:
             now,
             later,
             frozenset(shown_behaviours(window["cue"], window["preamble"])),
+            clip_t0_s=t0,
+            spans=behaviour_spans(
+                window["cue"], window["preamble"], window["t_start_s"], window["t_end_s"]
+            ),
+            has_signal=has_signal,
         )
 
     def _latent(self, ep: str, person: int) -> str | None:
@@ -215,15 +246,27 @@ def _log_text(call: dict[str, Any]) -> str:
     return synthesis if synthesis.strip() else "\n".join(map(str, call.get("analyses") or []))
 
 
+def _status(call: dict[str, Any]) -> str:
+    """A row's status; rows written before statuses existed counted failures as deferred."""
+    if "status" in call:
+        return str(call["status"])
+    why = str(call.get("justification", ""))
+    if why.startswith(("backend", "fallback")):
+        return "failed"
+    return "deferred" if call.get("deferred") else "answered"
+
+
 def score_event(item: RunItem, verdict: Verdict | None, truth: Truth | None) -> EventScore:
     call = item.call or {}
     action = str(call.get("action", "probe")).lower()
     intent = str(call.get("intent", INCONCLUSIVE))
     claimed = claimed_behaviours(_log_text(call))
-    auto_log = auto_invented = auto_action = None
+    auto_intent = auto_invented = auto_action = None
+    grounded = described = None
     if truth is not None:
-        auto_log = intent in truth.expected_intents
+        auto_intent = intent in truth.expected_intents
         auto_invented = len(claimed - truth.shown)
+        grounded, described = grounding(_log_text(call), truth.clip_t0_s, truth.spans)
         if action == truth.decision_now:
             auto_action = "right"
         elif truth.decision_now == "probe" and action == truth.decision_later != "probe":
@@ -231,13 +274,11 @@ def score_event(item: RunItem, verdict: Verdict | None, truth: Truth | None) -> 
         else:
             auto_action = "wrong"
     v = verdict or Verdict(item.key)
-    log_correct = v.log_correct if v.log_correct is not None else auto_log
+    log_correct = v.log_correct  # the behaviour log: an expert's judgement only
     invented = v.invented if v.invented is not None else auto_invented
     action_verdict = v.action if v.action is not None else auto_action
     used_expert = v.judged
-    used_auto = truth is not None and (
-        v.log_correct is None or v.invented is None or v.action is None
-    )
+    used_auto = truth is not None and (v.invented is None or v.action is None)
     source = {(True, True): "mixed", (True, False): "expert", (False, True): "auto"}.get(
         (used_expert, used_auto), "none"
     )
@@ -247,7 +288,7 @@ def score_event(item: RunItem, verdict: Verdict | None, truth: Truth | None) -> 
         kind=item.kind,
         action=action,
         intent=intent,
-        deferred=bool(call.get("deferred", False)),
+        deferred=_status(call) == "deferred",
         excluded=v.excluded,
         source=source,
         log_correct=log_correct,
@@ -256,6 +297,11 @@ def score_event(item: RunItem, verdict: Verdict | None, truth: Truth | None) -> 
         truth_action=None if truth is None else truth.decision_now,
         truth_intent=None if truth is None else " | ".join(sorted(truth.expected_intents)),
         claimed=tuple(sorted(claimed)),
+        intent_correct=auto_intent,
+        intent_signal=truth is not None and truth.has_signal,
+        grounded=grounded,
+        described=described,
+        status=_status(call),
     )
 
 
@@ -265,6 +311,10 @@ def _group(strategy: str, kind: str, scores: list[EventScore]) -> dict[str, Any]
     acts = [s for s in used if s.action_verdict is not None]
     inv = [s for s in used if s.invented is not None]
     deferred = [s for s in used if s.deferred]
+    intents = [s for s in used if s.intent_correct is not None]
+    signal = [s for s in intents if s.intent_signal]
+    described = sum(int(s.described or 0) for s in used)
+    grounded = sum(int(s.grounded or 0) for s in used)
     right = sum(s.action_verdict == "right" for s in acts)
     ambiguous = sum(s.action_verdict == "ambiguous" for s in acts)
     return {
@@ -272,6 +322,16 @@ def _group(strategy: str, kind: str, scores: list[EventScore]) -> dict[str, Any]
         "kind": kind,
         "calls": len(used),
         "excluded": len(scores) - len(used),
+        "intent_judged": len(intents),
+        "intent_correct": sum(bool(s.intent_correct) for s in intents),
+        "intent_accuracy": (
+            sum(bool(s.intent_correct) for s in intents) / len(intents) if intents else None
+        ),
+        "intent_signal_judged": len(signal),
+        "intent_signal_correct": sum(bool(s.intent_correct) for s in signal),
+        "behaviours_described": described,
+        "behaviours_grounded": grounded,
+        "grounding": grounded / described if described else None,
         "log_judged": len(logs),
         "log_correct": sum(bool(s.log_correct) for s in logs),
         "log_accuracy": sum(bool(s.log_correct) for s in logs) / len(logs) if logs else None,
@@ -284,6 +344,7 @@ def _group(strategy: str, kind: str, scores: list[EventScore]) -> dict[str, Any]
         "events_with_invented": sum(int(s.invented or 0) > 0 for s in inv),
         "deferred": len(deferred),
         "deferred_appropriate": sum(s.action_verdict == "right" for s in deferred),
+        "failed": sum(s.status == "failed" for s in used),
         "sources": dict(Counter(s.source for s in used)),
     }
 
