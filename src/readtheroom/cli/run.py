@@ -90,8 +90,10 @@ def register(sub: Any) -> None:
 def run(args: Any) -> int:
     from readtheroom.engine.run import run_many
     from readtheroom.engine.sources import plan_items
+    from readtheroom.stage2.reasoner import check_backend
 
     config = config_from_args(args)
+    check_backend(config.vlm, config.vlm_options)  # before perception: one line, exit 2
     split = None if args.split == "all" else args.split
     items = plan_items(args.recording, config, split=split, use_dataset_keypoints=args.pose is None)
 

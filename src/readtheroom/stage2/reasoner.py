@@ -265,3 +265,23 @@ def build_reasoner(
         options.setdefault("cache", cache)
         return Reasoner(create_backend(vlm, **options), **reasoner_options)
     return Reasoner(create_backend(vlm, **options), cache=cache, **reasoner_options)
+
+
+def check_backend(vlm: str, backend_options: dict[str, Any] | None = None) -> None:
+    """Pre-flight for callers that build their reasoner elsewhere (``readtheroom run``):
+    a throwaway backend of the same options runs its check in its own event loop (a
+    backend belongs to one loop). Backends without a check (heuristic, replay) pass."""
+    if vlm == "replay":
+        return
+    backend = create_backend(vlm, **dict(backend_options or {}))
+    check = getattr(backend, "preflight", None)
+    if check is None:
+        return
+
+    async def go() -> None:
+        try:
+            await check()
+        finally:
+            await backend.aclose()
+
+    asyncio.run(go())
