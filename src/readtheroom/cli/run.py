@@ -31,6 +31,12 @@ def add_engine_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
+        "--cache",
+        type=Path,
+        default=None,
+        help="response cache (default OUT/cache.sqlite); one cache across strategies shares samples",
+    )
+    parser.add_argument(
         "--blur-bystanders", action="store_true", help="blur faces of non-focal people in clips"
     )
     parser.add_argument("--policy", default="prompt", help="prompt | threshold | pomdp")
@@ -63,6 +69,7 @@ def config_from_args(args: Any) -> EngineConfig:
         temperature=args.temperature,
         eta=args.eta,
         seed=args.seed,
+        cache_path=args.cache,
         blur_bystanders=args.blur_bystanders,
         policy=args.policy,
         gate_kind=args.gate_kind,

@@ -250,6 +250,8 @@ def _status(call: dict[str, Any]) -> str:
     """A row's status; rows written before statuses existed counted failures as deferred."""
     if "status" in call:
         return str(call["status"])
+    if call.get("error"):  # the engine's row for a Stage II that raised
+        return "failed"
     why = str(call.get("justification", ""))
     if why.startswith(("backend", "fallback")):
         return "failed"
