@@ -8,6 +8,7 @@ Approach / Leave / Probe with a justification.
 """
 
 from readtheroom.stage2.backends.base import VLM_BACKENDS, VLMBackend, create_backend
+from readtheroom.stage2.backends.cached import CachedBackend
 from readtheroom.stage2.cache import ResponseCache
 from readtheroom.stage2.clips import cut_clip
 from readtheroom.stage2.context import ClipContext, clip_window
@@ -15,6 +16,7 @@ from readtheroom.stage2.prompts import PromptSet, load_prompt_set
 from readtheroom.stage2.reasoner import (
     Reasoner,
     build_reasoner,
+    check_backend,
     result_from_dict,
     result_to_dict,
 )
@@ -23,12 +25,14 @@ from readtheroom.stage2.strategies import STRATEGIES, vote
 __all__ = [
     "STRATEGIES",
     "VLM_BACKENDS",
+    "CachedBackend",
     "ClipContext",
     "PromptSet",
     "Reasoner",
     "ResponseCache",
     "VLMBackend",
     "build_reasoner",
+    "check_backend",
     "clip_window",
     "create_backend",
     "cut_clip",

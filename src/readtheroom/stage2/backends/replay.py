@@ -51,6 +51,7 @@ class ReplayBackend:
                     hit.tokens_out,
                     hit.cost_usd,
                     cached=True,
+                    structured=hit.structured,
                 )
             )
         return out
