@@ -54,6 +54,18 @@ def test_corpus_is_balanced_and_varied() -> None:
         ("The person might be curious, or might just be looking around.", Intent.INCONCLUSIVE),
         ("It is hard to say whether the person wants to interact.", Intent.INCONCLUSIVE),
         ("The person smiles and frowns, showing curiosity and reluctance.", Intent.INCONCLUSIVE),
+        # an ad-hoc probe after the corpus was done found these read as Interact:
+        # quantity words negate too
+        (
+            "The person isn't hostile, but they never look up, showing little interest.",
+            Intent.NO_INTENT,
+        ),
+        ("The person keeps to the laptop, showing minimal engagement.", Intent.NO_INTENT),
+        (
+            "The person looks up, showing passing curiosity rather than a wish to interact.",
+            Intent.INCONCLUSIVE,
+        ),
+        ("The person barely registers the robot, showing disengagement.", Intent.NO_INTENT),
     ],
 )
 def test_negation_contrast_and_hedges(answer: str, intent: Intent) -> None:

@@ -72,6 +72,7 @@ _POS_PHRASES = re.compile(
 )
 _NEGATIVE = re.compile(
     r"disinterest|uninterest|ignor|avoid|reluctan|refus|reject|dismissiv|annoy|irritat|discomfort"
+    r"|disengag|unengag|unresponsive|uninvolved|unfriendly|unwelcom|uninvit"
     r"|frown|unaware|oblivious|indifferen|preoccupied|absorbed|engross|guarded|closed\b|unwilling"
     r"|unreceptive|busy|distracted|in\s+a\s+hurry",
     re.I,
@@ -88,6 +89,7 @@ _POSITIVE = re.compile(
 )
 _NEGATOR = re.compile(
     r"\b(?:no|not|never|without|nor|none|nobody|nothing|lack\w*(?:\s+of)?|absence\s+of|fail\w*\s+to|refrain\w*\s+from"
+    r"|little|minimal|scant|barely|hardly|scarcely|rather\s+than|instead\s+of|limited"
     r"|reluctan\w*|refus\w*|reject\w*|avoid\w*|unwilling\w*|disinterest\w*|uninterest\w*|ignor\w*"
     r"|indifferen\w*|unreceptive|unaware|averse|aversion)\b|n't\b",
     re.I,
