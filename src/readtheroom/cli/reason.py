@@ -56,7 +56,11 @@ def add_vlm_arguments(p: argparse.ArgumentParser, *, old_model_flag: str | None 
         "--temperature", type=float, default=0.7, help="sampling temperature (default 0.7)"
     )
     p.add_argument(
-        "--eta", type=float, default=0.4, help="defer (Probe) when u_SC > eta (default 0.4)"
+        "--eta",
+        type=float,
+        default=0.3,
+        help="defer (Probe) when u_SC > eta (default 0.3: the paper's 4+/5 rule, so a "
+        "3-vs-2 split defers)",
     )
     p.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
 
@@ -75,7 +79,6 @@ def run(args: argparse.Namespace) -> int:
     options = chosen_options(args, VLM_BACKENDS, args.vlm, VLM_OPTIONS)
     out = Path(args.out)
     events = read_events(args.events)
-    keypoints = keypoints_for(args.recording, args.keypoints)
     if args.no_cache and args.vlm == "replay":
         raise ConfigError("--vlm replay answers from the cache; drop --no-cache")
     cache = None if args.no_cache else ResponseCache(args.cache or out / "cache.sqlite")
@@ -93,6 +96,8 @@ def run(args: argparse.Namespace) -> int:
 
     async def go() -> Any:
         try:
+            await reasoner.preflight()  # before perception: a wrong URL fails in seconds
+            keypoints = keypoints_for(args.recording, args.keypoints)
             return await reason_events(
                 events,
                 args.recording,
@@ -112,4 +117,11 @@ def run(args: argparse.Namespace) -> int:
     )
     for event_id, why in summary.failed:
         print(f"  failed {event_id}: {why}")
+    failed_vlm = summary.statuses.get("failed", 0)
+    if summary.done and failed_vlm == summary.done:
+        print(
+            f"every one of the {summary.done} event(s) failed in the VLM backend or its "
+            "replies were unreadable (status 'failed' in calls.jsonl); check the server"
+        )
+        return 1
     return 1 if summary.failed else 0

@@ -52,6 +52,12 @@ def add_engine_arguments(parser: argparse.ArgumentParser) -> None:
     pose.add_argument("--keypoints", type=Path, default=None, help="precomputed keypoints Parquet")
     add_vlm_arguments(parser)
     parser.add_argument(
+        "--cache",
+        type=Path,
+        default=None,
+        help="response cache (default OUT/cache.sqlite); one cache across strategies shares samples",
+    )
+    parser.add_argument(
         "--blur-bystanders", action="store_true", help="blur faces of non-focal people in clips"
     )
     from readtheroom.cli.flags import add_plugin_choice
@@ -96,6 +102,7 @@ def config_from_args(args: Any) -> EngineConfig:
         temperature=args.temperature,
         eta=args.eta,
         seed=args.seed,
+        cache_path=args.cache,
         blur_bystanders=args.blur_bystanders,
         policy=args.policy,
         gate=args.gate_kind,
@@ -131,8 +138,10 @@ def write_report(run_dir: Path) -> Path:
 def run(args: Any) -> int:
     from readtheroom.engine.run import run_many
     from readtheroom.engine.sources import plan_items
+    from readtheroom.stage2.reasoner import check_backend
 
     config = config_from_args(args)
+    check_backend(config.vlm, config.vlm_options)  # before perception: one line, exit 2
     split = None if args.split == "all" else args.split
     items = plan_items(args.recording, config, split=split, use_dataset_keypoints=args.pose is None)
 

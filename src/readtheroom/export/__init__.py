@@ -25,9 +25,9 @@ class Exported(Protocol):
     def path(self) -> Path: ...
 
 
-EXPORTERS: Registry[Exported] = Registry("export target")
-EXPORTERS.register_lazy("mcap", "readtheroom.export.mcap:write_mcap")
-EXPORTERS.register_lazy("rerun", "readtheroom.export.rerun:write_rrd")
+# Each target module registers its writer (``@EXPORTERS.register("mcap")``); the
+# registry imports the package's modules the first time a name is looked up.
+EXPORTERS: Registry[Exported] = Registry("export target", discover="readtheroom.export")
 
 
 def export_run(

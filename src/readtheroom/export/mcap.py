@@ -41,6 +41,7 @@ from rosbags.rosbag2.enums import StoragePlugin
 from rosbags.typesys.store import Typestore
 
 from readtheroom.errors import ExportError
+from readtheroom.export import EXPORTERS
 from readtheroom.export import foxglove_msgs as fm
 from readtheroom.export.scene import (
     ACTION_RGB,
@@ -216,6 +217,7 @@ def _types_of(records: Iterable[str]) -> dict[str, str]:
     return {t: kinds.get(t, "std_msgs/msg/Float64") for t in records}
 
 
+@EXPORTERS.register("mcap")
 def write_mcap(view: EpisodeView, out: str | os.PathLike[str]) -> McapExport:
     """Write the episode as a ROS 2 MCAP at ``out`` (replaced if it exists) and its
     Foxglove layout beside it."""

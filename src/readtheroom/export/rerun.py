@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from readtheroom.errors import ExportError, MissingExtraError
+from readtheroom.export import EXPORTERS
 from readtheroom.export.scene import (
     ACTION_RGB,
     COCO17_SKELETON,
@@ -183,6 +184,7 @@ def _thresholds(rr: Any, rec: Any, view: EpisodeView) -> None:
             rec.log(f"thresholds/{name}", rr.Scalars(float(value)))
 
 
+@EXPORTERS.register("rerun")
 def write_rrd(view: EpisodeView, out: str | os.PathLike[str]) -> RerunExport:
     """Write the episode as a Rerun recording at ``out`` (replaced if it exists)."""
     path = Path(out)

@@ -17,7 +17,7 @@ from typing import Any
 import pandas as pd
 
 from readtheroom.atomic import read_jsonl, write_jsonl
-from readtheroom.errors import FormatError, ReadTheRoomError
+from readtheroom.errors import ConfigError, FormatError, ReadTheRoomError
 from readtheroom.records import PreambleEvent
 from readtheroom.stage2.job import ClipJob, ClipReasoner, window_scores
 from readtheroom.stage2.reasoner import result_to_dict
@@ -51,6 +51,7 @@ class ReasonSummary:
     skipped: int = 0
     failed: list[tuple[str, str]] = field(default_factory=list)
     actions: dict[str, int] = field(default_factory=dict)
+    statuses: dict[str, int] = field(default_factory=dict)  # answered / deferred / failed
 
 
 async def reason_events(
@@ -92,6 +93,8 @@ async def reason_events(
                     blur_bystanders=blur_bystanders,
                 )
                 result = await reasoner.reason(clip, job.context(rows_in, flagged))
+            except ConfigError:
+                raise  # a bad key or model name fails every event alike: stop at the first
             except ReadTheRoomError as err:
                 log.error("event %s: %s", event.event_id, err)
                 summary.failed.append((event.event_id, str(err)))
@@ -102,6 +105,7 @@ async def reason_events(
             write_jsonl(calls_path, rows)  # after every event: an interrupted run resumes
             summary.done += 1
             summary.actions[result.action.value] = summary.actions.get(result.action.value, 0) + 1
+            summary.statuses[result.status.value] = summary.statuses.get(result.status.value, 0) + 1
     if not calls_path.exists():
         write_jsonl(calls_path, rows)
     return summary
