@@ -6,13 +6,15 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+HELP = "export a run to a ROS 2 MCAP (Foxglove) or a Rerun .rrd"
+
 
 def register(sub: Any) -> None:
     from readtheroom.export import EXPORTERS
 
     p: argparse.ArgumentParser = sub.add_parser(
         "export",
-        help="export a run to a ROS 2 MCAP (Foxglove) or a Rerun .rrd",
+        help=HELP,
         description="One episode of a run: frames, per-person boxes and COCO-17 keypoints, "
         "gaze probability and distance per person, triggers, VLM answers and decisions "
         "(docs/export.md).",
