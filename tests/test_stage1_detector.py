@@ -11,7 +11,7 @@ from sklearn.utils.estimator_checks import parametrize_with_checks
 from threadpoolctl import threadpool_limits
 
 from readtheroom.errors import NotFittedError, StageOneError
-from readtheroom.stage1 import GazeShiftDetector
+from readtheroom.stage1 import FEATURE_VERSION, GazeShiftDetector
 
 
 def data(n: int = 300, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -65,7 +65,7 @@ def test_save_load_roundtrip(tmp_path: Path) -> None:
     det.save(path, extra={"val_f1": 0.7})
     back = GazeShiftDetector.load(path)
     np.testing.assert_array_equal(back.predict_proba(x), det.predict_proba(x))
-    assert back.metadata_["feature_version"] == 1
+    assert back.metadata_["feature_version"] == FEATURE_VERSION == 2
     assert back.metadata_["fps"] == 15.0 and back.metadata_["window_s"] == 2.0
     assert back.metadata_["val_f1"] == 0.7 and "sklearn_version" in back.metadata_
     assert back.get_params() == det.get_params()

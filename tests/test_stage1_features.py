@@ -10,8 +10,14 @@ import pytest
 import stage1_synth
 from readtheroom.errors import StageOneError
 from readtheroom.records import KP
-from readtheroom.stage1 import FEATURE_NAMES, GateConfig, head_features, window_features
-from readtheroom.stage1.features import fill_gaps, head_pixel_features
+from readtheroom.stage1 import (
+    FEATURE_NAMES,
+    VIEW_FEATURE_NAMES,
+    GateConfig,
+    head_features,
+    window_features,
+)
+from readtheroom.stage1.features import fill_gaps, head_pixel_features, head_yaw_deg
 from readtheroom.stage1.windows import resample_track, track_windows
 
 
@@ -86,7 +92,7 @@ def test_window_features_by_hand() -> None:
     w[0, :, 0] = [0.0, 1.0, 3.0, 6.0]  # velocities 1, 2, 3
     w[0, :, 4] = [0.0, -1.0, -1.0, 1.0]  # velocities -1, 0, 2
     x = window_features(w)[0]
-    assert len(x) == len(FEATURE_NAMES) == 21
+    assert len(x) == len(FEATURE_NAMES) == 21 + len(VIEW_FEATURE_NAMES)
     names = dict(zip(FEATURE_NAMES, x, strict=True))
     assert names["left_ear_nose_x_vel_max"] == 3.0
     assert names["left_ear_nose_x_vel_min"] == 1.0
@@ -94,6 +100,47 @@ def test_window_features_by_hand() -> None:
     assert names["eye_separation_vel_max"] == 2.0
     assert names["eye_separation_vel_min"] == -1.0
     assert names["ear_symmetry_vel_std"] == 0.0
+
+
+def head_windows(yaw_deg: np.ndarray, pitch: np.ndarray, back: bool = False) -> np.ndarray:
+    """(1, W, 7) head features of a head with ears 0.75 to each side of its centre and
+    the nose 1.0 in front, at the given yaws; pitch is the ear-to-nose height."""
+    th = np.radians(yaw_deg)
+    side = -1.0 if back else 1.0  # seen from behind, the left ear is on the image's left
+    le = side * 0.75 * np.cos(th)
+    nose = np.sin(th)
+    w = np.zeros((1, len(th), 7))
+    w[0, :, 0], w[0, :, 2] = le - nose, -le - nose
+    w[0, :, 1] = w[0, :, 3] = pitch
+    w[0, :, 5] = np.abs(2 * le)
+    return w
+
+
+def test_head_yaw_estimate_and_its_direction_features() -> None:
+    toward = np.r_[np.full(15, 40.0), np.linspace(40.0, 2.0, 5), np.full(10, 2.0)]
+    flat = np.full(30, -0.3)
+    w = np.concatenate((head_windows(toward, flat), head_windows(toward[::-1], flat)))
+    assert head_yaw_deg(w[0])[[0, -1]] == pytest.approx([40.0, 2.0])
+    names = [dict(zip(FEATURE_NAMES, x, strict=True)) for x in window_features(w)]
+    assert names[0]["head_yaw_end_deg"] == pytest.approx(2.0)
+    assert names[0]["head_yaw_turn_deg"] == pytest.approx(38.0)
+    assert names[0]["head_yaw_fast_turn_deg"] == pytest.approx(38.0)  # 5 samples < 0.33 s
+    assert names[1]["head_yaw_end_deg"] == pytest.approx(40.0)
+    assert names[1]["head_yaw_turn_deg"] == pytest.approx(0.0)  # never above its end
+    assert names[0]["pitch_excursion"] == pytest.approx(0.0)
+    # seen from behind the same nose offset is a head turned away: 180 - yaw
+    assert np.abs(head_yaw_deg(head_windows(np.array([5.0]), np.array([0.0]), back=True)[0])) == (
+        pytest.approx([175.0])
+    )
+
+
+def test_pitch_features_measure_a_held_look_down() -> None:
+    pitch = np.full(30, -0.3)
+    pitch[5:20] = -0.7  # looked down for a second, then back
+    x = dict(zip(FEATURE_NAMES, window_features(head_windows(np.zeros(30), pitch))[0]))
+    assert x["pitch_excursion"] == pytest.approx(0.4)
+    assert x["pitch_away_frac"] == pytest.approx(15 / 30)
+    assert x["head_yaw_turn_deg"] == pytest.approx(0.0)
 
 
 def test_window_torso_scaling_uses_the_median() -> None:

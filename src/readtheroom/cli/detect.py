@@ -15,7 +15,11 @@ def register(sub: Any) -> None:
         description="Without --keypoints, runs perception (the default backend) first.",
     )
     parser.add_argument("recording", help="bag or video")
-    parser.add_argument("--model", required=True, help="detector from `readtheroom train`")
+    parser.add_argument(
+        "--model",
+        required=True,
+        help="detector: a file from `readtheroom train`, or a registered name (geometric)",
+    )
     parser.add_argument("--keypoints", help="keypoints Parquet of the recording (skips perception)")
     parser.add_argument("--out", required=True, help="events JSONL to write")
     parser.add_argument("--threshold", type=float, default=0.5, help="gaze probability threshold")
@@ -31,9 +35,10 @@ def register(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     from readtheroom.atomic import write_jsonl
     from readtheroom.formats import read_keypoints
-    from readtheroom.stage1 import GateConfig, GazeShiftDetector, detect_events
+    from readtheroom.stage1 import GateConfig, detect_events, load_detector
 
-    detector = GazeShiftDetector.load(args.model)
+    detector = load_detector(args.model)
+    print(f"detector: {detector.describe()}")
     if args.keypoints:
         keypoints = read_keypoints(args.keypoints)
     else:

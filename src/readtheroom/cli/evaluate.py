@@ -7,7 +7,13 @@ import importlib
 from typing import Any
 
 # Each module exposes ``register(subparsers)`` like the top-level command modules.
-EVAL_MODULES: tuple[str, ...] = ("eval_stage1", "eval_stage2", "eval_policies", "eval_decisions")
+EVAL_MODULES: tuple[str, ...] = (
+    "eval_stage1",
+    "eval_realdata",
+    "eval_stage2",
+    "eval_policies",
+    "eval_decisions",
+)
 
 
 def register(sub: Any) -> None:

@@ -90,6 +90,9 @@ def run(args: Any) -> int:
     from readtheroom.engine.sources import plan_items
 
     config = config_from_args(args)
+    from readtheroom.engine.engine import load_detector
+
+    print(f"detector: {load_detector(config.model_path).describe()}")  # loaded once, cached
     split = None if args.split == "all" else args.split
     items = plan_items(args.recording, config, split=split, use_dataset_keypoints=args.pose is None)
 

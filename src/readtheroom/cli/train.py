@@ -13,9 +13,15 @@ def register(sub: Any) -> None:
         help="train the Stage I gaze-shift detector on a dataset's annotations",
         description="Five-fold cross-validated grid search on the training days (F1), "
         "evaluated once on the test days. Needs only keypoints and annotations. Writes the "
-        "model (skops) and its metrics beside it (MODEL.metrics.json).",
+        "model (skops, recording what it was trained on) and its metrics beside it "
+        "(MODEL.metrics.json).",
     )
-    parser.add_argument("dataset", help="dataset folder (with dataset.json)")
+    parser.add_argument(
+        "dataset",
+        nargs="+",
+        help="dataset folder(s) with dataset.json; several are pooled (e.g. your own "
+        "annotated recordings and a simulated set), each split by its own days",
+    )
     parser.add_argument("--out", required=True, help="model file to write (.skops)")
     parser.add_argument(
         "--grid",
@@ -60,5 +66,6 @@ def run(args: argparse.Namespace) -> int:
     result.detector.save(out, extra={"val_f1": result.metrics["val_f1"], "metrics": result.metrics})
     write_json(metrics_path(out), result.metrics)
     print(result)
+    print(f"detector: {result.detector.describe()}")
     print(f"wrote {out} and {metrics_path(out)}")
     return 0

@@ -355,9 +355,9 @@ def decide_outcome(
 
 @functools.lru_cache(maxsize=4)
 def _load_detector_cached(path: str, mtime_ns: int) -> Any:
-    from readtheroom.stage1 import GazeShiftDetector
+    from readtheroom.stage1 import load_detector as load
 
-    return GazeShiftDetector.load(path)
+    return load(path)  # a detector file, or a registered name (geometric)
 
 
 def load_detector(path: Path) -> Any:

@@ -33,6 +33,7 @@ from readtheroom.stage1.baselines import distance_only_events, every_2s_calls
 from readtheroom.stage1.config import GateConfig
 from readtheroom.stage1.dataset import build_training_set, load_annotations
 from readtheroom.stage1.detector import GazeShiftDetector
+from readtheroom.stage1.features import N_FEATURES
 from readtheroom.stage1.gate import detect_events
 from readtheroom.stage1.training import classifier_metrics
 
@@ -283,7 +284,7 @@ def _num(v: float) -> float | None:
 
 
 class _Empty:
-    X = np.zeros((0, 21))
+    X = np.zeros((0, N_FEATURES))
     y = np.zeros(0, dtype=np.int64)
 
     def __len__(self) -> int:

@@ -4,6 +4,7 @@ Public API::
 
     head_features, window_features         # the paper's 7 head features, 21 statistics
     GazeShiftDetector                      # scikit-learn estimator (HistGradientBoosting)
+    DETECTORS, load_detector               # detectors by name (geometric) or file
     GateConfig, PreambleGate               # thresholds; streaming gate (update/reset/scores)
     detect_events, score_frames            # batch: same events as streaming
     build_training_set, train_detector     # windows from annotations; grid search
@@ -14,10 +15,13 @@ from readtheroom.stage1.baselines import distance_only_events, every_2s_calls
 from readtheroom.stage1.config import GateConfig
 from readtheroom.stage1.dataset import TrainingSet, build_training_set
 from readtheroom.stage1.detector import GazeShiftDetector
+from readtheroom.stage1.detectors import DETECTORS, Detector, load_detector
 from readtheroom.stage1.features import (
     FEATURE_NAMES,
     FEATURE_VERSION,
     HEAD_FEATURE_NAMES,
+    PAPER_FEATURE_NAMES,
+    VIEW_FEATURE_NAMES,
     head_features,
     window_features,
 )
@@ -25,9 +29,13 @@ from readtheroom.stage1.gate import PreambleGate, detect_events, score_frames
 from readtheroom.stage1.training import TrainResult, train_detector
 
 __all__ = [
+    "DETECTORS",
     "FEATURE_NAMES",
     "FEATURE_VERSION",
     "HEAD_FEATURE_NAMES",
+    "PAPER_FEATURE_NAMES",
+    "VIEW_FEATURE_NAMES",
+    "Detector",
     "GateConfig",
     "GazeShiftDetector",
     "PreambleGate",
@@ -38,6 +46,7 @@ __all__ = [
     "distance_only_events",
     "every_2s_calls",
     "head_features",
+    "load_detector",
     "score_frames",
     "train_detector",
     "window_features",

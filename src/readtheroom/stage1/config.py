@@ -23,6 +23,9 @@ class GateConfig:
     - ``min_valid_frac``: a feature needs this fraction of valid samples in a window to be
       used (else it is missing for the classifier; see features.py).
     - ``max_gap_s``: two samples of a track further apart than this are not interpolated.
+    - ``settle_s``: the head features of a track's first ``settle_s`` seconds, and of the
+      first ``settle_s`` after each gap over ``max_gap_s``, count as missing (the pose
+      estimator is still settling on the person; windows.settling).
     """
 
     window_s: float = 2.0
@@ -35,6 +38,7 @@ class GateConfig:
     min_valid_frac: float = 0.5
     max_gap_s: float = 0.3
     hysteresis_m: float = 0.15
+    settle_s: float = 0.4
 
     def __post_init__(self) -> None:
         for name in ("window_s", "near_m", "far_m", "fps", "max_gap_s"):
@@ -46,8 +50,10 @@ class GateConfig:
             )
         if not 0.0 <= self.threshold <= 1.0 or not 0.0 < self.min_valid_frac <= 1.0:
             raise ConfigError("GateConfig: threshold must be in [0, 1], min_valid_frac in (0, 1]")
-        if self.merge_s < 0 or self.hysteresis_m < 0 or self.min_conf < 0:
-            raise ConfigError("GateConfig: merge_s, hysteresis_m and min_conf must be >= 0")
+        if min(self.merge_s, self.hysteresis_m, self.min_conf, self.settle_s) < 0:
+            raise ConfigError(
+                "GateConfig: merge_s, hysteresis_m, min_conf and settle_s must be >= 0"
+            )
         if self.window_len < 3:
             raise ConfigError(
                 f"GateConfig: window_s * fps = {self.window_s * self.fps:g} samples; need >= 3"

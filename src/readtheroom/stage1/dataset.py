@@ -46,6 +46,18 @@ class TrainingSet:
     def __len__(self) -> int:
         return len(self.y)
 
+    @classmethod
+    def concat(cls, parts: Collection[TrainingSet]) -> TrainingSet:
+        """Windows of several datasets in one set (rows keep their episode ids)."""
+        items = list(parts)
+        return cls(
+            X=np.vstack([p.X for p in items]),
+            y=np.concatenate([p.y for p in items]),
+            day=np.concatenate([p.day for p in items]),
+            rows=pd.concat([p.rows for p in items], ignore_index=True),
+            skipped=sum(p.skipped for p in items),
+        )
+
     def select(self, days: Collection[int], extra: bool = True) -> TrainingSet:
         """The windows of ``days``; ``extra=False`` keeps only the paper's pairs."""
         m = np.isin(self.day, list(days))

@@ -222,6 +222,21 @@ class GazeShiftDetector(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
             out: npt.NDArray[np.float64] = self.model_.decision_function(a)
         return out
 
+    def describe(self) -> str:
+        """One line: what this detector is and what it was trained on (from its file)."""
+        meta: dict[str, Any] = getattr(self, "metadata_", {})
+        sources = meta.get("trained_on") or []
+        what = "; ".join(
+            f"{s.get('path', '?')} ({s.get('episodes', '?')} episodes, days {s.get('days', '?')})"
+            for s in sources
+        )
+        extra = meta.get("extra_negatives")
+        return (
+            f"gradient boosting, feature version {meta.get('feature_version', FEATURE_VERSION)}, "
+            f"trained on {what or 'unrecorded data'}"
+            + (f", {extra} extra negatives per positive" if extra is not None else "")
+        )
+
     # -- persistence ---------------------------------------------------------------
     def metadata(self) -> dict[str, Any]:
         return {
@@ -237,8 +252,14 @@ class GazeShiftDetector(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
         import skops.io as sio
 
         self._check(np.zeros((1, self.n_features_in_)))
+        # what it was trained on (set by train_detector), then the current code's facts
+        trained = {
+            k: v
+            for k, v in getattr(self, "metadata_", {}).items()
+            if k in ("trained_on", "extra_negatives")
+        }
         payload = {
-            "metadata": {**self.metadata(), **(extra or {})},
+            "metadata": {**trained, **self.metadata(), **(extra or {})},
             "params": self.get_params(),
             "classes": self.classes_,
             "model": self.model_,

@@ -41,7 +41,7 @@ from readtheroom.errors import StageOneError
 from readtheroom.records import KP
 
 # Bump whenever the numbers a model was trained on would change (saved with the model).
-FEATURE_VERSION = 1
+FEATURE_VERSION = 2
 
 HEAD_FEATURE_NAMES: tuple[str, ...] = (
     "left_ear_nose_x",
@@ -53,12 +53,31 @@ HEAD_FEATURE_NAMES: tuple[str, ...] = (
     "ear_symmetry",
 )
 STATS: tuple[str, ...] = ("max", "min", "std")
-FEATURE_NAMES: tuple[str, ...] = tuple(
+PAPER_FEATURE_NAMES: tuple[str, ...] = tuple(
     f"{name}_vel_{stat}" for stat in STATS for name in HEAD_FEATURE_NAMES
 )
+# Direction of the head's motion, not only its speed (see view_features): does the
+# window end on a frontal face, turned toward it from a less frontal one?
+VIEW_FEATURE_NAMES: tuple[str, ...] = (
+    "head_yaw_end_deg",
+    "head_yaw_turn_deg",
+    "head_yaw_fast_turn_deg",
+    "pitch_excursion",
+    "pitch_away_frac",
+    "pitch_fast_return",
+)
+FEATURE_NAMES: tuple[str, ...] = PAPER_FEATURE_NAMES + VIEW_FEATURE_NAMES
 N_HEAD = len(HEAD_FEATURE_NAMES)
 N_PX = N_HEAD + 1  # head_pixel_features columns: the seven, then the torso length
+N_PAPER = len(PAPER_FEATURE_NAMES)
 N_FEATURES = len(FEATURE_NAMES)
+# pitch_away_frac counts the samples whose pitch differs from the window's end by more
+# than this (ear-to-nose height in torso lengths; mediapipe holds a still face within
+# about +-0.005 frame to frame, a look down moves it by 0.04-0.07 on the real clips).
+PITCH_AWAY = 0.02
+# Ear half-separation over nose depth from the head's centre (7.5 cm / 10 cm, the
+# simulator's head and an adult's): converts the nose's offset between the ears to yaw.
+EAR_OVER_NOSE = 0.75
 
 # Torso length (shoulder to hip midpoint) over shoulder width: about 1.35 for adults
 # (1.36 measured with mediapipe on the two-girls clip, where both are visible).
@@ -228,7 +247,75 @@ def window_features(
     vel = np.diff(filled, axis=1)
     mean = seq_sum(vel) / vel.shape[1]
     std = np.sqrt(seq_sum((vel - mean[:, None, :]) ** 2) / vel.shape[1])
-    out = np.concatenate((vel.max(axis=1), vel.min(axis=1), std), axis=1)
-    out[~np.tile(usable, (1, len(STATS)))] = np.nan
+    stats = np.concatenate((vel.max(axis=1), vel.min(axis=1), std), axis=1)
+    stats[~np.tile(usable, (1, len(STATS)))] = np.nan
+    out = np.concatenate((stats, view_features(filled)), axis=1)
+    # the view features need both ears and the nose (the ear-to-nose features)
+    ears = usable[:, :4].all(axis=1) & usable[:, 5]
+    out[~ears, N_PAPER:] = np.nan
     out[(usable.sum(axis=1) < min_features) | no_scale] = np.nan
     return out
+
+
+def head_yaw_deg(filled: F64) -> F64:
+    """Head yaw estimate in degrees from the ear-to-nose vectors, ``(..., 7)`` -> ``(...)``.
+
+    The nose's offset from the midpoint of the ears, along the ear line, in half ear
+    separations, is ``s = (d / r) tan(yaw)`` for a head with the ears ``r`` to each side
+    of its centre and the nose ``d`` in front (7.5 and 10 cm); so ``yaw = atan(r s / d)``.
+    Measured along the ear line it ignores roll, and pitch moves the nose across that
+    line, not along it. Signed: > 0 is the nose toward the left ear (as labelled).
+    With ``l = le - nose`` and ``r = re - nose``:
+    ``s = -(|l|^2 - |r|^2) / |l - r|^2``.
+
+    Seen from behind, the left ear is on the image's left (facing the camera, on its
+    right): pose estimators label back views that way (mediapipe does on the real
+    clips, with full confidence), and the nose they place between the ears then reads
+    as a frontal face. Such a head is turned more than 90 deg away: ``180 - |yaw|``.
+    """
+    lx, ly, rx, ry = (filled[..., i] for i in range(4))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = -(lx * lx + ly * ly - rx * rx - ry * ry) / ((lx - rx) ** 2 + (ly - ry) ** 2)
+    yaw = np.degrees(np.arctan(EAR_OVER_NOSE * s))
+    out: F64 = np.where(lx - rx < 0.0, np.copysign(180.0, yaw) - yaw, yaw)
+    return out
+
+
+def view_features(filled: F64) -> F64:
+    """Six direction features of filled windows ``(n, W, 7)`` -> ``(n, 6)``.
+
+    Yaw is :func:`head_yaw_deg`; turning toward the camera brings its magnitude down.
+    Pitch is the ear-to-nose height (mean of both ears) in torso lengths (the ear
+    separation would shrink with yaw): its value for a frontal face differs from person
+    to person (about -0.01 to -0.15 on the real clips), so only its change inside the
+    window is used; and a look down and a look back up are the same change seen from
+    either end, so pitch tells how much the head moved, not which way.
+
+    - ``head_yaw_end_deg``: ``|yaw|`` over the window's last tenth (3 samples of 30);
+    - ``head_yaw_turn_deg``: the largest ``|yaw|`` before that, minus it (> 0: the head
+      turned toward the camera);
+    - ``head_yaw_fast_turn_deg``: the largest fall of ``|yaw|`` over a sixth of the
+      window (0.33 s): how fast it turned;
+    - ``pitch_excursion``: the largest distance of the pitch from its end value;
+    - ``pitch_away_frac``: the fraction of samples further than :data:`PITCH_AWAY` from
+      it (a nod is short, a look down held for a second is not);
+    - ``pitch_fast_return``: the largest approach of the pitch to its end value over a
+      sixth of the window.
+    """
+    length = filled.shape[1]
+    tail = max(2, length // 10)
+    lag = max(1, length // 6)
+    yaw = np.abs(head_yaw_deg(filled))
+    # a running median of 3 drops one-sample flips of the ears (the estimator's
+    # "abrupt, spurious changes" under occlusion), which would read as 50-80 deg turns
+    yaw[:, 1:-1] = np.median(np.stack((yaw[:, :-2], yaw[:, 1:-1], yaw[:, 2:])), axis=0)
+    yaw_end = seq_sum(yaw[:, -tail:]) / tail
+    turn = yaw[:, :-tail].max(axis=1) - yaw_end
+    fast = (yaw[:, :-lag] - yaw[:, lag:]).max(axis=1)
+    pitch = 0.5 * (filled[:, :, 1] + filled[:, :, 3])
+    pitch_end = seq_sum(pitch[:, -tail:]) / tail
+    dev = np.abs(pitch - pitch_end[:, None])
+    excursion = dev.max(axis=1)
+    away = seq_sum((dev > PITCH_AWAY).astype(np.float64)) / length
+    back = (dev[:, :-lag] - dev[:, lag:]).max(axis=1)
+    return np.column_stack((yaw_end, turn, fast, excursion, away, back))

@@ -209,7 +209,7 @@ def score_frames(
 class _Track:
     """One person's last grid rows, in a ring of ``4 W`` rows read as one contiguous slice."""
 
-    __slots__ = ("buf", "filled", "k", "pos", "state", "t", "v")
+    __slots__ = ("buf", "filled", "k", "pos", "segment_t", "state", "t", "v")
 
     def __init__(self, length: int) -> None:
         self.buf = np.full((4 * length, N_PX + 1), np.nan)  # 7 features, torso, distance
@@ -217,6 +217,7 @@ class _Track:
         self.filled = 0  # grid rows seen, capped at the window length
         self.k = 0  # grid index at or before the last sample
         self.t = -math.inf  # last sample time (-inf: no sample yet)
+        self.segment_t = -math.inf  # first sample since the track was (re)found
         self.v = np.full(N_PX + 1, np.nan)
         self.state = TriggerState()
 
@@ -278,6 +279,10 @@ class PreambleGate:
                 tr = self._tracks[tid] = _Track(length)
             if t1 <= tr.t:
                 continue  # repeated or out of order: the batch path drops it too
+            if tr.t == -math.inf or t1 - tr.t > cfg.max_gap_s:
+                tr.segment_t = t1  # born or found again: the pose is settling (windows.settling)
+            if t1 - tr.segment_t < cfg.settle_s - EPS_S:
+                values[i, :N_PX] = np.nan
             if tr.t == -math.inf:
                 ks = range(k_hi, k_hi + int(abs(k_hi / cfg.fps - t1) <= EPS_S))
             else:

@@ -96,8 +96,22 @@ def classifier_metrics(detector: GazeShiftDetector, test: TrainingSet) -> dict[s
     }
 
 
+DatasetLike = Dataset | str | os.PathLike[str]
+
+
+def _datasets(dataset: DatasetLike | Sequence[DatasetLike]) -> list[Dataset]:
+    many = (
+        list(dataset)
+        if isinstance(dataset, Sequence) and not isinstance(dataset, (str, Dataset))
+        else [dataset]
+    )
+    if not many:
+        raise StageOneError("train_detector: no dataset given")
+    return [d if isinstance(d, Dataset) else read_dataset(d) for d in many]
+
+
 def train_detector(
-    dataset: Dataset | str | os.PathLike[str],
+    dataset: DatasetLike | Sequence[DatasetLike],
     config: GateConfig | None = None,
     grid: Mapping[str, Sequence[Any]] | str = "small",
     train_days: Collection[int] | None = None,
@@ -107,26 +121,52 @@ def train_detector(
     n_jobs: int | None = None,
     seed: int = 0,
 ) -> TrainResult:
-    """Grid search on the training days, refit on all of them, score the test days."""
-    ds = dataset if isinstance(dataset, Dataset) else read_dataset(dataset)
+    """Grid search on the training days, refit on all of them, score the test days.
+
+    Several datasets (simulated and real recordings, each with its own manifest) are
+    pooled: each keeps its own day split (``train_days``/``test_days`` apply to every
+    one of them), so no day of any dataset is both trained and tested on.
+    ``metrics["trained_on"]`` records each dataset's path, episodes, days and windows.
+    """
+    datasets = _datasets(dataset)
     cfg = config or GateConfig()
     if isinstance(grid, str):
         if grid not in GRIDS:
             raise StageOneError(f"unknown grid {grid!r}; choose one of {', '.join(GRIDS)}")
         grid = GRIDS[grid]
-    d_train, d_test = split_days(ds)
-    tr_days = sorted(train_days) if train_days is not None else d_train
-    te_days = sorted(test_days) if test_days is not None else d_test
     t0 = time.perf_counter()
-    full = build_training_set(
-        ds, cfg, days=set(tr_days) | set(te_days), extra_negatives=extra_negatives, seed=seed
-    )
-    # The test windows follow the paper's protocol whatever the training used: each
-    # preamble and the 2 s before it, so the classifier figures stay comparable.
-    train, test = full.select(tr_days), full.select(te_days, extra=False)
+    trains: list[TrainingSet] = []
+    tests: list[TrainingSet] = []
+    trained_on: list[dict[str, Any]] = []
+    skipped = 0
+    for ds in datasets:
+        d_train, d_test = split_days(ds)
+        tr_days = sorted(train_days) if train_days is not None else d_train
+        te_days = sorted(test_days) if test_days is not None else d_test
+        full = build_training_set(
+            ds, cfg, days=set(tr_days) | set(te_days), extra_negatives=extra_negatives, seed=seed
+        )
+        # The test windows follow the paper's protocol whatever the training used: each
+        # preamble and the 2 s before it, so the classifier figures stay comparable.
+        tr, te = full.select(tr_days), full.select(te_days, extra=False)
+        trains.append(tr)
+        tests.append(te)
+        skipped += full.skipped
+        trained_on.append(
+            {
+                "path": str(ds.root),
+                "episodes": sum(1 for e in ds.episodes if e.day in set(tr_days)),
+                "days": tr_days,
+                "test_days": te_days,
+                "windows": len(tr),
+                "positives": int(tr.y.sum()),
+            }
+        )
+    train, test = TrainingSet.concat(trains), TrainingSet.concat(tests)
+    roots = ", ".join(str(d.root) for d in datasets)
     if len(np.unique(train.y)) < 2 or min(np.bincount(train.y)) < folds:
         raise StageOneError(
-            f"{ds.root}: training days {tr_days} give {len(train)} window(s) "
+            f"{roots}: the training days give {len(train)} window(s) "
             f"({int(train.y.sum())} positive); need at least {folds} of each class"
         )
     base = GazeShiftDetector(fps=cfg.fps, window_s=cfg.window_s, random_state=seed)
@@ -150,10 +190,17 @@ def train_detector(
         "train_positives": int(train.y.sum()),
         "extra_negatives": extra_negatives,
         "test_positives": int(test.y.sum()),
-        "skipped_intervals": full.skipped,
-        "train_days": tr_days,
-        "test_days": te_days,
+        "skipped_intervals": skipped,
+        "train_days": trained_on[0]["days"],
+        "test_days": trained_on[0]["test_days"],
+        "trained_on": trained_on,
         "fit_seconds": round(time.perf_counter() - t0, 2),
+    }
+    # kept with the model (saved in its file's metadata; describe() prints it)
+    det.metadata_ = {
+        **det.metadata(),
+        "trained_on": trained_on,
+        "extra_negatives": extra_negatives,
     }
     log.info("trained gaze-shift detector: %s", metrics)
     return TrainResult(det, metrics)

@@ -24,7 +24,14 @@ import pandas as pd
 from readtheroom.errors import StageOneError
 from readtheroom.formats.keypoints import keypoint_arrays
 from readtheroom.stage1.config import GateConfig
-from readtheroom.stage1.features import F64, N_PX, head_pixel_features, seq_sum, window_features
+from readtheroom.stage1.features import (
+    F64,
+    N_FEATURES,
+    N_PX,
+    head_pixel_features,
+    seq_sum,
+    window_features,
+)
 
 EPS_S = 1e-6
 I64 = npt.NDArray[np.int64]
@@ -56,10 +63,33 @@ def interpolate(
     return np.asarray(out, dtype=np.float64)
 
 
-def resample_track(t_s: F64, values: F64, fps: float, max_gap_s: float) -> tuple[I64, F64]:
+def settling(t_s: F64, max_gap_s: float, settle_s: float) -> npt.NDArray[np.bool_]:
+    """Samples within ``settle_s`` of the start of their track segment.
+
+    A segment starts at a track's first sample and at every sample more than
+    ``max_gap_s`` after its predecessor (the track was lost and found again). Pose
+    estimators re-initialise there: BlazePose's first frame comes from its detector's
+    coarse box, the next ones from the tracked landmarks, and the skeleton jumps by a
+    few percent of the torso in between; a window holding that jump scores like a head
+    turn, so a track fired by being born (docs/stage1.md, "Track births").
+    """
+    t = np.asarray(t_s, dtype=np.float64)
+    if settle_s <= 0.0 or len(t) == 0:
+        return np.zeros(len(t), dtype=np.bool_)
+    new = np.ones(len(t), dtype=bool)
+    new[1:] = (t[1:] - t[:-1]) > max_gap_s
+    start = np.maximum.accumulate(np.where(new, t, -np.inf))
+    out: npt.NDArray[np.bool_] = (t - start) < settle_s - EPS_S
+    return out
+
+
+def resample_track(
+    t_s: F64, values: F64, fps: float, max_gap_s: float, settle_s: float = 0.0, blank: int = 0
+) -> tuple[I64, F64]:
     """Grid indices and values ``(m, k)`` of one track's samples ``(n,)``, ``(n, k)``.
 
     Samples must be in time order; a sample not later than its predecessor is dropped.
+    The first ``blank`` columns of :func:`settling` samples are NaN (missing).
     """
     t = np.asarray(t_s, dtype=np.float64)
     v = np.asarray(values, dtype=np.float64)
@@ -67,6 +97,9 @@ def resample_track(t_s: F64, values: F64, fps: float, max_gap_s: float) -> tuple
     if len(t) > 1:
         keep[1:] = np.diff(np.maximum.accumulate(t)) > 0
     t, v = t[keep], v[keep]
+    if blank > 0 and settle_s > 0.0:
+        v = v.copy()
+        v[settling(t, max_gap_s, settle_s), :blank] = np.nan
     if len(t) == 0:
         return np.zeros(0, dtype=np.int64), np.zeros((0, v.shape[1]))
     khi = grid_index_at_or_before(t, fps)
@@ -150,9 +183,11 @@ def track_windows(
     out: list[TrackWindows] = []
     length = config.window_len
     for lo, hi in zip(np.r_[0, bounds], np.r_[bounds, len(tids)], strict=True):
-        ks, grid = resample_track(ts[lo:hi], values[lo:hi], config.fps, config.max_gap_s)
+        ks, grid = resample_track(
+            ts[lo:hi], values[lo:hi], config.fps, config.max_gap_s, config.settle_s, N_PX
+        )
         m = len(ks)
-        x = np.full((m, 21), np.nan)
+        x = np.full((m, N_FEATURES), np.nan)
         excluded = np.zeros(m, dtype=bool)
         mean_d = np.full(m, np.nan)
         if m >= length:
@@ -188,6 +223,7 @@ __all__ = [
     "grid_index_at_or_before",
     "interpolate",
     "resample_track",
+    "settling",
     "track_windows",
     "window_at",
 ]

@@ -1,0 +1,107 @@
+"""Keypoints of real clips at a chosen size, cached outside the repository.
+
+Pose estimation is the expensive part of a real-footage evaluation (seconds per second
+of 720p video on a laptop core), so each clip's keypoints are computed once per size
+and backend and kept as Parquet in a cache folder. The cache file's name carries the
+clip's name, size, byte length and modification time, so an edited clip is re-run.
+
+Sizes: ``"native"`` (the file's own frames) or ``"WxH"``: each frame is resized to fit
+inside ``W x H`` with its aspect ratio kept (a 640x480 webcam clip at "640x360" becomes
+480x360), never enlarged. Stretching a 4:3 or portrait clip to 16:9 would change the
+head geometry every Stage I feature is made of.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import re
+from collections.abc import Iterator
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pandas as pd
+
+from readtheroom.errors import ConfigError
+from readtheroom.formats import read_keypoints, write_keypoints
+from readtheroom.records import Frame
+
+log = logging.getLogger(__name__)
+
+NATIVE = "native"
+_SIZE = re.compile(r"^(\d+)x(\d+)$")
+
+
+def parse_size(size: str) -> tuple[int, int] | None:
+    """``"native"`` -> None, ``"640x360"`` -> (640, 360); anything else is a ConfigError."""
+    if size == NATIVE:
+        return None
+    m = _SIZE.match(size)
+    if not m or int(m[1]) < 16 or int(m[2]) < 16:
+        raise ConfigError(f"size {size!r}: use 'native' or WIDTHxHEIGHT, e.g. 640x360")
+    return int(m[1]), int(m[2])
+
+
+def fitted_size(width_px: int, height_px: int, box: tuple[int, int] | None) -> tuple[int, int]:
+    """The frame size of a ``width_px x height_px`` video fitted inside ``box``."""
+    if box is None:
+        return width_px, height_px
+    scale = min(box[0] / width_px, box[1] / height_px, 1.0)
+    return max(1, round(width_px * scale)), max(1, round(height_px * scale))
+
+
+class ResizedVideo:
+    """A video's frames fitted inside a box (a FrameSource for ``extract_keypoints``)."""
+
+    def __init__(self, path: Path, box: tuple[int, int] | None) -> None:
+        from readtheroom.recordings import open_recording
+
+        self.path = path
+        with open_recording(path) as rec:
+            self.fps = rec.fps
+            self.duration_s = rec.duration_s
+            self.frame_count = getattr(rec, "frame_count", None)
+            self.width_px, self.height_px = fitted_size(rec.width_px, rec.height_px, box)
+
+    def frames(self, start_s: float | None = None, end_s: float | None = None) -> Iterator[Frame]:
+        from readtheroom.recordings import open_recording
+
+        with open_recording(self.path) as rec:
+            for frame in rec.frames(start_s=start_s, end_s=end_s):
+                rgb = frame.rgb
+                if rgb.shape[1] != self.width_px or rgb.shape[0] != self.height_px:
+                    size = (self.width_px, self.height_px)
+                    rgb = np.asarray(cv2.resize(rgb, size, interpolation=cv2.INTER_AREA), np.uint8)
+                yield Frame(index=frame.index, t_s=frame.t_s, rgb=rgb)
+
+
+def cache_path(video: Path, size: str, backend: str, cache_dir: Path) -> Path:
+    st = video.stat()
+    return cache_dir / f"{video.stem}.{size}.{backend}.{st.st_size}-{int(st.st_mtime)}.parquet"
+
+
+def clip_keypoints(
+    video: str | os.PathLike[str],
+    size: str = NATIVE,
+    cache_dir: str | os.PathLike[str] | None = None,
+    backend: str = "mediapipe",
+) -> pd.DataFrame:
+    """Keypoints of ``video`` at ``size``; read from ``cache_dir`` when computed before."""
+    from readtheroom.perception import extract_keypoints
+
+    path = Path(video)
+    box = parse_size(size)
+    cached = cache_path(path, size, backend, Path(cache_dir)) if cache_dir is not None else None
+    if cached is not None and cached.is_file():
+        return read_keypoints(cached)
+    log.info("pose estimation on %s at %s (%s)", path.name, size, backend)
+    df = extract_keypoints(ResizedVideo(path, box), backend)
+    if cached is not None:
+        cached.parent.mkdir(parents=True, exist_ok=True)
+        write_keypoints(cached, df)
+        df = read_keypoints(cached)  # the same dtypes and attrs as a later cached read
+    return df
+
+
+__all__ = ["NATIVE", "ResizedVideo", "cache_path", "clip_keypoints", "fitted_size", "parse_size"]

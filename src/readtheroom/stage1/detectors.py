@@ -1,0 +1,41 @@
+"""Detectors by name or by file: the registry the CLI and the evaluations load from.
+
+``load_detector(spec)``: a registered name (``geometric``: training-free) builds that
+detector; anything else is a model file from ``readtheroom train`` (skops).
+Every detector has ``fps``, ``window_s`` and ``score_windows(X) -> probabilities`` over
+the window feature rows (:data:`readtheroom.stage1.features.FEATURE_NAMES`), and
+``describe()``: one line saying what it is and what it was trained on.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol
+
+from readtheroom.registry import Registry
+from readtheroom.stage1.features import F64
+
+
+class Detector(Protocol):
+    fps: float
+    window_s: float
+
+    def score_windows(self, x: F64) -> F64: ...
+
+    def describe(self) -> str: ...
+
+
+DETECTORS: Registry[Any] = Registry("Stage I detector")
+DETECTORS.register_lazy("geometric", "readtheroom.stage1.geometric:GeometricDetector")
+
+
+def load_detector(spec: str) -> Detector:
+    """A registered detector by name, else a detector file."""
+    if spec in DETECTORS:
+        det: Detector = DETECTORS.create(spec)
+        return det
+    from readtheroom.stage1.detector import GazeShiftDetector
+
+    return GazeShiftDetector.load(spec)
+
+
+__all__ = ["DETECTORS", "Detector", "load_detector"]
