@@ -52,6 +52,35 @@ def test_train_writes_model_and_metrics(model: Path, capsys: pytest.CaptureFixtu
     assert tn + fp + fn + tp == metrics["n_test"]
 
 
+def test_train_on_two_datasets_records_both(
+    dataset: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from readtheroom.sim import simulate
+
+    other = simulate(tmp_path / "sim2", days=5, episodes=12, seed=2, keypoints_only=True)
+    out = tmp_path / "two.skops"
+    argv = ["train", str(dataset), str(other.root), "--out", str(out), "--grid", "tiny"]
+    assert main([*argv, "--folds", "2"]) == 0
+    printed = capsys.readouterr().out
+    det = GazeShiftDetector.load(out)
+    sources = det.metadata_["trained_on"]
+    assert [s["path"] for s in sources] == [str(dataset), str(other.root)]
+    assert all(s["days"] == [2, 3, 4] and s["test_days"] == [1, 5] for s in sources)
+    metrics = json.loads(out.with_name("two.metrics.json").read_text())
+    assert metrics["n_train"] == sum(s["windows"] for s in sources)
+    # one line says what the detector was trained on, in train and in detect
+    line = det.describe()
+    assert str(dataset) in line and str(other.root) in line and line in printed
+    ep = read_dataset(dataset).split("test")[0]
+    kp = read_dataset(dataset).path(ep, "keypoints")
+    ev = tmp_path / "ev.jsonl"
+    assert (
+        main(["detect", str(kp), "--model", str(out), "--keypoints", str(kp), "--out", str(ev)])
+        == 0
+    )
+    assert f"detector: {line}" in capsys.readouterr().out
+
+
 def test_training_set_balancing(dataset: Path) -> None:
     ts = build_training_set(dataset, days=[2, 3, 4])
     assert set(ts.rows["day"]) <= {2, 3, 4}

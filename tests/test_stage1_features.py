@@ -137,7 +137,8 @@ def test_head_yaw_estimate_and_its_direction_features() -> None:
 def test_pitch_features_measure_a_held_look_down() -> None:
     pitch = np.full(30, -0.3)
     pitch[5:20] = -0.7  # looked down for a second, then back
-    x = dict(zip(FEATURE_NAMES, window_features(head_windows(np.zeros(30), pitch))[0]))
+    row = window_features(head_windows(np.zeros(30), pitch))[0]
+    x = dict(zip(FEATURE_NAMES, row, strict=True))
     assert x["pitch_excursion"] == pytest.approx(0.4)
     assert x["pitch_away_frac"] == pytest.approx(15 / 30)
     assert x["head_yaw_turn_deg"] == pytest.approx(0.0)

@@ -1,65 +1,45 @@
-"""A detector trained on simulated data, on real footage (../shared/realdata, README
-there): it fires near the left girl's head turns (about 2.75-5.9 s, +-0.5 s) in
-two_girls_turns.mp4 and never on woman_frontal.mp4 (near-frontal throughout).
+"""Stage I on real footage (../shared/realdata, labels.csv there), scored as
+`readtheroom eval realdata` scores it: a labelled turn toward the camera is hit when a
+gaze event triggers within the 2 s after it (+-0.5 s); every other event of a labelled
+person is a false alarm.
 
-Keypoints come from the mediapipe backend at 640x360 (the robot camera's working size,
-and the simulator's); they and the simulated training set are cached in the pytest
-cache folder (never in the repository), so later sessions skip that work.
+Keypoints come from the default pose backend (mediapipe) at each clip's native size,
+and for two_girls_turns also at 640x360 (the robot camera's working size); they and the
+simulated training set are cached in the pytest cache folder (never in the repository),
+so later sessions skip that work. Pose estimation is the slow part (docs/stage1.md,
+"Real footage": about 1-2 min per clip here on a cold cache).
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from pathlib import Path
 
-import cv2
 import pandas as pd
 import pytest
 
-from readtheroom.formats import read_keypoints, write_keypoints
-from readtheroom.records import Frame, TriggerKind
-from readtheroom.stage1 import GateConfig, GazeShiftDetector, detect_events, train_detector
+from readtheroom.evaluation.realdata import ClipResult, labels_by_clip, read_labels, score_clip
+from readtheroom.evaluation.realdata_keypoints import clip_keypoints
+from readtheroom.stage1 import GateConfig, GazeShiftDetector, load_detector, train_detector
 
 pytestmark = [pytest.mark.realdata, pytest.mark.slow]
 
 # The paper's best setting only: one fit per fold, no search (tests use tiny grids).
 PAPER_BEST = {"learning_rate": [0.1], "max_depth": [7], "max_iter": [100], "min_samples_leaf": [8]}
 
-
-class Downscaled:
-    """A video's frames resized to 640x360."""
-
-    def __init__(self, path: Path) -> None:
-        from readtheroom.recordings import open_recording
-
-        self.path = path
-        with open_recording(path) as rec:
-            self.fps = rec.fps
-            self.duration_s = rec.duration_s
-
-    def frames(self, start_s: float | None = None, end_s: float | None = None) -> Iterator[Frame]:
-        from readtheroom.recordings import open_recording
-
-        with open_recording(self.path) as rec:
-            for frame in rec.frames(start_s=start_s, end_s=end_s):
-                rgb = cv2.resize(frame.rgb, (640, 360), interpolation=cv2.INTER_AREA)
-                yield Frame(index=frame.index, t_s=frame.t_s, rgb=rgb)
+CLIPS = {
+    ("two_girls_turns.mp4", "native"),
+    ("two_girls_turns.mp4", "640x360"),
+    ("woman_frontal.mp4", "native"),
+    ("couple_head_tilts.gif", "native"),
+}
 
 
 @pytest.fixture(scope="session")
-def real_keypoints(realdata: Path, request: pytest.FixtureRequest) -> dict[str, pd.DataFrame]:
-    from readtheroom.perception import extract_keypoints
-
+def real_keypoints(
+    realdata: Path, request: pytest.FixtureRequest
+) -> dict[tuple[str, str], pd.DataFrame]:
     cache = Path(request.config.cache.mkdir("stage1_realdata"))
-    out = {}
-    for name in ("two_girls_turns", "woman_frontal"):
-        path = cache / f"{name}.640x360.mediapipe.parquet"
-        if not path.is_file():
-            write_keypoints(
-                path, extract_keypoints(Downscaled(realdata / f"{name}.mp4"), "mediapipe")
-            )
-        out[name] = read_keypoints(path)
-    return out
+    return {(c, s): clip_keypoints(realdata / c, s, cache) for c, s in sorted(CLIPS)}
 
 
 @pytest.fixture(scope="session")
@@ -71,23 +51,48 @@ def sim_detector(request: pytest.FixtureRequest) -> GazeShiftDetector:
     return train_detector(root, grid=PAPER_BEST, folds=2, extra_negatives=3).detector
 
 
-def test_fires_near_the_left_girls_turns(
-    real_keypoints: dict[str, pd.DataFrame], sim_detector: GazeShiftDetector
-) -> None:
-    df = real_keypoints["two_girls_turns"]
-    left = int(df.groupby("track_id")["nose_x"].median().idxmin())
-    events = [e for e in detect_events(df, sim_detector, GateConfig()) if e.track_id == left]
-    assert events, "no event for the left girl"
-    lo, hi = 2.75 - 0.5, 5.9 + 0.5
-    assert all(e.kind is TriggerKind.GAZE for e in events)
-    assert any(lo <= e.t_trigger_s <= hi for e in events)
-    # every event's 2 s window overlaps the turns: nothing fires while she faces the camera
-    assert all(e.t_end_s >= lo and e.t_start_s <= hi for e in events)
+def score(
+    realdata: Path, kp: dict[tuple[str, str], pd.DataFrame], clip: str, size: str, det: object
+) -> ClipResult:
+    labels = labels_by_clip(read_labels(realdata / "labels.csv"))[clip]
+    return score_clip(
+        kp[(clip, size)], labels, det, GateConfig(), clip=clip, size=size, detector_name="d"
+    )  # type: ignore[arg-type]
 
 
-def test_fires_nothing_on_a_frontal_face(
-    real_keypoints: dict[str, pd.DataFrame], sim_detector: GazeShiftDetector
+@pytest.mark.parametrize("size", ["native", "640x360"])
+def test_geometric_hits_the_left_girls_turn_and_nothing_else(
+    realdata: Path, real_keypoints: dict[tuple[str, str], pd.DataFrame], size: str
 ) -> None:
-    df = real_keypoints["woman_frontal"]
-    assert df["track_id"].nunique() >= 1 and len(df) > 300  # she is tracked throughout
-    assert detect_events(df, sim_detector, GateConfig()) == []
+    res = score(realdata, real_keypoints, "two_girls_turns.mp4", size, load_detector("geometric"))
+    assert res.turns == 2
+    hits = [e for e in res.events if e.outcome == "hit"]
+    assert [e.person for e in hits] == ["left girl"]  # her 50 deg turn back at 5.9-6.9 s
+    assert res.false_alarms == 0, [e.event.t_trigger_s for e in res.events]
+    # the right girl's slow return from about 16 deg (10 deg/s) is missed: docs/stage1.md
+    assert [lab.person for lab in res.missed] == ["right girl"]
+
+
+@pytest.mark.parametrize("clip", ["woman_frontal.mp4", "couple_head_tilts.gif"])
+def test_geometric_fires_nothing_on_frontal_faces_and_head_rolls(
+    realdata: Path, real_keypoints: dict[tuple[str, str], pd.DataFrame], clip: str
+) -> None:
+    kp = real_keypoints[(clip, "native")]
+    assert len(kp) > 100  # the people are tracked throughout
+    res = score(realdata, real_keypoints, clip, "native", load_detector("geometric"))
+    assert res.events == ()
+
+
+def test_sim_trained_boosting_at_native_size(
+    realdata: Path,
+    real_keypoints: dict[tuple[str, str], pd.DataFrame],
+    sim_detector: GazeShiftDetector,
+) -> None:
+    res = score(realdata, real_keypoints, "two_girls_turns.mp4", "native", sim_detector)
+    # no longer fires at the first window of the tracks (1.93 s: both girls are found
+    # at 0 s) and the left girl's turn back is hit; it still fires on the right girl's
+    # turn away (about 4.3 s): docs/stage1.md, "Real footage"
+    assert all(e.event.t_trigger_s > 2.5 for e in res.events)
+    assert [e.person for e in res.events if e.outcome == "hit"] == ["left girl"]
+    for clip in ("woman_frontal.mp4", "couple_head_tilts.gif"):
+        assert score(realdata, real_keypoints, clip, "native", sim_detector).events == ()

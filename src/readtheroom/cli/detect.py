@@ -17,8 +17,9 @@ def register(sub: Any) -> None:
     parser.add_argument("recording", help="bag or video")
     parser.add_argument(
         "--model",
-        required=True,
-        help="detector: a file from `readtheroom train`, or a registered name (geometric)",
+        default="geometric",
+        help="detector: a file from `readtheroom train`, or a registered name (default "
+        "%(default)s: training-free, the better one on real footage; docs/stage1.md)",
     )
     parser.add_argument("--keypoints", help="keypoints Parquet of the recording (skips perception)")
     parser.add_argument("--out", required=True, help="events JSONL to write")

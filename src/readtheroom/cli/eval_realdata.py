@@ -20,9 +20,8 @@ def register(sub: Any) -> None:
     parser.add_argument(
         "--model",
         action="append",
-        required=True,
-        help="detector: a file from `readtheroom train`, or a registered detector name; "
-        "repeat to compare (NAME=SPEC names a column)",
+        help="detector: a file from `readtheroom train`, or a registered detector name "
+        "(default geometric); repeat to compare (NAME=SPEC names a column)",
     )
     parser.add_argument("--labels", help="labels CSV (default CLIPS/labels.csv)")
     parser.add_argument("--out", required=True, help="output folder")
@@ -48,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
     from readtheroom.stage1 import GateConfig, load_detector
 
     detectors = {}
-    for spec in args.model:
+    for spec in args.model or ["geometric"]:
         name, _, target = spec.rpartition("=") if "=" in spec else ("", "", spec)
         det = load_detector(target)
         detectors[name or Path(target).stem] = det

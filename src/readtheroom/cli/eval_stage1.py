@@ -14,7 +14,9 @@ def register(sub: Any) -> None:
         "and the figures baselines.png, preamble_distances.png, glance_velocities.png.",
     )
     parser.add_argument("dataset", help="dataset folder (with dataset.json)")
-    parser.add_argument("--model", required=True, help="detector from `readtheroom train`")
+    parser.add_argument(
+        "--model", required=True, help="detector file from `readtheroom train`, or geometric"
+    )
     parser.add_argument("--out", required=True, help="output folder")
     parser.add_argument("--split", default="test", help="episodes to evaluate (default test)")
     parser.add_argument("--threshold", type=float, default=0.5, help="gaze probability threshold")
@@ -25,9 +27,10 @@ def register(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     from readtheroom.evaluation.stage1 import evaluate_stage1, write_stage1
     from readtheroom.formats import read_dataset
-    from readtheroom.stage1 import GateConfig, GazeShiftDetector
+    from readtheroom.stage1 import GateConfig, load_detector
 
-    detector = GazeShiftDetector.load(args.model)
+    detector = load_detector(args.model)
+    print(f"detector: {detector.describe()}")
     dataset = read_dataset(args.dataset)
     config = GateConfig(fps=detector.fps, window_s=detector.window_s, threshold=args.threshold)
     result = evaluate_stage1(dataset, detector, config, args.split, args.tolerance_s)

@@ -301,8 +301,10 @@ def evaluate_realdata(
     ``labels`` defaults to ``clips_dir/labels.csv``. Keypoints are cached per clip and
     size in ``cache_dir`` (pose estimation runs once; None: no cache).
     """
-    from readtheroom.evaluation.realdata_keypoints import clip_keypoints
+    from readtheroom.evaluation.realdata_keypoints import clip_keypoints, parse_size
 
+    for size in sizes:
+        parse_size(size)  # a bad size fails before any pose estimation
     root = Path(clips_dir)
     if labels is None:
         rows = read_labels(root / "labels.csv")

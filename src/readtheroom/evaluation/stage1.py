@@ -32,7 +32,7 @@ from readtheroom.records import PreambleEvent, TriggerKind
 from readtheroom.stage1.baselines import distance_only_events, every_2s_calls
 from readtheroom.stage1.config import GateConfig
 from readtheroom.stage1.dataset import build_training_set, load_annotations
-from readtheroom.stage1.detector import GazeShiftDetector
+from readtheroom.stage1.detectors import Detector
 from readtheroom.stage1.features import N_FEATURES
 from readtheroom.stage1.gate import detect_events
 from readtheroom.stage1.training import classifier_metrics
@@ -211,7 +211,7 @@ def preamble_distances(
 
 def evaluate_stage1(
     dataset: Dataset | str | os.PathLike[str],
-    detector: GazeShiftDetector,
+    detector: Detector,
     config: GateConfig | None = None,
     split: str = "test",
     tolerance_s: float = 1.0,
@@ -298,7 +298,7 @@ def write_stage1(
     result: Stage1Result,
     out_dir: str | os.PathLike[str],
     dataset: Dataset | None = None,
-    detector: GazeShiftDetector | None = None,
+    detector: Detector | None = None,
     config: GateConfig | None = None,
 ) -> list[Path]:
     """metrics.json, episodes.csv, events_*.jsonl, comparison.md and the three figures."""

@@ -16,7 +16,7 @@ from readtheroom.formats.keypoints import keypoint_arrays, read_keypoints
 from readtheroom.formats.manifest import Dataset, EpisodeEntry
 from readtheroom.records import PreambleEvent, TriggerKind
 from readtheroom.stage1.config import GateConfig
-from readtheroom.stage1.detector import GazeShiftDetector
+from readtheroom.stage1.detectors import Detector
 from readtheroom.stage1.features import HEAD_FEATURE_NAMES, N_HEAD, head_pixel_features
 from readtheroom.stage1.windows import resample_track
 
@@ -127,7 +127,7 @@ def _velocities(
 def plot_glance(
     result: Stage1Result,
     dataset: Dataset,
-    detector: GazeShiftDetector,
+    detector: Detector,
     config: GateConfig | None,
     path: str | os.PathLike[str],
 ) -> Path | None:

@@ -38,7 +38,7 @@ class GateConfig:
     min_valid_frac: float = 0.5
     max_gap_s: float = 0.3
     hysteresis_m: float = 0.15
-    settle_s: float = 0.4
+    settle_s: float = 0.6
 
     def __post_init__(self) -> None:
         for name in ("window_s", "near_m", "far_m", "fps", "max_gap_s"):

@@ -32,7 +32,7 @@ YAW_FAST = FEATURE_NAMES.index("head_yaw_fast_turn_deg")
 class GeometricDetector:
     frontal_deg: float = 10.0
     turn_deg: float = 15.0
-    fast_turn_deg: float = 8.0
+    fast_turn_deg: float = 10.0
     sharpness: float = 1.0  # logistic slope per degree of margin
     fps: float = 15.0
     window_s: float = 2.0
@@ -54,6 +54,11 @@ class GeometricDetector:
         with np.errstate(over="ignore", invalid="ignore"):
             p = 1.0 / (1.0 + np.exp(-self.sharpness * margin))
         return np.where(np.isnan(margin), 0.0, p)
+
+    def predict_proba(self, x: F64) -> F64:
+        """Both columns, like a scikit-learn classifier (for the classifier metrics)."""
+        p = self.score_windows(x)
+        return np.column_stack((1.0 - p, p))
 
     def describe(self) -> str:
         return (

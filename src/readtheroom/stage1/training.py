@@ -20,6 +20,7 @@ from readtheroom.formats.manifest import Dataset, read_dataset
 from readtheroom.stage1.config import GateConfig
 from readtheroom.stage1.dataset import TrainingSet, build_training_set
 from readtheroom.stage1.detector import GazeShiftDetector
+from readtheroom.stage1.detectors import Detector
 
 log = logging.getLogger(__name__)
 
@@ -74,7 +75,7 @@ def split_days(dataset: Dataset) -> tuple[list[int], list[int]]:
     return train, test
 
 
-def classifier_metrics(detector: GazeShiftDetector, test: TrainingSet) -> dict[str, Any]:
+def classifier_metrics(detector: Detector, test: TrainingSet) -> dict[str, Any]:
     if len(test) == 0:
         return {
             "test_f1": float("nan"),
