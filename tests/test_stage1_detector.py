@@ -58,6 +58,18 @@ def test_unfitted_use_raises() -> None:
         GazeShiftDetector().predict_proba(np.zeros((1, 21)))
 
 
+def test_paper_features_use_the_first_21_columns_only() -> None:
+    x, y = data()
+    wide = np.column_stack((x, np.random.default_rng(3).normal(size=(len(x), 5))))
+    det = GazeShiftDetector(max_iter=10, paper_features=True).fit(wide, y)
+    assert det.n_features_in_ == 26 and det.model_.n_features_in_ == 21
+    other = wide.copy()
+    other[:, 21:] = 0.0  # the direction features do not matter to it
+    np.testing.assert_array_equal(det.predict_proba(other), det.predict_proba(wide))
+    np.testing.assert_array_equal(det.score_windows(other), det.predict_proba(wide)[:, 1])
+    assert "paper's 21 features only" in det.describe()
+
+
 def test_save_load_roundtrip(tmp_path: Path) -> None:
     x, y = data()
     det = GazeShiftDetector(max_iter=20, fps=15.0, window_s=2.0).fit(x, y)

@@ -37,6 +37,12 @@ def register(sub: Any) -> None:
         help="random preamble-free windows per positive, beyond the one just before it "
         "(default 3; 0: the paper's set exactly)",
     )
+    parser.add_argument(
+        "--paper-features",
+        action="store_true",
+        help="the paper's 21 velocity statistics only, without the direction features "
+        "(with --extra-negatives 0: the paper's training exactly)",
+    )
     parser.add_argument("--train-days", type=int, nargs="+", help="default: the train split")
     parser.add_argument("--test-days", type=int, nargs="+", help="default: the test split")
     parser.add_argument("--jobs", type=int, default=None, help="parallel grid-search fits")
@@ -61,6 +67,7 @@ def run(args: argparse.Namespace) -> int:
         extra_negatives=args.extra_negatives,
         n_jobs=args.jobs,
         seed=args.seed,
+        paper_features=args.paper_features,
     )
     out = Path(args.out)
     result.detector.save(out, extra={"val_f1": result.metrics["val_f1"], "metrics": result.metrics})

@@ -34,7 +34,7 @@ from threadpoolctl import threadpool_limits
 
 from readtheroom.atomic import atomic_open
 from readtheroom.errors import NotFittedError, StageOneError
-from readtheroom.stage1.features import FEATURE_NAMES, FEATURE_VERSION
+from readtheroom.stage1.features import FEATURE_NAMES, FEATURE_VERSION, N_PAPER
 
 log = logging.getLogger(__name__)
 
@@ -135,6 +135,7 @@ class GazeShiftDetector(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
         random_state: int | None = 0,
         fps: float = 15.0,
         window_s: float = 2.0,
+        paper_features: bool = False,
     ) -> None:
         self.learning_rate = learning_rate
         self.max_depth = max_depth
@@ -144,6 +145,7 @@ class GazeShiftDetector(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
         self.random_state = random_state
         self.fps = fps
         self.window_s = window_s
+        self.paper_features = paper_features
 
     def fit(self, x: Any, y: Any) -> GazeShiftDetector:
         x, y = validate_data(self, x, y, ensure_all_finite="allow-nan", dtype=np.float64)
@@ -156,7 +158,7 @@ class GazeShiftDetector(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
         # A few hundred windows: OpenMP threads cost more than they save (and thrash
         # when the machine is busy), so fit on one thread.
         with threadpool_limits(1, user_api="openmp"):
-            self.model_ = self._estimator().fit(x, y)
+            self.model_ = self._estimator().fit(self._columns(x), y)
         self.n_iter_ = int(self.model_.n_iter_)
         self._pack()
         return self
@@ -180,6 +182,13 @@ class GazeShiftDetector(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
     def _pack(self) -> None:
         self.forest_ = PackedForest.from_model(self.model_) if len(self.classes_) == 2 else None
 
+    def _columns(self, x: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        """The paper's 21 velocity statistics only, with ``paper_features`` (the window
+        rows carry the direction features after them; features.FEATURE_NAMES)."""
+        if self.paper_features and x.shape[1] > N_PAPER:
+            return np.ascontiguousarray(x[:, :N_PAPER])
+        return x
+
     def _check(self, x: Any) -> npt.NDArray[np.float64]:
         try:
             check_is_fitted(self)
@@ -190,7 +199,7 @@ class GazeShiftDetector(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
         out: npt.NDArray[np.float64] = validate_data(
             self, x, reset=False, ensure_all_finite="allow-nan", dtype=np.float64
         )
-        return out
+        return self._columns(out)
 
     def predict_proba(self, x: Any) -> npt.NDArray[np.float64]:
         a = self._check(x)
@@ -212,7 +221,7 @@ class GazeShiftDetector(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
             return self.predict_proba(x)[:, 1]
         if x.shape[0] == 0:
             return np.zeros(0)
-        return forest.proba(x)[:, 1]
+        return forest.proba(self._columns(x))[:, 1]
 
     def decision_function(self, x: Any) -> npt.NDArray[np.float64]:
         a = self._check(x)
@@ -231,8 +240,10 @@ class GazeShiftDetector(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
             for s in sources
         )
         extra = meta.get("extra_negatives")
+        paper = " (the paper's 21 features only)" if self.paper_features else ""
         return (
-            f"gradient boosting, feature version {meta.get('feature_version', FEATURE_VERSION)}, "
+            f"gradient boosting, feature version {meta.get('feature_version', FEATURE_VERSION)}"
+            f"{paper}, "
             f"trained on {what or 'unrecorded data'}"
             + (f", {extra} extra negatives per positive" if extra is not None else "")
         )

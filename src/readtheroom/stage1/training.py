@@ -121,6 +121,7 @@ def train_detector(
     extra_negatives: int = DEFAULT_EXTRA_NEGATIVES,
     n_jobs: int | None = None,
     seed: int = 0,
+    paper_features: bool = False,
 ) -> TrainResult:
     """Grid search on the training days, refit on all of them, score the test days.
 
@@ -170,7 +171,9 @@ def train_detector(
             f"{roots}: the training days give {len(train)} window(s) "
             f"({int(train.y.sum())} positive); need at least {folds} of each class"
         )
-    base = GazeShiftDetector(fps=cfg.fps, window_s=cfg.window_s, random_state=seed)
+    base = GazeShiftDetector(
+        fps=cfg.fps, window_s=cfg.window_s, random_state=seed, paper_features=paper_features
+    )
     search = GridSearchCV(
         base,
         {k: list(v) for k, v in grid.items()},
