@@ -134,6 +134,16 @@ def test_head_yaw_estimate_and_its_direction_features() -> None:
     )
 
 
+def test_a_mirrored_skeleton_is_not_a_turn() -> None:
+    # seen from behind (yaw 170 deg), then the estimator swaps left and right in one
+    # frame and the head reads 5 deg: no head turns 165 deg in 1/15 s
+    back = head_windows(np.full(15, 10.0), np.full(15, -0.3), back=True)
+    front = head_windows(np.full(15, 5.0), np.full(15, -0.3))
+    x = dict(zip(FEATURE_NAMES, window_features(np.concatenate((back, front), 1))[0], strict=True))
+    assert x["head_yaw_end_deg"] == pytest.approx(5.0)
+    assert x["head_yaw_turn_deg"] == 0.0 and x["head_yaw_fast_turn_deg"] == 0.0
+
+
 def test_pitch_features_measure_a_held_look_down() -> None:
     pitch = np.full(30, -0.3)
     pitch[5:20] = -0.7  # looked down for a second, then back

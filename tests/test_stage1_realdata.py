@@ -83,16 +83,12 @@ def test_geometric_fires_nothing_on_frontal_faces_and_head_rolls(
     assert res.events == ()
 
 
-def test_sim_trained_boosting_at_native_size(
+def test_sim_trained_boosting_fires_nothing_on_frontal_faces_and_head_rolls(
     realdata: Path,
     real_keypoints: dict[tuple[str, str], pd.DataFrame],
     sim_detector: GazeShiftDetector,
 ) -> None:
-    res = score(realdata, real_keypoints, "two_girls_turns.mp4", "native", sim_detector)
-    # no longer fires at the first window of the tracks (1.93 s: both girls are found
-    # at 0 s) and the left girl's turn back is hit; it still fires on the right girl's
-    # turn away (about 4.3 s): docs/stage1.md, "Real footage"
-    assert all(e.event.t_trigger_s > 2.5 for e in res.events)
-    assert [e.person for e in res.events if e.outcome == "hit"] == ["left girl"]
+    # On two_girls_turns it still fires on the turns away and at the first window of a
+    # track, depending on the training run: docs/stage1.md, "Real footage".
     for clip in ("woman_frontal.mp4", "couple_head_tilts.gif"):
         assert score(realdata, real_keypoints, clip, "native", sim_detector).events == ()

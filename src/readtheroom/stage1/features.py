@@ -78,6 +78,10 @@ PITCH_AWAY = 0.02
 # Ear half-separation over nose depth from the head's centre (7.5 cm / 10 cm, the
 # simulator's head and an adult's): converts the nose's offset between the ears to yaw.
 EAR_OVER_NOSE = 0.75
+# The largest change of head yaw between two grid points that a head can make (60 deg in
+# 1/15 s is 900 deg/s; human head saccades peak at a few hundred); larger is the pose
+# estimator swapping left and right (view_features).
+MAX_YAW_STEP_DEG = 60.0
 
 # Torso length (shoulder to hip midpoint) over shoulder width: about 1.35 for adults
 # (1.36 measured with mediapipe on the two-girls clip, where both are visible).
@@ -310,8 +314,17 @@ def view_features(filled: F64) -> F64:
     # "abrupt, spurious changes" under occlusion), which would read as 50-80 deg turns
     yaw[:, 1:-1] = np.median(np.stack((yaw[:, :-2], yaw[:, 1:-1], yaw[:, 2:])), axis=0)
     yaw_end = seq_sum(yaw[:, -tail:]) / tail
-    turn = yaw[:, :-tail].max(axis=1) - yaw_end
-    fast = (yaw[:, :-lag] - yaw[:, lag:]).max(axis=1)
+    # A head does not turn MAX_YAW_STEP_DEG in one grid step (900 deg/s at 15 fps): such
+    # a step is the estimator relabelling the skeleton (mediapipe mirrors a back view
+    # into a front view in one frame) and re-settling, like a new track (windows.settling),
+    # so turns count from 0.6 s (3/10 of the window) after the last such step.
+    step = np.abs(np.diff(yaw, axis=1)) > MAX_YAW_STEP_DEG
+    after = np.max(np.where(step, np.arange(1, length) + (3 * length) // 10, 0), axis=1)
+    kept = np.where(np.arange(length)[None, :] >= after[:, None], yaw, -np.inf)
+    turn = kept[:, :-tail].max(axis=1) - yaw_end
+    fast = (kept[:, :-lag] - yaw[:, lag:]).max(axis=1)
+    # nothing left before the end: no turn to measure
+    turn, fast = np.where(np.isinf(turn), 0.0, turn), np.where(np.isinf(fast), 0.0, fast)
     pitch = 0.5 * (filled[:, :, 1] + filled[:, :, 3])
     pitch_end = seq_sum(pitch[:, -tail:]) / tail
     dev = np.abs(pitch - pitch_end[:, None])
