@@ -11,7 +11,7 @@ from sklearn.utils.estimator_checks import parametrize_with_checks
 from threadpoolctl import threadpool_limits
 
 from readtheroom.errors import NotFittedError, StageOneError
-from readtheroom.stage1 import GazeShiftDetector
+from readtheroom.stage1 import FEATURE_VERSION, GazeShiftDetector
 
 
 def data(n: int = 300, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -58,6 +58,18 @@ def test_unfitted_use_raises() -> None:
         GazeShiftDetector().predict_proba(np.zeros((1, 21)))
 
 
+def test_paper_features_use_the_first_21_columns_only() -> None:
+    x, y = data()
+    wide = np.column_stack((x, np.random.default_rng(3).normal(size=(len(x), 5))))
+    det = GazeShiftDetector(max_iter=10, paper_features=True).fit(wide, y)
+    assert det.n_features_in_ == 26 and det.model_.n_features_in_ == 21
+    other = wide.copy()
+    other[:, 21:] = 0.0  # the direction features do not matter to it
+    np.testing.assert_array_equal(det.predict_proba(other), det.predict_proba(wide))
+    np.testing.assert_array_equal(det.score_windows(other), det.predict_proba(wide)[:, 1])
+    assert "paper's 21 features only" in det.describe()
+
+
 def test_save_load_roundtrip(tmp_path: Path) -> None:
     x, y = data()
     det = GazeShiftDetector(max_iter=20, fps=15.0, window_s=2.0).fit(x, y)
@@ -65,7 +77,7 @@ def test_save_load_roundtrip(tmp_path: Path) -> None:
     det.save(path, extra={"val_f1": 0.7})
     back = GazeShiftDetector.load(path)
     np.testing.assert_array_equal(back.predict_proba(x), det.predict_proba(x))
-    assert back.metadata_["feature_version"] == 1
+    assert back.metadata_["feature_version"] == FEATURE_VERSION == 2
     assert back.metadata_["fps"] == 15.0 and back.metadata_["window_s"] == 2.0
     assert back.metadata_["val_f1"] == 0.7 and "sklearn_version" in back.metadata_
     assert back.get_params() == det.get_params()

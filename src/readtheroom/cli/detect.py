@@ -19,7 +19,12 @@ def register(sub: Any) -> None:
         description="Without --keypoints, runs perception (the --pose backend) first.",
     )
     parser.add_argument("recording", help="bag or video")
-    add_detector_argument(parser)
+    add_detector_argument(
+        parser,
+        default="geometric",
+        help="detector: a file from `readtheroom train`, or a registered name (default "
+        "%(default)s: training-free, the better one on real footage; docs/stage1.md)",
+    )
     pose = parser.add_mutually_exclusive_group()
     add_pose_argument(pose, default=None)
     pose.add_argument("--keypoints", help="keypoints Parquet of the recording (skips perception)")
@@ -37,7 +42,7 @@ def register(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     from readtheroom.atomic import write_jsonl
     from readtheroom.formats import read_keypoints
-    from readtheroom.stage1 import GateConfig, GazeShiftDetector, detect_events
+    from readtheroom.stage1 import GateConfig, detect_events, load_detector
 
     keypoints = read_keypoints(args.keypoints) if args.keypoints else None
     if args.keypoints and not Path(args.recording).exists():
@@ -47,7 +52,8 @@ def run(args: argparse.Namespace) -> int:
         raise RecordingError(
             f"{args.recording}: recording not found; give the recording the keypoints came from"
         )
-    detector = GazeShiftDetector.load(args.detector)  # before perception, which takes long
+    detector = load_detector(str(args.detector))  # before perception, which takes long
+    print(f"detector: {detector.describe()}")
     if keypoints is None:
         from readtheroom.perception import DEFAULT_BACKEND, extract_keypoints
 

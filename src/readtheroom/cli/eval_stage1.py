@@ -27,9 +27,10 @@ def register(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     from readtheroom.evaluation.stage1 import evaluate_stage1, write_stage1
     from readtheroom.formats import read_dataset
-    from readtheroom.stage1 import GateConfig, GazeShiftDetector
+    from readtheroom.stage1 import GateConfig, load_detector
 
-    detector = GazeShiftDetector.load(args.detector)
+    detector = load_detector(str(args.detector))
+    print(f"detector: {detector.describe()}")
     dataset = read_dataset(args.dataset)
     config = GateConfig(fps=detector.fps, window_s=detector.window_s, threshold=args.threshold)
     result = evaluate_stage1(dataset, detector, config, args.split, args.tolerance_s)

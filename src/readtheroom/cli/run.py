@@ -16,18 +16,26 @@ if TYPE_CHECKING:
 HELP = "run the pipeline on a recording, a folder or a dataset"
 
 
-def add_detector_argument(parser: argparse.ArgumentParser, *, required: bool = True) -> None:
-    """``--detector model.skops`` (``--model`` before it was renamed)."""
+def add_detector_argument(
+    parser: argparse.ArgumentParser,
+    *,
+    default: str | None = None,
+    help: str = "gaze-shift detector: a file from `readtheroom train` (.skops), or a "
+    "registered name (geometric: training-free)",
+) -> None:
+    """``--detector`` (``--model`` before it was renamed); required unless it has a
+    default."""
     from readtheroom.cli.flags import add_renamed
 
     add_renamed(
         parser,
         "--detector",
         "--model",
-        required=required,
+        required=default is None,
+        default=default,
         type=Path,
-        metavar="MODEL",
-        help="gaze-shift detector from `readtheroom train` (.skops)",
+        metavar="DETECTOR",
+        help=help,
     )
 
 
@@ -142,6 +150,9 @@ def run(args: Any) -> int:
 
     config = config_from_args(args)
     check_backend(config.vlm, config.vlm_options)  # before perception: one line, exit 2
+    from readtheroom.engine.engine import load_detector
+
+    print(f"detector: {load_detector(config.model_path).describe()}")  # loaded once, cached
     split = None if args.split == "all" else args.split
     items = plan_items(args.recording, config, split=split, use_dataset_keypoints=args.pose is None)
 

@@ -9,22 +9,28 @@ from pathlib import Path
 from typing import Any
 
 HELP = "train the Stage I gaze-shift detector (or, `train decisions`, the decision model)"
+WHAT = ("detector", "decisions")
 
 
 def register(sub: Any) -> None:
     parser: argparse.ArgumentParser = sub.add_parser(
         "train",
-        usage="readtheroom train [detector | decisions] DATASET --out FILE [options]",
+        usage="readtheroom train [detector | decisions] DATASET [DATASET ...] --out FILE [options]",
         help=HELP,
-        description="`train DATASET` (or `train detector DATASET`): five-fold "
+        description="`train DATASET [DATASET ...]` (or `train detector ...`): five-fold "
         "cross-validated grid search on the training days (F1), evaluated once on the test "
-        "days. Needs only keypoints and annotations. Writes the model (skops) and its "
-        "metrics beside it (MODEL.metrics.json). `train decisions DATASET --detector "
+        "days. Needs only keypoints and annotations. Several datasets are pooled (e.g. your "
+        "own annotated recordings and a simulated set), each split by its own days. Writes "
+        "the model (skops, recording what it was trained on) and its metrics beside it "
+        "(MODEL.metrics.json). `train decisions DATASET --detector "
         "MODEL`: fit the decision model (calibrators, sensors, transitions) on the train "
         "split's Stage II answers (the keypoint heuristic) and write decision_model.json.",
     )
     parser.add_argument(
-        "dataset", nargs="+", metavar="DATASET", help="[detector | decisions] dataset folder"
+        "dataset",
+        nargs="+",
+        metavar="DATASET",
+        help="[detector | decisions] then dataset folder(s) with dataset.json",
     )
     parser.add_argument("--out", required=True, help="file to write (.skops, or .json)")
     parser.add_argument(
@@ -47,6 +53,12 @@ def register(sub: Any) -> None:
         help="random preamble-free windows per positive, beyond the one just before it "
         "(default 3; 0: the paper's set exactly)",
     )
+    parser.add_argument(
+        "--paper-features",
+        action="store_true",
+        help="the paper's 21 velocity statistics only, without the direction features "
+        "(with --extra-negatives 0: the paper's training exactly)",
+    )
     parser.add_argument("--train-days", type=int, nargs="+", help="default: the train split")
     parser.add_argument("--test-days", type=int, nargs="+", help="default: the test split")
     parser.add_argument("--jobs", type=int, default=None, help="parallel grid-search fits")
@@ -61,14 +73,16 @@ def metrics_path(model: Path) -> Path:
 def run(args: argparse.Namespace) -> int:
     from readtheroom.errors import ConfigError
 
-    what, dataset = ("detector", args.dataset[0]) if len(args.dataset) == 1 else args.dataset[:2]
-    if len(args.dataset) > 2 or what not in ("detector", "decisions"):
-        raise ConfigError(
-            f"train {' '.join(args.dataset)}: expected `train [detector | decisions] DATASET`"
-        )
+    # A leading `detector` or `decisions` names what to train; the rest are datasets.
+    what = args.dataset[0] if args.dataset[0] in WHAT else "detector"
+    datasets = args.dataset[1:] if args.dataset[0] in WHAT else args.dataset
+    if not datasets:
+        raise ConfigError(f"train {what}: give a DATASET folder")
     if what == "decisions":
-        return _train_decisions(args, dataset)
-    return _train_detector(args, dataset)
+        if len(datasets) > 1:
+            raise ConfigError("train decisions: give one DATASET folder")
+        return _train_decisions(args, datasets[0])
+    return _train_detector(args, datasets)
 
 
 def _train_decisions(args: argparse.Namespace, dataset: str) -> int:
@@ -93,12 +107,12 @@ def _train_decisions(args: argparse.Namespace, dataset: str) -> int:
     return 0
 
 
-def _train_detector(args: argparse.Namespace, dataset: str) -> int:
+def _train_detector(args: argparse.Namespace, datasets: list[str]) -> int:
     from readtheroom.atomic import write_json
     from readtheroom.stage1 import train_detector
 
     result = train_detector(
-        dataset,
+        datasets if len(datasets) > 1 else datasets[0],
         grid=args.grid,
         train_days=args.train_days,
         test_days=args.test_days,
@@ -106,10 +120,12 @@ def _train_detector(args: argparse.Namespace, dataset: str) -> int:
         extra_negatives=args.extra_negatives,
         n_jobs=args.jobs,
         seed=args.seed,
+        paper_features=args.paper_features,
     )
     out = Path(args.out)
     result.detector.save(out, extra={"val_f1": result.metrics["val_f1"], "metrics": result.metrics})
     write_json(metrics_path(out), result.metrics)
     print(result)
+    print(f"detector: {result.detector.describe()}")
     print(f"wrote {out} and {metrics_path(out)}")
     return 0

@@ -6,6 +6,7 @@ Public API::
     GazeShiftDetector                      # scikit-learn estimator (HistGradientBoosting)
     TriggerConfig, PreambleTrigger         # thresholds; streaming trigger (update/reset/scores)
     GateConfig, PreambleGate               # their names before (deprecated aliases)
+    DETECTORS, load_detector               # detectors by name (geometric) or file
     detect_events, score_frames            # batch: same events as streaming
     build_training_set, train_detector     # windows from annotations; grid search
     distance_only_events, every_2s_calls   # the paper's baselines
@@ -15,10 +16,13 @@ from readtheroom.stage1.baselines import distance_only_events, every_2s_calls
 from readtheroom.stage1.config import GateConfig, TriggerConfig
 from readtheroom.stage1.dataset import TrainingSet, build_training_set
 from readtheroom.stage1.detector import GazeShiftDetector
+from readtheroom.stage1.detectors import DETECTORS, Detector, load_detector
 from readtheroom.stage1.features import (
     FEATURE_NAMES,
     FEATURE_VERSION,
     HEAD_FEATURE_NAMES,
+    PAPER_FEATURE_NAMES,
+    VIEW_FEATURE_NAMES,
     head_features,
     window_features,
 )
@@ -26,9 +30,13 @@ from readtheroom.stage1.gate import PreambleGate, PreambleTrigger, detect_events
 from readtheroom.stage1.training import TrainResult, train_detector
 
 __all__ = [
+    "DETECTORS",
     "FEATURE_NAMES",
     "FEATURE_VERSION",
     "HEAD_FEATURE_NAMES",
+    "PAPER_FEATURE_NAMES",
+    "VIEW_FEATURE_NAMES",
+    "Detector",
     "GateConfig",
     "GazeShiftDetector",
     "PreambleGate",
@@ -41,6 +49,7 @@ __all__ = [
     "distance_only_events",
     "every_2s_calls",
     "head_features",
+    "load_detector",
     "score_frames",
     "train_detector",
     "window_features",

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 import sklearn
+from scipy.special import expit
 from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.ensemble import HistGradientBoostingClassifier
 from sklearn.utils.multiclass import check_classification_targets
@@ -34,7 +35,7 @@ from threadpoolctl import threadpool_limits
 
 from readtheroom.atomic import atomic_open
 from readtheroom.errors import NotFittedError, StageOneError
-from readtheroom.stage1.features import FEATURE_NAMES, FEATURE_VERSION
+from readtheroom.stage1.features import FEATURE_NAMES, FEATURE_VERSION, N_PAPER
 
 log = logging.getLogger(__name__)
 
@@ -135,7 +136,9 @@ class PackedForest:
         return out
 
     def proba(self, x: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-        p1 = 1.0 / (1.0 + np.exp(-self.raw(x)))
+        # scikit-learn's logit link inverts with scipy's expit; 1 / (1 + exp(-x)) differs
+        # from it in the last bit for some inputs
+        p1 = expit(self.raw(x))
         return np.column_stack((1.0 - p1, p1))
 
 
@@ -156,6 +159,7 @@ class GazeShiftDetector(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
         random_state: int | None = 0,
         fps: float = 15.0,
         window_s: float = 2.0,
+        paper_features: bool = False,
     ) -> None:
         self.learning_rate = learning_rate
         self.max_depth = max_depth
@@ -165,6 +169,7 @@ class GazeShiftDetector(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
         self.random_state = random_state
         self.fps = fps
         self.window_s = window_s
+        self.paper_features = paper_features
 
     def fit(self, x: Any, y: Any) -> GazeShiftDetector:
         x, y = validate_data(self, x, y, ensure_all_finite="allow-nan", dtype=np.float64)
@@ -177,7 +182,7 @@ class GazeShiftDetector(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
         # A few hundred windows: OpenMP threads cost more than they save (and thrash
         # when the machine is busy), so fit on one thread.
         with threadpool_limits(1, user_api="openmp"):
-            self.model_ = self._estimator().fit(x, y)
+            self.model_ = self._estimator().fit(self._columns(x), y)
         self.n_iter_ = int(self.model_.n_iter_)
         self._pack()
         return self
@@ -201,6 +206,13 @@ class GazeShiftDetector(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
     def _pack(self) -> None:
         self.forest_ = PackedForest.from_model(self.model_) if len(self.classes_) == 2 else None
 
+    def _columns(self, x: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        """The paper's 21 velocity statistics only, with ``paper_features`` (the window
+        rows carry the direction features after them; features.FEATURE_NAMES)."""
+        if self.paper_features and x.shape[1] > N_PAPER:
+            return np.ascontiguousarray(x[:, :N_PAPER])
+        return x
+
     def _check(self, x: Any) -> npt.NDArray[np.float64]:
         try:
             check_is_fitted(self)
@@ -211,7 +223,7 @@ class GazeShiftDetector(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
         out: npt.NDArray[np.float64] = validate_data(
             self, x, reset=False, ensure_all_finite="allow-nan", dtype=np.float64
         )
-        return out
+        return self._columns(out)
 
     def predict_proba(self, x: Any) -> npt.NDArray[np.float64]:
         a = self._check(x)
@@ -233,7 +245,7 @@ class GazeShiftDetector(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
             return self.predict_proba(x)[:, 1]
         if x.shape[0] == 0:
             return np.zeros(0)
-        return forest.proba(x)[:, 1]
+        return forest.proba(self._columns(x))[:, 1]
 
     def decision_function(self, x: Any) -> npt.NDArray[np.float64]:
         a = self._check(x)
@@ -242,6 +254,23 @@ class GazeShiftDetector(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
         with threadpool_limits(1, user_api="openmp"):
             out: npt.NDArray[np.float64] = self.model_.decision_function(a)
         return out
+
+    def describe(self) -> str:
+        """One line: what this detector is and what it was trained on (from its file)."""
+        meta: dict[str, Any] = getattr(self, "metadata_", {})
+        sources = meta.get("trained_on") or []
+        what = "; ".join(
+            f"{s.get('path', '?')} ({s.get('episodes', '?')} episodes, days {s.get('days', '?')})"
+            for s in sources
+        )
+        extra = meta.get("extra_negatives")
+        paper = " (the paper's 21 features only)" if self.paper_features else ""
+        return (
+            f"gradient boosting, feature version {meta.get('feature_version', FEATURE_VERSION)}"
+            f"{paper}, "
+            f"trained on {what or 'unrecorded data'}"
+            + (f", {extra} extra negatives per positive" if extra is not None else "")
+        )
 
     # -- persistence ---------------------------------------------------------------
     def metadata(self) -> dict[str, Any]:
@@ -258,8 +287,14 @@ class GazeShiftDetector(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
         import skops.io as sio
 
         self._check(np.zeros((1, self.n_features_in_)))
+        # what it was trained on (set by train_detector), then the current code's facts
+        trained = {
+            k: v
+            for k, v in getattr(self, "metadata_", {}).items()
+            if k in ("trained_on", "extra_negatives")
+        }
         payload = {
-            "metadata": {**self.metadata(), **(extra or {})},
+            "metadata": {**trained, **self.metadata(), **(extra or {})},
             "params": self.get_params(),
             "classes": self.classes_,
             "model": self.model_,
