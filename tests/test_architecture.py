@@ -28,6 +28,7 @@ RANK = {
     "decisions": 6,
     "evaluation": 7,
     "engine": 8,
+    "export": 8,  # beside the engine: reads run directories, imports no engine code
     "cli": 9,
 }
 
