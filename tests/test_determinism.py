@@ -90,7 +90,7 @@ def test_run_is_identical_whatever_the_hash_seed(
         str(ds.path(ep, "bag")),
         "--keypoints",
         str(ds.path(ep, "keypoints")),
-        "--model",
+        "--detector",
         str(sim_model),
         "--no-progress",
     ]

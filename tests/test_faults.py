@@ -166,7 +166,7 @@ def test_bad_keypoints(
     bad = tmp_path / "kp.parquet"
     edit(good_table).to_parquet(bad, index=False)
     out = tmp_path / "events.jsonl"
-    argv = ["detect", str(base["root"] / "rec"), "--model", str(base["model"])]
+    argv = ["detect", str(base["root"] / "rec"), "--detector", str(base["model"])]
     code, err = _cli([*argv, "--keypoints", str(bad), "--out", str(out)], out, capsys)
     _assert_refused(code, err, out, str(bad), needle)
 
@@ -178,7 +178,7 @@ def test_bad_keypoints_file(
     bad = tmp_path / "kp.parquet"
     bad.write_bytes(_keypoint_file_cases()[case](bad, base["kp"].read_bytes()))
     out = tmp_path / "events.jsonl"
-    argv = ["detect", str(base["root"] / "rec"), "--model", str(base["model"])]
+    argv = ["detect", str(base["root"] / "rec"), "--detector", str(base["model"])]
     code, err = _cli([*argv, "--keypoints", str(bad), "--out", str(out)], out, capsys)
     _assert_refused(code, err, out, str(bad), "Parquet")
 
@@ -188,7 +188,7 @@ def test_good_keypoints_pass_the_cli(
 ) -> None:
     # the baseline every bad case edits: without the edit, the command succeeds
     out = tmp_path / "events.jsonl"
-    argv = ["detect", str(base["root"] / "rec"), "--model", str(base["model"])]
+    argv = ["detect", str(base["root"] / "rec"), "--detector", str(base["model"])]
     assert main([*argv, "--keypoints", str(base["kp"]), "--out", str(out)]) == 0
     assert out.is_file()
 
@@ -198,7 +198,7 @@ def test_detect_with_keypoints_and_a_missing_recording(
 ) -> None:
     out = tmp_path / "events.jsonl"
     rec = tmp_path / "no_such_bag"
-    argv = ["detect", str(rec), "--model", str(base["model"]), "--keypoints", str(base["kp"])]
+    argv = ["detect", str(rec), "--detector", str(base["model"]), "--keypoints", str(base["kp"])]
     code, err = _cli([*argv, "--out", str(out)], out, capsys)
     _assert_refused(code, err, out, str(rec), "not found")
 
@@ -483,7 +483,7 @@ def test_bad_model(
     argv = [
         "detect",
         str(base["root"] / "rec"),
-        "--model",
+        "--detector",
         str(bad),
         "--keypoints",
         str(base["kp"]),

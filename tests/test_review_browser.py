@@ -7,6 +7,7 @@ keyboard, reloads, finds them saved, annotates intervals, and saves docs/review.
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 
 import pytest
@@ -76,6 +77,10 @@ def test_play_review_reload_screenshot(browser_page, tmp_path):
     assert can in ("probably", "maybe"), f"this chromium cannot decode H.264 (canPlayType={can!r})"
     page.wait_for_function("document.getElementById('clip').readyState >= 2", timeout=10_000)
     assert _video(page, "error") is None
+
+    # the list names each event by recording, person and time, not by a truncated id
+    first = page.text_content("#event-list li:first-child span")
+    assert re.fullmatch(r"ep1 · p\d+ · \d+\.\d s", first or ""), first
 
     page.keyboard.press(" ")  # play
     page.wait_for_function("document.getElementById('clip').currentTime > 0.4", timeout=10_000)

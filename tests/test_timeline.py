@@ -92,6 +92,7 @@ def test_big_clips_are_linked_not_inlined(tmp_path):
 
 def test_timeline_of_a_real_run_draws_the_gaze_curve(sim_bags, sim_model, tmp_path):
     from readtheroom.engine import EngineConfig
+    from readtheroom.cli.run import write_report
     from readtheroom.engine.run import run_many
     from readtheroom.formats import read_dataset, read_keypoints
 
@@ -106,7 +107,7 @@ def test_timeline_of_a_real_run_draws_the_gaze_curve(sim_bags, sim_model, tmp_pa
     out = tmp_path / "run"
     meta = {"dataset": str(sim_bags), "model": str(sim_model)}
     run_many([(ep.episode_id, ds.path(ep, "bag"), cfg)], out, meta=meta)
-    page = (out / "report.html").read_text()
+    page = write_report(out).read_text()  # the CLI writes the report after the run
     svg = _svg(re.search(r'<svg class="tl".*?</svg>', page, re.S).group(0))  # type: ignore[union-attr]
     tracks = set(read_keypoints(ds.path(ep, "keypoints"))["track_id"])
     lanes = svg.findall(f".//{SVG}rect[@class='lane']")

@@ -36,10 +36,6 @@ class FrameRing:
     def __iter__(self) -> Iterator[Frame]:
         return iter(self._frames)
 
-    @property
-    def oldest_t_s(self) -> float | None:
-        return self._frames[0].t_s if self._frames else None
-
     def __len__(self) -> int:
         return len(self._frames)
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import asyncio
 import concurrent.futures
 import threading
-from collections.abc import Callable, Coroutine
+from collections.abc import Coroutine
 from typing import Any, TypeVar
 
 T = TypeVar("T")
@@ -30,10 +30,6 @@ class BackgroundLoop:
 
     def submit(self, coro: Coroutine[Any, Any, T]) -> concurrent.futures.Future[T]:
         return asyncio.run_coroutine_threadsafe(coro, self._loop)
-
-    async def in_thread(self, fn: Callable[..., T], *args: Any) -> T:
-        """Run blocking ``fn`` (clip encoding) off the loop, from inside a coroutine."""
-        return await self._loop.run_in_executor(None, fn, *args)
 
     def close(self) -> None:
         if self._loop.is_closed():

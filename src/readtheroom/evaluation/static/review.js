@@ -37,13 +37,21 @@ function judged(v) {
   return v && (v.log_correct !== null || v.action !== null || v.invented !== null);
 }
 
+// What a reviewer looks for in the list: which recording, which person, and when.
+function eventLabel(it) {
+  const who = it.track_id === null || it.track_id === undefined ? "?" : `p${it.track_id}`;
+  const when = typeof it.t_trigger_s === "number" ? `${it.t_trigger_s.toFixed(1)} s` : "–";
+  return `${it.episode ? it.episode + " · " : ""}${who} · ${when}`;
+}
+
 function renderList() {
   const ol = $("event-list");
   ol.replaceChildren();
   items.forEach((it, i) => {
     const li = el("li", i === cur ? "current" : "");
     li.dataset.index = i;
-    li.append(el("span", "", `${it.key}`));
+    li.append(el("span", "", eventLabel(it)));
+    li.title = it.key;
     const v = it.verdict;
     const badge = el("span", "badge", `${it.kind[0]} · ${it.action || "-"}`);
     if (v && v.excluded) {
