@@ -5,10 +5,13 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import math
 import os
 import random
+import time
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
+from email.utils import parsedate_to_datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Protocol, TypeVar, runtime_checkable
 
@@ -98,6 +101,9 @@ class RemoteOptions(PluginOptions):
     retry_initial_delay_s: float = option(
         1.0, "first retry delay, doubling", unit="s", min=0.0, cli=False
     )
+    retry_after_max_s: float = option(
+        60.0, "longest wait a 429 / 503 Retry-After header may ask for", unit="s", min=0.0
+    )
     prices_per_mtok: tuple[float, float] | None = option(
         None, "USD per million tokens (in, out), for cost estimates", cli=False
     )
@@ -179,7 +185,43 @@ def read_api_key(env_vars: tuple[str, ...], key_file: str | os.PathLike[str] | N
 
 
 class TransientError(Exception):
-    """A failure worth retrying (429, 5xx, timeout, dropped connection)."""
+    """A failure worth retrying (429, 5xx, timeout, dropped connection); ``retry_after_s``
+    is the wait the server asked for in a ``Retry-After`` header, if any."""
+
+    def __init__(self, message: str, retry_after_s: float | None = None) -> None:
+        super().__init__(message)
+        self.retry_after_s = retry_after_s
+
+
+def retry_after_s(value: str | None, now_unix_s: float | None = None) -> float | None:
+    """A ``Retry-After`` header in seconds from now: delta-seconds (``"3"``) or an HTTP-date
+    (``"Wed, 21 Oct 2026 07:28:00 GMT"``, a date past is 0). ``None`` when absent or
+    unreadable (the caller falls back to its own backoff)."""
+    if value is None or not value.strip():
+        return None
+    text = value.strip()
+    try:
+        seconds = float(text)
+    except ValueError:
+        try:
+            when = parsedate_to_datetime(text)
+        except (TypeError, ValueError, IndexError):
+            return None
+        if when.tzinfo is None:  # an HTTP-date is GMT by definition
+            return None
+        now = time.time() if now_unix_s is None else now_unix_s
+        return max(0.0, when.timestamp() - now)
+    return seconds if math.isfinite(seconds) and seconds >= 0.0 else None
+
+
+def header_retry_after_s(response: object) -> float | None:
+    """:func:`retry_after_s` of an SDK error's HTTP response (httpx-like ``headers``)."""
+    headers = getattr(response, "headers", None)
+    get = getattr(headers, "get", None)
+    if get is None:
+        return None
+    value = get("retry-after")
+    return retry_after_s(value if isinstance(value, str) else None)
 
 
 class SchemaRefusedError(Exception):
@@ -205,17 +247,26 @@ def configuration_error(status: int, what: str, detail: str) -> ConfigError | No
 
 @dataclass(frozen=True, slots=True)
 class RetryPolicy:
-    """``attempts`` includes the first; delays double from ``initial_delay_s`` with jitter."""
+    """``attempts`` includes the first; delays double from ``initial_delay_s`` with jitter.
+    A server's ``Retry-After`` replaces the backoff, capped at ``max_retry_after_s``."""
 
     attempts: int = 4
     initial_delay_s: float = 1.0
     max_delay_s: float = 30.0
+    max_retry_after_s: float = 60.0
     jitter: float = 0.25
     rng: random.Random = field(default_factory=random.Random, compare=False)
 
     def delay_s(self, retry: int) -> float:
         base = min(self.max_delay_s, self.initial_delay_s * 2.0**retry)
         return base * (1.0 + self.jitter * self.rng.random())
+
+    def wait_s(self, retry: int, retry_after_s: float | None) -> float:
+        """The wait before retry number ``retry`` (0-based): what the server asked for
+        (at most ``max_retry_after_s``), else the backoff."""
+        if retry_after_s is None:
+            return self.delay_s(retry)
+        return min(retry_after_s, self.max_retry_after_s)
 
 
 class MalformedReplyError(Exception):
@@ -242,8 +293,9 @@ async def with_retries(call: Callable[[], Awaitable[T]], policy: RetryPolicy, wh
                     f"{what}: still failing after {policy.attempts} attempts ({err}); "
                     "check the server, or raise --retries"
                 ) from err
-            wait = policy.delay_s(attempt - 1)
-            log.warning("%s: %s; retry %d in %.2f s", what, err, attempt, wait)
+            wait = policy.wait_s(attempt - 1, err.retry_after_s)
+            asked = "" if err.retry_after_s is None else f" (Retry-After {err.retry_after_s:g} s)"
+            log.warning("%s: %s; retry %d in %.2f s%s", what, err, attempt, wait, asked)
             await asyncio.sleep(wait)
 
 

@@ -36,6 +36,7 @@ from readtheroom.stage2.backends.base import (
     VLMRequest,
     configuration_error,
     gather_samples,
+    header_retry_after_s,
     read_api_key,
     split_usage,
     with_retries,
@@ -77,7 +78,11 @@ class GeminiBackend:
         self.schema = SchemaSwitch(schema.check_mode(o.structured))
         self.base_url = o.base_url or os.environ.get("GOOGLE_GEMINI_BASE_URL") or "the Gemini API"
         self.prices = o.prices_per_mtok
-        self.policy = RetryPolicy(attempts=o.retries + 1, initial_delay_s=o.retry_initial_delay_s)
+        self.policy = RetryPolicy(
+            attempts=o.retries + 1,
+            initial_delay_s=o.retry_initial_delay_s,
+            max_retry_after_s=o.retry_after_max_s,
+        )
         self._types = types
         self._limit = asyncio.Semaphore(o.max_concurrency)
         http = types.HttpOptions(timeout=int(o.timeout_s * 1000))
@@ -154,7 +159,9 @@ class GeminiBackend:
                     )
                 except errors.APIError as err:
                     if err.code in _RETRY_STATUS:
-                        raise TransientError(f"HTTP {err.code}") from err
+                        raise TransientError(
+                            f"HTTP {err.code}", header_retry_after_s(err.response)
+                        ) from err
                     fatal = configuration_error(err.code, f"gemini {self.model}", self._scrub(err))
                     if fatal is not None:
                         raise fatal from err

@@ -38,6 +38,7 @@ from readtheroom.stage2.backends.base import (
     VLMRequest,
     configuration_error,
     gather_samples,
+    header_retry_after_s,
     read_api_key,
     split_usage,
     with_retries,
@@ -101,7 +102,11 @@ class OpenAIBackend:
         self.max_tokens = o.max_tokens
         self.schema = SchemaSwitch(schema.check_mode(o.structured))
         self.prices = o.prices_per_mtok
-        self.policy = RetryPolicy(attempts=o.retries + 1, initial_delay_s=o.retry_initial_delay_s)
+        self.policy = RetryPolicy(
+            attempts=o.retries + 1,
+            initial_delay_s=o.retry_initial_delay_s,
+            max_retry_after_s=o.retry_after_max_s,
+        )
         self._limit = asyncio.Semaphore(o.max_concurrency)
         self._client = openai.AsyncOpenAI(
             api_key=key, base_url=o.base_url, timeout=o.timeout_s, max_retries=0
@@ -187,7 +192,9 @@ class OpenAIBackend:
                     )
                 except openai.APIStatusError as err:
                     if err.status_code in _RETRY_STATUS:
-                        raise TransientError(f"HTTP {err.status_code}") from err
+                        raise TransientError(
+                            f"HTTP {err.status_code}", header_retry_after_s(err.response)
+                        ) from err
                     fatal = configuration_error(
                         err.status_code, f"openai {self.model}", self._scrub(err)
                     )

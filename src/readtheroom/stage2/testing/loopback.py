@@ -81,6 +81,7 @@ class Fault:
     body: bytes | None = None  # raw body, e.g. b"{not json"
     text: str | None = None  # a reply text, e.g. one the parser cannot read
     drop: bool = False  # close the connection without answering
+    retry_after: str | None = None  # a Retry-After header with the error status
 
 
 @dataclass(frozen=True, slots=True)
@@ -159,6 +160,7 @@ class FakeVLMServer:
         merged = {**FAKE_TEXTS, **{k: tuple(v) for k, v in self.texts.items()}}
         self._cycles = {k: itertools.cycle(v) for k, v in merged.items()}
         self._json_cycles = {k: itertools.cycle(tuple(v)) for k, v in self.structured_texts.items()}
+        self._retry_after: dict[int, str] = {}  # per handler thread: the header to send
         self._httpd: ThreadingHTTPServer | None = None
         self._thread: threading.Thread | None = None
 
@@ -246,6 +248,9 @@ class FakeVLMServer:
         if fault is not None and fault.drop:
             return 0, b"", delay
         if fault is not None and fault.status != 200:
+            if fault.retry_after is not None:
+                with self._lock:
+                    self._retry_after[threading.get_ident()] = fault.retry_after
             msg = {
                 "error": {"code": fault.status, "message": "fake fault", "status": "UNAVAILABLE"}
             }
@@ -337,10 +342,14 @@ class FakeVLMServer:
                 if status == 0:
                     self.close_connection = True
                     return
+                with server._lock:
+                    retry_after = server._retry_after.pop(threading.get_ident(), None)
                 try:
                     self.send_response(status)
                     self.send_header("content-type", "application/json")
                     self.send_header("content-length", str(len(body)))
+                    if retry_after is not None:
+                        self.send_header("retry-after", retry_after)
                     self.end_headers()
                     self.wfile.write(body)
                 except (BrokenPipeError, ConnectionResetError):
