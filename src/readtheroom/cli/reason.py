@@ -28,9 +28,29 @@ def register(sub: Any) -> None:
         "--blur-bystanders", action="store_true", help="blur everyone's face but the focal person's"
     )
     p.add_argument("--cache", help="response cache (default OUT/cache.sqlite)")
-    p.add_argument("--no-cache", action="store_true")
+    add_cache_mode_arguments(p)
     add_vlm_arguments(p, old_model_flag="--model")
     p.set_defaults(func=run)
+
+
+def add_cache_mode_arguments(p: argparse.ArgumentParser) -> None:
+    """``--no-cache`` and ``--refresh-cache``: shared by every command that calls a VLM."""
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument(
+        "--no-cache",
+        dest="cache_mode",
+        action="store_const",
+        const="off",
+        default="use",
+        help="neither read nor write the response cache",
+    )
+    mode.add_argument(
+        "--refresh-cache",
+        dest="cache_mode",
+        action="store_const",
+        const="refresh",
+        help="ask the VLM again for every reply and overwrite the cached answers",
+    )
 
 
 def add_vlm_arguments(p: argparse.ArgumentParser, *, old_model_flag: str | None = None) -> None:
@@ -79,9 +99,13 @@ def run(args: argparse.Namespace) -> int:
     options = chosen_options(args, VLM_BACKENDS, args.vlm, VLM_OPTIONS)
     out = Path(args.out)
     events = read_events(args.events)
-    if args.no_cache and args.vlm == "replay":
-        raise ConfigError("--vlm replay answers from the cache; drop --no-cache")
-    cache = None if args.no_cache else ResponseCache(args.cache or out / "cache.sqlite")
+    if args.cache_mode != "use" and args.vlm == "replay":
+        raise ConfigError("--vlm replay answers from the cache; drop --no-cache / --refresh-cache")
+    cache = (
+        None
+        if args.cache_mode == "off"
+        else ResponseCache(args.cache or out / "cache.sqlite", reuse=args.cache_mode == "use")
+    )
     reasoner = build_reasoner(
         args.vlm,
         options,

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from readtheroom.cli.reason import VLM_OPTIONS, add_vlm_arguments
+from readtheroom.cli.reason import VLM_OPTIONS, add_cache_mode_arguments, add_vlm_arguments
 
 if TYPE_CHECKING:
     from readtheroom.engine.config import EngineConfig
@@ -65,6 +65,7 @@ def add_engine_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="response cache (default OUT/cache.sqlite); one cache across strategies shares samples",
     )
+    add_cache_mode_arguments(parser)
     parser.add_argument(
         "--blur-bystanders", action="store_true", help="blur faces of non-focal people in clips"
     )
@@ -111,6 +112,7 @@ def config_from_args(args: Any) -> EngineConfig:
         eta=args.eta,
         seed=args.seed,
         cache_path=args.cache,
+        cache_mode=args.cache_mode,
         blur_bystanders=args.blur_bystanders,
         policy=args.policy,
         gate=args.gate_kind,

@@ -9,6 +9,9 @@ from typing import Any
 from readtheroom.errors import ConfigError
 from readtheroom.stage1 import TriggerConfig
 
+# The response cache's modes (EngineConfig.cache_mode).
+CACHE_MODES = ("use", "refresh", "off")
+
 
 @dataclass(frozen=True)
 class EngineConfig:
@@ -35,6 +38,9 @@ class EngineConfig:
     proxemic_s: float = 2.0
     clip_dir: Path | None = None
     cache_path: Path | None = None
+    # "use": answer from the response cache; "refresh": ask afresh and overwrite it;
+    # "off": no cache at all (--no-cache / --refresh-cache)
+    cache_mode: str = "use"
     blur_bystanders: bool = False
     clip_preset: str = "ultrafast"  # libx264 preset: the clip must be ready as the padding ends
     recording: str = ""
@@ -47,6 +53,14 @@ class EngineConfig:
     history: int | None = None
 
     def __post_init__(self) -> None:
+        if self.cache_mode not in CACHE_MODES:
+            raise ConfigError(
+                f"EngineConfig.cache_mode = {self.cache_mode!r}; use one of {', '.join(CACHE_MODES)}"
+            )
+        if self.vlm == "replay" and self.cache_mode != "use":
+            raise ConfigError(
+                "--vlm replay answers from the cache; drop --no-cache / --refresh-cache"
+            )
         if not isinstance(self.gate, str):  # the Stage I settings were called `gate` once
             raise ConfigError(
                 f"EngineConfig.gate is the call gate's name (preamble, voi, both), not "

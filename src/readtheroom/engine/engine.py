@@ -368,7 +368,11 @@ def build_reasoner(config: EngineConfig) -> ClipReasoner:
     from readtheroom.stage2 import ResponseCache
     from readtheroom.stage2 import build_reasoner as build
 
-    cache = ResponseCache(config.cache_path) if config.cache_path is not None else None
+    cache = (
+        None
+        if config.cache_path is None or config.cache_mode == "off"
+        else ResponseCache(config.cache_path, reuse=config.cache_mode == "use")
+    )
     return build(
         config.vlm,
         dict(config.vlm_options),

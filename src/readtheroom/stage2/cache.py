@@ -4,6 +4,12 @@ The key hashes everything that decides a reply: backend, model, purpose, prompt 
 media hash, temperature, sample index and the backend's output-relevant options, never
 an API key. Each write is one transaction (SQLite commits atomically; WAL keeps readers
 going), so a crash leaves either the whole row or none of it.
+
+Only answers are stored in ``replies``: a reply that is empty or that its purpose's
+parser cannot read (:func:`~readtheroom.stage2.parsing.readable`) goes to ``failures``
+instead, for the record, and is never served back, so a rerun asks again. With
+``reuse=False`` (``--refresh-cache``) nothing is served, every answer is asked afresh and
+overwrites its row.
 """
 
 from __future__ import annotations
@@ -39,6 +45,16 @@ CREATE TABLE IF NOT EXISTS replies (
     structured INTEGER NOT NULL DEFAULT 0
 );
 CREATE INDEX IF NOT EXISTS replies_content ON replies (content_key);
+CREATE TABLE IF NOT EXISTS failures (
+    key TEXT NOT NULL,
+    content_key TEXT NOT NULL,
+    backend TEXT NOT NULL,
+    model TEXT NOT NULL,
+    purpose TEXT NOT NULL,
+    sample_index INTEGER NOT NULL,
+    text TEXT NOT NULL,
+    created_unix_s REAL NOT NULL
+);
 """
 
 
@@ -76,10 +92,12 @@ class CachedReply:
 
 
 class ResponseCache:
-    """``ResponseCache(path)``: get / put replies by key; safe across threads."""
+    """``ResponseCache(path)``: get / put replies by key; safe across threads. With
+    ``reuse=False`` :meth:`get` finds nothing (answers are still written)."""
 
-    def __init__(self, path: str | os.PathLike[str]) -> None:
+    def __init__(self, path: str | os.PathLike[str], *, reuse: bool = True) -> None:
         self.path = Path(path)
+        self.reuse = reuse
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._lock = threading.Lock()
         try:
@@ -111,6 +129,9 @@ class ResponseCache:
         )
 
     def get(self, key: str) -> CachedReply | None:
+        if not self.reuse:
+            self.misses += 1
+            return None
         return self._row(
             "SELECT text, latency_s, tokens_in, tokens_out, cost_usd, backend, model, structured "
             "FROM replies WHERE key = ?",
@@ -174,6 +195,30 @@ class ResponseCache:
             except BaseException:
                 self._db.execute("ROLLBACK")
                 raise
+
+    def put_failure(
+        self,
+        key: str,
+        *,
+        content: str,
+        backend: str,
+        model: str,
+        purpose: str,
+        sample_index: int,
+        text: str,
+    ) -> None:
+        """Record a reply that is no answer (empty, unreadable); :meth:`get` never serves it."""
+        with self._lock:
+            self._db.execute(
+                "INSERT INTO failures VALUES (?,?,?,?,?,?,?,?)",
+                (key, content, backend, model, purpose, sample_index, text, time.time()),
+            )
+
+    def failures(self) -> int:
+        """How many replies were recorded as failures (not answers)."""
+        with self._lock:
+            (n,) = self._db.execute("SELECT COUNT(*) FROM failures").fetchone()
+        return int(n)
 
     def __len__(self) -> int:
         with self._lock:

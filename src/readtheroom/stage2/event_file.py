@@ -1,6 +1,8 @@
 """``readtheroom reason``: Stage II over a file of Stage I events. Each event is one clip
 job (``stage2.job``): cut from the recording, reasoned, one row appended to
-``calls.jsonl``. Resumable (events already in ``calls.jsonl`` are skipped) and a bad
+``calls.jsonl``. Resumable (events already answered in ``calls.jsonl`` are skipped; one
+whose reasoning ``failed``, a backend down or a reply unreadable, is asked again and its
+row replaced) and a bad
 event is reported and skipped, not fatal. The keypoints come from the caller (the CLI
 reads them, or runs perception): Stage II runs no perception."""
 
@@ -67,7 +69,9 @@ async def reason_events(
     out = Path(out_dir)
     calls_path = out / "calls.jsonl"
     rows: list[dict[str, Any]] = read_jsonl(calls_path) if calls_path.is_file() else []
-    seen = {str(r["event"]["event_id"]) for r in rows}
+    # a failed event is not done: it is retried (the cache holds only answers, so a
+    # healthy server is asked again) and its old row replaced
+    seen = {str(r["event"]["event_id"]) for r in rows if r.get("status") != "failed"}
     summary = ReasonSummary()
     if open_recording is None:
         from readtheroom.recordings import open_recording as _open
@@ -101,6 +105,7 @@ async def reason_events(
                 continue
             row = {"event": event.to_dict(), "clip": clip.path, "clip_sha256": clip.media_sha256}
             row.update(result_to_dict(result))
+            rows = [r for r in rows if str(r["event"]["event_id"]) != event.event_id]
             rows.append(row)
             write_jsonl(calls_path, rows)  # after every event: an interrupted run resumes
             summary.done += 1

@@ -8,6 +8,7 @@ the output template echoed back. Each parser finds its field or raises
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from readtheroom.errors import ParseError
@@ -294,3 +295,29 @@ def parse_action(text: str) -> tuple[Action, str]:
     )
     justification = re.sub(r"^\s*(?:justification|reason)\s*:\s*", "", justification, flags=re.I)
     return action, " ".join(justification.split())
+
+
+_PARSERS: dict[str, Callable[[str], object]] = {
+    "synthesis": parse_intent,
+    "contradictions": parse_contradictions,
+    "critique": parse_verification,
+    "action": parse_action,
+}
+
+
+def readable(purpose: str, text: str) -> bool:
+    """Whether a reply is an answer the strategies can use: its purpose's parser reads it
+    (an analysis: it states an intent). An empty or unreadable reply is not one, so the
+    response cache does not store it as an answer."""
+    if not text.strip():
+        return False
+    if purpose == "analysis":
+        return analysis_intent(text) is not None
+    parse = _PARSERS.get(purpose)
+    if parse is None:
+        return True  # a purpose without a parser (a plug-in's): any text is its answer
+    try:
+        parse(text)
+    except ParseError:
+        return False
+    return True

@@ -5,6 +5,10 @@ another. It is not in the registry: it wraps whichever backend was chosen.
 Replies are keyed per sample (:func:`~readtheroom.stage2.cache.sample_key`), and the key
 holds no strategy: the K analyses of a clip are one sample set, so ``consistency``,
 ``critique`` and ``single`` over the same clip and cache share them.
+
+Only answers are stored: a reply that is empty (no ``choices``, null content) or that
+its purpose's parser cannot read is recorded as a failure and asked again next time,
+so a broken server cannot poison the cache for a healthy one.
 """
 
 from __future__ import annotations
@@ -13,6 +17,7 @@ import dataclasses
 
 from readtheroom.stage2.backends.base import VLMBackend, VLMReply, VLMRequest
 from readtheroom.stage2.cache import ResponseCache, sample_key
+from readtheroom.stage2.parsing import readable
 
 
 class CachedBackend:
@@ -73,7 +78,19 @@ class CachedBackend:
             fresh = await self.inner.generate(ask)
             for j, reply in zip(missing, fresh, strict=True):
                 replies[j] = reply
-                if not reply.cached:
+                if reply.cached:
+                    continue
+                if not readable(request.purpose, reply.text):
+                    self.cache.put_failure(
+                        keys[j],
+                        content=request.content_keys[j],
+                        backend=self.name,
+                        model=self.model,
+                        purpose=request.purpose,
+                        sample_index=request.sample_indices[j],
+                        text=reply.text,
+                    )
+                else:
                     self.cache.put(
                         keys[j],
                         content=request.content_keys[j],
