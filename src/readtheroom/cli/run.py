@@ -132,6 +132,11 @@ def register(sub: Any) -> None:
         help="dataset split to run (default: test; 'all' for every episode)",
     )
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="run afresh even where --out holds outputs made with other options",
+    )
     p.set_defaults(func=run)
 
 
@@ -144,7 +149,7 @@ def write_report(run_dir: Path) -> Path:
 
 
 def run(args: Any) -> int:
-    from readtheroom.engine.run import run_many
+    from readtheroom.engine.run import resume_or_run, run_many
     from readtheroom.engine.sources import plan_items
     from readtheroom.stage2.reasoner import check_backend
 
@@ -160,15 +165,18 @@ def run(args: Any) -> int:
         print(f"readtheroom run: {name}: error: {message} (skipped)", file=sys.stderr)
 
     if len(items) == 1 and not (args.recording / "dataset.json").is_file():
-        from readtheroom.engine.run import run_recording
-
         name, path, cfg = items[0]
-        result = run_recording(
-            path, cfg, args.out, realtime=args.realtime, progress=not args.no_progress
+        result, resumed = resume_or_run(
+            path,
+            cfg,
+            args.out,
+            force=args.force,
+            realtime=args.realtime,
+            progress=not args.no_progress,
         )
         write_report(args.out)
         print(
-            f"{name}: {result.frames} frames, {result.events} events "
+            f"{name}{' (resumed)' if resumed else ''}: {result.frames} frames, {result.events} events "
             f"(gaze {result.calls['gaze']}, proxemic {result.calls['proxemic']}), "
             f"decisions {result.decisions}, {result.speed_x:.1f}x real time"
         )
@@ -180,7 +188,8 @@ def run(args: Any) -> int:
         "policy": config.policy,
         "gate": config.gate,
         "split": args.split,
-        "model": str(args.model.resolve()),  # the detector: timelines and exports rescore with it
+        # the detector: timelines and exports rescore with it (a registered name stays a name)
+        "model": str(args.detector.resolve() if args.detector.is_file() else args.detector),
     }
     if (args.recording / "dataset.json").is_file():
         meta["dataset"] = str(args.recording.resolve())
@@ -191,11 +200,25 @@ def run(args: Any) -> int:
         progress=not args.no_progress,
         on_error=report,
         meta=meta,
+        force=args.force,
     )
-    write_report(args.out)
     summary = batch.to_dict()
+    if not batch.results:  # nothing to report on: say so, not "is this the --out folder"
+        print(
+            f"readtheroom run: all {len(items)} recordings failed; "
+            f"see {args.out / 'failures.json'}",
+            file=sys.stderr,
+        )
+        return 2
+    write_report(args.out)
     print(
         f"{summary['recordings']} recordings ({len(batch.skipped)} resumed, {len(batch.failures)} failed): "
         f"calls {summary['calls']}, decisions {summary['decisions']}"
     )
+    if batch.failures:
+        print(
+            f"readtheroom run: {len(batch.failures)} of {len(items)} recordings failed; "
+            f"see {args.out / 'failures.json'}",
+            file=sys.stderr,
+        )
     return 2 if batch.failures else 0

@@ -3,8 +3,11 @@
 RUN_DIR/events.jsonl, calls.jsonl, decisions.jsonl, clips/, summary.json (the CLI adds
 report.html: presentation is not the engine's business).
 A dataset folder (with dataset.json) or a folder of recordings runs one recording after
-the other into RUN_DIR/<name>/; a failed recording is reported and skipped; a finished
-one (its summary.json exists) is not run again, so an interrupted batch resumes.
+the other into RUN_DIR/<name>/; a failed recording is reported and skipped (and listed
+in RUN_DIR/failures.json); a finished one (its summary.json exists, its run.json records
+the same config hash) is not run again, so an interrupted batch resumes. The run
+directory is locked while a run writes it, and temps an interrupted run left are removed
+at the next start (``engine.outdir``).
 """
 
 from __future__ import annotations
@@ -22,7 +25,15 @@ from typing import Any
 from readtheroom.atomic import write_json, write_jsonl
 from readtheroom.engine.config import EngineConfig
 from readtheroom.engine.engine import CallRecord, Engine
-from readtheroom.errors import ReadTheRoomError
+from readtheroom.engine.outdir import (
+    clean_leftovers,
+    config_hash,
+    fingerprint,
+    is_done,
+    locked,
+    write_record,
+)
+from readtheroom.errors import ConfigError, ReadTheRoomError
 from readtheroom.records import Decision
 
 log = logging.getLogger(__name__)
@@ -66,10 +77,44 @@ def run_recording(
     progress: bool = False,
     engine_factory: Callable[[EngineConfig, float], Engine] | None = None,
 ) -> RunResult:
-    """Run the streaming engine over one recording and write its run directory."""
+    """Run the streaming engine over one recording and write its run directory (its
+    outputs, run.json recording what made them, summary.json last)."""
+    out = Path(out_dir)
+    with locked(out):
+        clean_leftovers(out)
+        return _run_recording(recording, config, out, realtime, progress, engine_factory)
+
+
+def resume_or_run(
+    recording: str | Path,
+    config: EngineConfig,
+    out_dir: str | Path,
+    *,
+    force: bool = False,
+    realtime: bool = False,
+    progress: bool = False,
+) -> tuple[RunResult, bool]:
+    """The recording's result and whether it was resumed: a finished ``out_dir`` made
+    by this config is read back; one made otherwise is refused (``force``: run afresh)."""
+    out = Path(out_dir)
+    with locked(out):
+        clean_leftovers(out)
+        if is_done(out, fingerprint(config, Path(recording)), force=force):
+            return _load_result(out), True
+        return _run_recording(recording, config, out, realtime, progress, None), False
+
+
+def _run_recording(
+    recording: str | Path,
+    config: EngineConfig,
+    out: Path,
+    realtime: bool,
+    progress: bool,
+    engine_factory: Callable[[EngineConfig, float], Engine] | None,
+) -> RunResult:
     from readtheroom.recordings import open_recording
 
-    out = Path(out_dir)
+    made_by = fingerprint(config, Path(recording))
     out.mkdir(parents=True, exist_ok=True)
     name = config.recording or Path(recording).name
     cfg = dataclasses.replace(
@@ -101,7 +146,7 @@ def run_recording(
         wall = time.perf_counter() - wall0
     duration = last_t + 1.0 / fps if n else 0.0
     result = _summarise(engine, name, out, duration, n, wall, realtime, after_padding)
-    _write_outputs(engine, result, out)
+    _write_outputs(engine, result, out, made_by)
     return result
 
 
@@ -193,10 +238,11 @@ def outcome_row(outcome: CallRecord, out: Path) -> dict[str, Any]:
     return row
 
 
-def _write_outputs(engine: Engine, result: RunResult, out: Path) -> None:
+def _write_outputs(engine: Engine, result: RunResult, out: Path, made_by: dict[str, Any]) -> None:
     write_jsonl(out / "events.jsonl", (e.to_dict() for e in engine.events))
     write_jsonl(out / "calls.jsonl", (outcome_row(o, out) for o in engine.outcomes))
     write_jsonl(out / "decisions.jsonl", (d.to_dict() for d in engine.decisions))
+    write_record(out, made_by)
     # summary.json last: its presence marks the recording as done (resume).
     write_json(out / "summary.json", result.to_dict())
 
@@ -238,39 +284,83 @@ def run_many(
     progress: bool = False,
     on_error: Callable[[str, str], None] | None = None,
     meta: dict[str, Any] | None = None,
+    force: bool = False,
 ) -> MultiRunResult:
-    """Run several recordings into ``out_dir/<name>/``; a failure is reported and skipped.
+    """Run several recordings into ``out_dir/<name>/``; a failure is reported, listed in
+    ``out_dir/failures.json`` and skipped, and the rest still run.
 
-    ``meta`` (the dataset folder, the strategy ...) is written to ``out_dir/run.json``
-    so that evaluation can find the ground truth."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    write_json(out_dir / "run.json", meta or {})
-    results: list[RunResult] = []
-    failures: dict[str, str] = {}
-    skipped: list[str] = []
-    for name, path, config in items:
-        sub = out_dir / name
-        if (sub / "summary.json").is_file():
-            skipped.append(name)
-            results.append(_load_result(sub))
-            continue
-        try:
-            results.append(
-                run_recording(
-                    path,
-                    dataclasses.replace(config, recording=name),
-                    sub,
-                    realtime=realtime,
-                    progress=progress,
+    Every finished folder is checked against this run's config before anything runs: a
+    folder made otherwise is refused (:class:`ConfigError`) unless ``force``. ``meta``
+    (the dataset folder, the strategy ...) is written to ``out_dir/run.json`` with the
+    version, each recording's config hash and the time, so that evaluation can find the
+    ground truth."""
+    from readtheroom import __version__
+
+    with locked(out_dir):
+        clean_leftovers(out_dir)
+        prints = {name: fingerprint(cfg, Path(path)) for name, path, cfg in items}
+        done = {name for name, _, _ in items if is_done(out_dir / name, prints[name], force=force)}
+        first_config = next((fingerprint_config(p) for p in prints.values()), {})
+        write_json(
+            out_dir / "run.json",
+            {
+                **(meta or {}),
+                "version": __version__,
+                "config": first_config,
+                "config_hashes": {name: config_hash(p) for name, p in prints.items()},
+                "inputs": {name: p["inputs"] for name, p in prints.items()},
+                "created_unix_s": time.time(),
+            },
+        )
+        results: list[RunResult] = []
+        failures: dict[str, str] = {}
+        skipped: list[str] = []
+        for name, path, config in items:
+            sub = out_dir / name
+            if name in done:
+                skipped.append(name)
+                results.append(_load_result(sub))
+                continue
+            try:
+                results.append(
+                    run_recording(
+                        path,
+                        dataclasses.replace(config, recording=name),
+                        sub,
+                        realtime=realtime,
+                        progress=progress,
+                    )
                 )
-            )
-        except ReadTheRoomError as err:
-            failures[name] = str(err)
-            if on_error:
-                on_error(name, str(err))
-    batch = MultiRunResult(results, failures, skipped)
-    write_json(out_dir / "summary.json", batch.to_dict())
-    return batch
+            except ConfigError:
+                raise  # a bad key or option fails every recording alike: stop at the first
+            except Exception as err:  # one bad recording (even a bug) must not end the batch
+                message = str(err) if isinstance(err, ReadTheRoomError) else _describe(err)
+                log.debug("recording %s failed", name, exc_info=True)
+                failures[name] = message
+                if on_error:
+                    on_error(name, message)
+        write_json(
+            out_dir / "failures.json",
+            [
+                {"recording": name, "path": str(path), "error": failures[name]}
+                for name, path, _ in items
+                if name in failures
+            ],
+        )
+        batch = MultiRunResult(results, failures, skipped)
+        write_json(out_dir / "summary.json", batch.to_dict())
+        return batch
+
+
+def fingerprint_config(print_: dict[str, Any]) -> dict[str, Any]:
+    """The resolved config part of a fingerprint (the batch's run.json shows it once)."""
+    return dict(print_.get("config", {}))
+
+
+def _describe(err: Exception) -> str:
+    """One line for an error that is not one of ours (a bug or a library's)."""
+    first = str(err).strip().splitlines()
+    return f"{type(err).__name__}: {first[0] if first else 'no message'}"
 
 
 #: The name ``MultiRunResult`` had before (kept for one release).

@@ -30,6 +30,8 @@ from readtheroom.evaluation.timeline import TIMELINE_CSS, timeline_section
 from readtheroom.evaluation.verdicts import VERDICTS_DB, Verdict, VerdictStore
 
 log = logging.getLogger(__name__)
+
+RUN_PROVENANCE = frozenset({"config", "inputs", "config_hashes", "created_unix_s"})
 REPORT = "report.html"
 
 _CSS = """
@@ -232,7 +234,10 @@ def build_report(
         else f"<p>Clips ({clip_bytes / 1e6:.0f} MB) are linked relative to the run folder, "
         "not embedded: open this page from inside it.</p>"
     )
-    meta = _e(json.dumps(run.meta)) if run.meta else "-"
+    # run.json's provenance (resolved config, input identities, time) is for resume, not
+    # for the reader, and its time would make two identical runs' reports differ
+    shown = {k: v for k, v in run.meta.items() if k not in RUN_PROVENANCE}
+    meta = _e(json.dumps(shown)) if shown else "-"
     return (
         "<!doctype html><html><head><meta charset='utf-8'>"
         f"<title>readtheroom report: {_e(run.root.name)}</title><style>{_CSS}{TIMELINE_CSS}</style></head><body>"
