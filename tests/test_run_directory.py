@@ -169,3 +169,40 @@ def test_leftover_temps_of_an_interrupted_run_are_removed(sim_bags, sim_model, t
     kept.write_text("not ours")
     assert main(_argv(sim_bags, sim_model, out)) == 0
     assert not any(p.exists() for p in leftovers) and kept.exists()
+
+
+def test_reason_retries_an_event_whose_backend_failed(sim_bags, sim_model, tmp_path):
+    import asyncio
+
+    from readtheroom.atomic import read_jsonl, write_jsonl
+    from readtheroom.engine.run import run_recording
+    from readtheroom.formats import read_keypoints
+    from readtheroom.records import PreambleEvent
+    from readtheroom.stage2 import build_reasoner
+    from readtheroom.stage2.event_file import reason_events
+
+    bag, keypoints, _ = _episode(sim_bags)
+    cfg = EngineConfig(model_path=sim_model, keypoints_path=keypoints, vlm="heuristic")
+    run_recording(bag, cfg, tmp_path / "run")
+    calls = read_jsonl(tmp_path / "run" / "calls.jsonl")
+    assert len(calls) >= 2
+    failed, answered = dict(calls[0]), dict(calls[1])
+    failed.update(status="failed", failure="backend", justification="backend failed: 503")
+    out = tmp_path / "reason"
+    write_jsonl(out / "calls.jsonl", [failed, answered])
+
+    heuristic = build_reasoner("heuristic")
+    asked: list[str] = []
+
+    class Counting:
+        async def reason(self, clip, ctx):
+            asked.append(clip.event_id)
+            return await heuristic.reason(clip, ctx)
+
+    events = [PreambleEvent.from_dict(c["event"]) for c in (failed, answered)]
+    summary = asyncio.run(reason_events(events, bag, read_keypoints(keypoints), Counting(), out))
+    assert asked == [failed["event_id"]]  # the failed one is asked again, the answered not
+    assert summary.skipped == 1 and summary.done == 1
+    rows = read_jsonl(out / "calls.jsonl")
+    assert sorted(r["event"]["event_id"] for r in rows) == sorted(e.event_id for e in events)
+    assert all(r.get("failure") != "backend" for r in rows)

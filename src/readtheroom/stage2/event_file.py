@@ -1,6 +1,7 @@
 """``readtheroom reason``: Stage II over a file of Stage I events. Each event is one clip
 job (``stage2.job``): cut from the recording, reasoned, one row appended to
-``calls.jsonl``. Resumable (events already in ``calls.jsonl`` are skipped) and a bad
+``calls.jsonl``. Resumable (events already in ``calls.jsonl`` are skipped, except those
+whose backend failed: a resume retries them) and a bad
 event is reported and skipped, not fatal. The keypoints come from the caller (the CLI
 reads them, or runs perception): Stage II runs no perception."""
 
@@ -67,6 +68,7 @@ async def reason_events(
     out = Path(out_dir)
     calls_path = out / "calls.jsonl"
     rows: list[dict[str, Any]] = read_jsonl(calls_path) if calls_path.is_file() else []
+    rows = [r for r in rows if not _backend_failed(r)]  # a transient fault: ask again
     seen = {str(r["event"]["event_id"]) for r in rows}
     summary = ReasonSummary()
     if open_recording is None:
@@ -109,6 +111,14 @@ async def reason_events(
     if not calls_path.exists():
         write_jsonl(calls_path, rows)
     return summary
+
+
+def _backend_failed(row: dict[str, Any]) -> bool:
+    """Whether a calls.jsonl row holds a backend failure (rows written before ``failure``
+    existed say so in their justification)."""
+    if "failure" in row:
+        return row.get("status") == "failed" and row["failure"] == "backend"
+    return str(row.get("justification", "")).startswith("backend failed")
 
 
 #: The name ``ReasonSummary`` had in ``stage2.batch`` (kept for one release).
