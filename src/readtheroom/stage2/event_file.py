@@ -69,6 +69,7 @@ async def reason_events(
     out = Path(out_dir)
     calls_path = out / "calls.jsonl"
     rows: list[dict[str, Any]] = read_jsonl(calls_path) if calls_path.is_file() else []
+    rows = [r for r in rows if not _backend_failed(r)]  # rows of older runs too
     # a failed event is not done: it is retried (the cache holds only answers, so a
     # healthy server is asked again) and its old row replaced
     seen = {str(r["event"]["event_id"]) for r in rows if r.get("status") != "failed"}
@@ -114,6 +115,14 @@ async def reason_events(
     if not calls_path.exists():
         write_jsonl(calls_path, rows)
     return summary
+
+
+def _backend_failed(row: dict[str, Any]) -> bool:
+    """Whether a calls.jsonl row holds a backend failure (rows written before ``failure``
+    existed say so in their justification)."""
+    if "failure" in row:
+        return row.get("status") == "failed" and row["failure"] == "backend"
+    return str(row.get("justification", "")).startswith("backend failed")
 
 
 #: The name ``ReasonSummary`` had in ``stage2.batch`` (kept for one release).
