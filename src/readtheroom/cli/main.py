@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import os
 import sys
 from collections.abc import Sequence
 
@@ -45,7 +46,11 @@ def build_parser(command: str | None = None, *, full: bool = True) -> argparse.A
     )
     parser.add_argument("--version", action="version", version=f"readtheroom {__version__}")
     parser.add_argument(
-        "-v", "--verbose", action="count", default=0, help="more logging (-vv: debug)"
+        "-v",
+        "--verbose",
+        action="count",
+        default=0,
+        help="more logging (-vv: debug, and what MediaPipe / TFLite print natively)",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in COMMAND_MODULES:
@@ -73,6 +78,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     level = logging.WARNING - 10 * min(args.verbose, 2)
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+    if args.verbose >= 2:
+        # readtheroom.perception.native_logs.SHOW_ENV, named here so --help imports no stage
+        os.environ.setdefault("READTHEROOM_NATIVE_LOGS", "1")
     try:
         code = int(args.func(args) or 0)
     except ReadTheRoomError as err:

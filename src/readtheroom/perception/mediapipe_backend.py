@@ -39,6 +39,7 @@ from readtheroom.records import FloatArray, Frame, FramePeople, ImageArray, Pers
 from .base import POSE_BACKENDS
 from .coco import blazepose_to_coco
 from .distance import DEFAULT_RADIUS_PX, shoulder_distance_m
+from .native_logs import quiet_native_logs
 from .task_bundle import pose_landmarker_bundle
 from .tracking import ByteTracker, iou_matrix
 
@@ -124,9 +125,12 @@ class MediaPipeBackend:
         self.depth_radius_px = o.depth_radius_px
         self._bundle = str(pose_landmarker_bundle(o.cache_dir))
         # model_selection=1 is the full-range (up to ~5 m) model, shipped in the wheel.
-        self._faces = face_detection.FaceDetection(
-            model_selection=1, min_detection_confidence=o.min_face_score
-        )
+        with quiet_native_logs():
+            self._faces = face_detection.FaceDetection(
+                model_selection=1, min_detection_confidence=o.min_face_score
+            )
+            # Its TFLite interpreter starts (and prints) on the first image, not here.
+            self._faces.process(np.zeros((64, 64, 3), dtype=np.uint8))
         self._pool = ThreadPoolExecutor(max_workers=o.num_threads, thread_name_prefix="mediapipe")
         self._tracker = ByteTracker(max_lost_frames=o.max_lost_frames)
         self._followers: list[_Follower] = []
@@ -243,7 +247,8 @@ class MediaPipeBackend:
             min_pose_presence_confidence=self.min_pose_score,
             min_tracking_confidence=self.min_pose_score,
         )
-        return v.PoseLandmarker.create_from_options(opts)
+        with quiet_native_logs():  # each graph start prints 3-4 lines of TFLite / absl
+            return v.PoseLandmarker.create_from_options(opts)
 
     def _follow(self, f: _Follower, rgb: ImageArray, t_ms: int) -> bool:
         """Run one follower on this frame; False when it has lost its person."""

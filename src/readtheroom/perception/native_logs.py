@@ -1,0 +1,56 @@
+"""Silence what native libraries (MediaPipe, TFLite, absl) write straight to fd 2.
+
+MediaPipe 0.10.14 logs through absl before ``absl::InitializeLog()``, so every message
+goes to stderr whatever ``GLOG_minloglevel`` or ``TF_CPP_MIN_LOG_LEVEL`` say; TFLite
+prints its XNNPACK line with ``fprintf``. Each landmarker that starts prints 3-4 lines,
+one of which ("GPU suport is not available ... Unable to initialize EGL") reads like a
+failure on every CPU-only machine. The only switch left is the file descriptor itself:
+:func:`quiet_native_logs` points fd 2 at ``/dev/null`` while a native graph starts.
+
+Set ``READTHEROOM_NATIVE_LOGS=1`` to see them (``readtheroom -vv`` does).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+SHOW_ENV = "READTHEROOM_NATIVE_LOGS"
+
+_lock = threading.RLock()
+
+
+def native_logs_shown() -> bool:
+    """Whether native libraries may write to stderr (``READTHEROOM_NATIVE_LOGS`` set)."""
+    return os.environ.get(SHOW_ENV, "").strip().lower() not in ("", "0", "false", "no")
+
+
+@contextmanager
+def quiet_native_logs() -> Iterator[None]:
+    """Within the block, what anything writes to fd 2 is dropped.
+
+    Keep the block short (a graph's start): the descriptor is process-wide, so Python
+    writing to stderr from another thread meanwhile is dropped too.
+    """
+    if native_logs_shown():
+        yield
+        return
+    with _lock:  # nested or concurrent blocks must restore the real stderr, not /dev/null
+        try:
+            if sys.stderr is not None:
+                sys.stderr.flush()
+            saved = os.dup(2)
+        except (OSError, ValueError):  # no fd 2 (a closed or replaced stderr): nothing to hide
+            yield
+            return
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(devnull, 2)
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            os.close(devnull)
