@@ -250,7 +250,8 @@ def test_bad_input_library(tmp_path: Path, case: str) -> None:
         assert "/zed/zed_node/rgb/image_rect_color" in msg and "bgr8" in msg and "jpeg" in msg
 
 
-@pytest.mark.parametrize("case", sorted(CASES))
+# A bag without a camera is no error for inspect: it lists the topics (test_inspect_any_bag).
+@pytest.mark.parametrize("case", sorted(set(CASES) - {"no-image-topic"}))
 def test_bad_input_cli(tmp_path: Path, case: str, capsys: pytest.CaptureFixture[str]) -> None:
     # inspect reads every message through, so damage anywhere in a bag shows
     make, needle = CASES[case]

@@ -28,7 +28,7 @@ from readtheroom.records import Frame
 from .decode import decode_depth, decode_image, stamp_ns
 from .reader import Recording, RecordingInfo, TopicSummary
 from .sync import MAX_DEPTH_AGE_S, Pending, Sync
-from .topics import select_streams
+from .topics import select_streams, stream_roles
 from .typestore import (
     ZED_OBJECTS,
     default_typestore,
@@ -99,6 +99,50 @@ def _fail(path: Path, err: Exception, doing: str, kind: str = "") -> RecordingEr
         f"{path}: cannot {doing} ({text}); the bag is truncated or corrupt: "
         f"re-copy it from the robot, or try to repair it with {repair}"
     )
+
+
+def describe_bag(path: Path) -> RecordingInfo:
+    """Topics, types, counts and rates of any bag, with or without a camera (what
+    ``ros2 bag info`` lists), and the topic each stream would come from. Nothing is
+    deserialized, so it works on bags the pipeline cannot run on (TF and /humans only)."""
+    src, kind = _resolve(path)
+    try:
+        with AnyReader([src], default_typestore=pipeline_typestore()) as r:
+            topics = {name: info.msgtype or "?" for name, info in r.topics.items()}
+            counts = {name: 0 for name in topics}
+            span_ns: dict[str, tuple[int, int]] = {}
+            for conn, log_ns, _raw in r.messages():
+                counts[conn.topic] += 1
+                lo, hi = span_ns.get(conn.topic, (log_ns, log_ns))
+                span_ns[conn.topic] = (min(lo, log_ns), max(hi, log_ns))
+            duration_s = r.duration / _NS if r.message_count else 0.0
+    except RecordingError:
+        raise
+    except Exception as err:
+        raise _fail(path, err, "open the bag", kind) from err
+    roles, notes = stream_roles(str(path), topics, counts)
+    return RecordingInfo(
+        path=str(path),
+        kind=kind,
+        duration_s=duration_s,
+        fps=0.0,
+        frame_count=None,
+        width_px=0,
+        height_px=0,
+        topics=tuple(
+            TopicSummary(name, ty, counts[name], _rate_hz(counts[name], span_ns.get(name)))
+            for name, ty in sorted(topics.items())
+        ),
+        streams=roles,
+        notes=notes,
+    )
+
+
+def _rate_hz(count: int, span_ns: tuple[int, int] | None) -> float:
+    """Messages per second over the topic's own span: 10 messages 0.2 s apart read 5 Hz."""
+    if span_ns is None or count < 2 or span_ns[1] <= span_ns[0]:
+        return 0.0
+    return (count - 1) * _NS / (span_ns[1] - span_ns[0])
 
 
 class BagRecording(Recording):

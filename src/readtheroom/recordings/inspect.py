@@ -55,7 +55,21 @@ def inspect_recordings(paths: Iterable[str | Path]) -> Iterator[InspectResult]:
                 notes = rec.verify()  # the whole file, not only the first frames
             yield InspectResult(p, info=replace(info, notes=info.notes + notes))
         except RecordingError as err:
-            yield InspectResult(p, error=err)
+            yield _without_camera(p) or InspectResult(p, error=err)
+
+
+def _without_camera(path: Path) -> InspectResult | None:
+    """A bag that opens but has no camera (TF and /humans only, say) is described from
+    its index, as ``ros2 bag info`` would; anything else keeps its error."""
+    if path.suffix.lower() in VIDEO_SUFFIXES:
+        return None
+    from .bag import describe_bag
+
+    try:
+        info = describe_bag(path)
+    except RecordingError:
+        return None
+    return InspectResult(path, info=info) if info.streams["rgb"] is None else None
 
 
 __all__ = ["BAG_FILE_SUFFIXES", "InspectResult", "expand", "inspect_recordings"]

@@ -35,6 +35,14 @@ class TopicSummary:
     rate_hz: float
 
 
+# The streams Stage I reads and what it loses without each (twist, audio and skeletons are
+# recorded and replayed, but no stage needs them).
+_MISSING_COST = {
+    "rgb": "no camera: nothing for perception or Stage I to run on",
+    "depth": "no distance: proxemic trigger off",
+}
+
+
 @dataclass(frozen=True, slots=True)
 class RecordingInfo:
     """What a recording holds and which streams the pipeline will read.
@@ -60,16 +68,23 @@ class RecordingInfo:
         d["notes"] = list(self.notes)
         return d
 
+    def missing_streams(self) -> list[str]:
+        """Each stream Stage I reads that the recording lacks, with what that costs."""
+        return [
+            f"{role} ({cost})" for role, cost in _MISSING_COST.items() if not self.streams.get(role)
+        ]
+
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=2)
 
     def __str__(self) -> str:
         count = "?" if self.frame_count is None else str(self.frame_count)
-        lines = [
-            f"{self.path}  ({self.kind})",
-            f"  duration {self.duration_s:.2f} s, {count} frames at {self.fps:.2f} fps, "
-            f"{self.width_px}x{self.height_px} px",
-        ]
+        camera = (
+            f"{count} frames at {self.fps:.2f} fps, {self.width_px}x{self.height_px} px"
+            if self.streams.get("rgb")
+            else "no camera"
+        )
+        lines = [f"{self.path}  ({self.kind})", f"  duration {self.duration_s:.2f} s, {camera}"]
         name_w = max([len("topic"), *(len(t.name) for t in self.topics)])
         type_w = max([len("type"), *(len(t.msgtype) for t in self.topics)])
         lines.append(
@@ -82,6 +97,8 @@ class RecordingInfo:
                 f"{t.rate_hz:>8.2f}  {used.get(t.name, '')}"
             )
         lines.append("  streams: " + ", ".join(f"{k}={v or '-'}" for k, v in self.streams.items()))
+        if missing := self.missing_streams():
+            lines.append("  missing: " + "; ".join(missing))
         lines.extend(f"  note: {n}" for n in self.notes)
         return "\n".join(lines)
 

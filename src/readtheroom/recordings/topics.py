@@ -101,6 +101,45 @@ def select_streams(
     audio_topic: str | None = None,
 ) -> Streams:
     """Choose the topic for each stream from ``topics`` (name -> message type)."""
+    rgb, depth, twist, audio, audio_info, skeletons, notes = _choose(
+        where, topics, counts,
+        rgb_topic=rgb_topic, depth_topic=depth_topic, twist_topic=twist_topic,
+        audio_topic=audio_topic,
+    )  # fmt: skip
+    if rgb is None:
+        found = ", ".join(f"{t} ({ty})" for t, ty in sorted(topics.items())) or "no topics"
+        raise RecordingError(
+            f"{where}: no RGB image topic (sensor_msgs/msg/{IMAGE.rsplit('/', 1)[-1]} or "
+            f"CompressedImage) besides depth; found {found}; record the camera or pass --rgb-topic"
+        )
+    return Streams(rgb, depth, twist, audio, audio_info, skeletons, notes)
+
+
+def stream_roles(
+    where: str, topics: Mapping[str, str], counts: Mapping[str, int]
+) -> tuple[dict[str, str | None], tuple[str, ...]]:
+    """Each stream's topic (None where the bag has none, the camera included) and the
+    notes on ambiguous choices: what ``inspect`` shows for a bag the pipeline cannot run on."""
+    rgb, depth, twist, audio, _, skeletons, notes = _choose(where, topics, counts)
+    roles = {"rgb": rgb, "depth": depth, "twist": twist, "audio": audio, "skeletons": skeletons}
+    return roles, notes
+
+
+_Choice = tuple[
+    str | None, str | None, str | None, str | None, str | None, str | None, tuple[str, ...]
+]
+
+
+def _choose(
+    where: str,
+    topics: Mapping[str, str],
+    counts: Mapping[str, int],
+    *,
+    rgb_topic: str | None = None,
+    depth_topic: str | None = None,
+    twist_topic: str | None = None,
+    audio_topic: str | None = None,
+) -> _Choice:
     notes: list[str] = []
 
     def compressed_last(t: str) -> int:
@@ -127,12 +166,6 @@ def select_streams(
         ),
         notes=notes,
     )  # fmt: skip
-    if rgb is None:
-        found = ", ".join(f"{t} ({ty})" for t, ty in sorted(topics.items())) or "no topics"
-        raise RecordingError(
-            f"{where}: no RGB image topic (sensor_msgs/msg/{IMAGE.rsplit('/', 1)[-1]} or "
-            f"CompressedImage) besides depth; found {found}; record the camera or pass --rgb-topic"
-        )
     twist = _pick(
         "twist", where, topics, counts,
         override=twist_topic,
@@ -164,4 +197,4 @@ def select_streams(
         rank=lambda t: (int("body_trk" not in t),),
         notes=notes,
     )  # fmt: skip
-    return Streams(rgb, depth, twist, audio, audio_info, skeletons, tuple(notes))
+    return rgb, depth, twist, audio, audio_info, skeletons, tuple(notes)
