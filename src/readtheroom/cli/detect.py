@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from collections import Counter
 from pathlib import Path
 from typing import Any
@@ -36,6 +37,7 @@ def register(sub: Any) -> None:
         "--merge-s", type=float, default=1.0, help="merge triggers closer than this"
     )
     parser.add_argument("--min-conf", type=float, default=0.0, help="keypoint confidence floor")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
 
 
@@ -52,12 +54,25 @@ def run(args: argparse.Namespace) -> int:
         raise RecordingError(
             f"{args.recording}: recording not found; give the recording the keypoints came from"
         )
+    from readtheroom.cli.startup import startup_line
+    from readtheroom.perception import DEFAULT_BACKEND
+
     detector = load_detector(str(args.detector))  # before perception, which takes long
     print(f"detector: {detector.describe()}")
+    pose = args.pose or DEFAULT_BACKEND
+    line = startup_line(
+        "detect",
+        Path(args.recording),
+        pose=pose,
+        detector=Path(args.detector).name,
+        keypoints=Path(args.keypoints) if args.keypoints else None,
+        has_distance=None if keypoints is None else bool(keypoints["distance_m"].notna().any()),
+    )
+    print(line, file=sys.stderr)
     if keypoints is None:
-        from readtheroom.perception import DEFAULT_BACKEND, extract_keypoints
+        from readtheroom.perception import extract_keypoints
 
-        keypoints = extract_keypoints(args.recording, args.pose or DEFAULT_BACKEND)
+        keypoints = extract_keypoints(args.recording, pose, progress=not args.no_progress)
     config = GateConfig(
         fps=detector.fps,
         window_s=detector.window_s,

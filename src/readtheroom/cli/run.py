@@ -160,9 +160,15 @@ def run(args: Any) -> int:
         print(f"readtheroom run: {name}: error: {message} (skipped)", file=sys.stderr)
 
     if len(items) == 1 and not (args.recording / "dataset.json").is_file():
+        from readtheroom.cli.startup import startup_line
         from readtheroom.engine.run import run_recording
 
         name, path, cfg = items[0]
+        detector = Path(cfg.model_path).name
+        pose, kp = cfg.pose, cfg.keypoints_path
+        print(
+            startup_line("run", path, pose=pose, detector=detector, keypoints=kp), file=sys.stderr
+        )
         result = run_recording(
             path, cfg, args.out, realtime=args.realtime, progress=not args.no_progress
         )
@@ -170,7 +176,7 @@ def run(args: Any) -> int:
         print(
             f"{name}: {result.frames} frames, {result.events} events "
             f"(gaze {result.calls['gaze']}, proxemic {result.calls['proxemic']}), "
-            f"decisions {result.decisions}, {result.speed_x:.1f}x real time"
+            f"decisions {_counts(result.decisions)}, {result.speed_x:.1f}x real time"
         )
         print(f"report: {args.out / 'report.html'}")
         return 0
@@ -196,6 +202,13 @@ def run(args: Any) -> int:
     summary = batch.to_dict()
     print(
         f"{summary['recordings']} recordings ({len(batch.skipped)} resumed, {len(batch.failures)} failed): "
-        f"calls {summary['calls']}, decisions {summary['decisions']}"
+        f"calls {_counts(summary['calls'])}, decisions {_counts(summary['decisions'])}"
     )
     return 2 if batch.failures else 0
+
+
+def _counts(counts: Any) -> str:
+    """``{'gaze': 25, 'proxemic': 3}`` as ``gaze 25, proxemic 3`` (a number stays as is)."""
+    if not isinstance(counts, dict):
+        return str(counts)
+    return ", ".join(f"{k} {v}" for k, v in counts.items()) or "none"
