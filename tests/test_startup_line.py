@@ -50,3 +50,11 @@ def test_keypoints_without_distance_turn_the_proxemic_trigger_off(tmp_path: Path
     assert line.endswith("proxemic trigger off: the keypoints hold no distance")
     line = startup_line("detect", video, pose="m", detector="g", keypoints=kp, has_distance=True)
     assert " off" not in line
+
+
+def test_run_summaries_print_counts_as_words_not_dicts() -> None:
+    from readtheroom.cli.run import format_counts
+
+    assert format_counts({"gaze": 25, "proxemic": 3}) == "gaze 25, proxemic 3"
+    assert format_counts({}) == "none"
+    assert format_counts(7) == "7"

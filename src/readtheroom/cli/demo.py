@@ -99,7 +99,9 @@ def _run(cfg: DemoConfig, data: Path, model: Path, run_dir: Path) -> None:
 
     batch = run_many(items, run_dir, on_error=report, meta=meta)
     summary = batch.to_dict()
-    print(f"{summary['recordings']} recordings: calls {summary['calls']}")
+    from readtheroom.cli.run import format_counts
+
+    print(f"{summary['recordings']} recordings: calls {format_counts(summary['calls'])}")
     if batch.failures:
         raise ReadTheRoomError(f"demo step 'run': {len(batch.failures)} recording(s) failed")
 

@@ -176,7 +176,7 @@ def run(args: Any) -> int:
         print(
             f"{name}: {result.frames} frames, {result.events} events "
             f"(gaze {result.calls['gaze']}, proxemic {result.calls['proxemic']}), "
-            f"decisions {_counts(result.decisions)}, {result.speed_x:.1f}x real time"
+            f"decisions {format_counts(result.decisions)}, {result.speed_x:.1f}x real time"
         )
         print(f"report: {args.out / 'report.html'}")
         return 0
@@ -202,12 +202,12 @@ def run(args: Any) -> int:
     summary = batch.to_dict()
     print(
         f"{summary['recordings']} recordings ({len(batch.skipped)} resumed, {len(batch.failures)} failed): "
-        f"calls {_counts(summary['calls'])}, decisions {_counts(summary['decisions'])}"
+        f"calls {format_counts(summary['calls'])}, decisions {format_counts(summary['decisions'])}"
     )
     return 2 if batch.failures else 0
 
 
-def _counts(counts: Any) -> str:
+def format_counts(counts: Any) -> str:
     """``{'gaze': 25, 'proxemic': 3}`` as ``gaze 25, proxemic 3`` (a number stays as is)."""
     if not isinstance(counts, dict):
         return str(counts)
