@@ -91,8 +91,8 @@ def test_big_clips_are_linked_not_inlined(tmp_path):
 
 
 def test_timeline_of_a_real_run_draws_the_gaze_curve(sim_bags, sim_model, tmp_path):
-    from readtheroom.engine import EngineConfig
     from readtheroom.cli.run import write_report
+    from readtheroom.engine import EngineConfig
     from readtheroom.engine.run import run_many
     from readtheroom.formats import read_dataset, read_keypoints
 

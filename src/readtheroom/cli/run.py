@@ -167,7 +167,14 @@ def run(args: Any) -> int:
         print(f"readtheroom run: {name}: error: {message} (skipped)", file=sys.stderr)
 
     if len(items) == 1 and not (args.recording / "dataset.json").is_file():
+        from readtheroom.cli.startup import startup_line
+
         name, path, cfg = items[0]
+        detector = Path(cfg.model_path).name
+        pose, kp = cfg.pose, cfg.keypoints_path
+        print(
+            startup_line("run", path, pose=pose, detector=detector, keypoints=kp), file=sys.stderr
+        )
         result, resumed = resume_or_run(
             path,
             cfg,
@@ -180,7 +187,7 @@ def run(args: Any) -> int:
         print(
             f"{name}{' (resumed)' if resumed else ''}: {result.frames} frames, {result.events} events "
             f"(gaze {result.calls['gaze']}, proxemic {result.calls['proxemic']}), "
-            f"decisions {result.decisions}, {result.speed_x:.1f}x real time"
+            f"decisions {format_counts(result.decisions)}, {result.speed_x:.1f}x real time"
         )
         print(f"report: {args.out / 'report.html'}")
         return 0
@@ -215,7 +222,7 @@ def run(args: Any) -> int:
     write_report(args.out)
     print(
         f"{summary['recordings']} recordings ({len(batch.skipped)} resumed, {len(batch.failures)} failed): "
-        f"calls {summary['calls']}, decisions {summary['decisions']}"
+        f"calls {format_counts(summary['calls'])}, decisions {format_counts(summary['decisions'])}"
     )
     if batch.failures:
         print(
@@ -224,3 +231,10 @@ def run(args: Any) -> int:
             file=sys.stderr,
         )
     return 2 if batch.failures else 0
+
+
+def format_counts(counts: Any) -> str:
+    """``{'gaze': 25, 'proxemic': 3}`` as ``gaze 25, proxemic 3`` (a number stays as is)."""
+    if not isinstance(counts, dict):
+        return str(counts)
+    return ", ".join(f"{k} {v}" for k, v in counts.items()) or "none"
