@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 from dataclasses import replace
 from pathlib import Path
@@ -215,16 +217,26 @@ def tiny_dataset(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     return root / "sim", model
 
 
-@pytest.mark.slow
-def test_eval_policies_cli_end_to_end(
-    tiny_dataset: tuple[Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+@pytest.fixture(scope="module")
+def policies_run(
+    tiny_dataset: tuple[Path, Path], tmp_path_factory: pytest.TempPathFactory
+) -> tuple[int, str, Path]:
+    """`eval policies` on the tiny dataset, run once for the tests below (the slowest
+    command of the suite): its exit code, its stdout and its output folder."""
     from readtheroom.cli.main import main
 
     sim, model = tiny_dataset
-    out = tmp_path / "eval"
-    assert main(["eval", "policies", str(sim), "--detector", str(model), "--out", str(out)]) == 0
-    printed = capsys.readouterr().out
+    out = tmp_path_factory.mktemp("policies_eval") / "eval"
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        code = main(["eval", "policies", str(sim), "--detector", str(model), "--out", str(out)])
+    return code, printed.getvalue(), out
+
+
+@pytest.mark.slow
+def test_eval_policies_cli_end_to_end(policies_run: tuple[int, str, Path]) -> None:
+    code, printed, out = policies_run
+    assert code == 0
     assert "| prompt | preamble |" in printed.splitlines()[2]  # the paper's row first
     rows = json.loads((out / "policies.json").read_text())
     assert (rows[0]["policy"], rows[0]["gate"]) == ("prompt", "preamble") and len(rows) == 9
@@ -269,7 +281,7 @@ def test_eval_policies_cli_bad_model(tmp_path: Path, capsys: pytest.CaptureFixtu
 
 @pytest.mark.slow
 def test_train_decisions_writes_what_eval_policies_fits(
-    tiny_dataset: tuple[Path, Path], tmp_path: Path
+    tiny_dataset: tuple[Path, Path], policies_run: tuple[int, str, Path], tmp_path: Path
 ) -> None:
     """`train decisions` fits the production model on the train split, as `eval policies`
     does before it replays the test split: the same decision_model.json."""
@@ -282,8 +294,8 @@ def test_train_decisions_writes_what_eval_policies_fits(
     assert main(args) == 0
     fitted = DecisionModel.from_dict(json.loads(out.read_text()))
     assert fitted.kind_sensors and 0.0 < fitted.prior_interact < 1.0
-    evald = tmp_path / "eval"
-    assert main(["eval", "policies", str(sim), "--model", str(model), "--out", str(evald)]) == 0
+    code, _, evald = policies_run
+    assert code == 0
     assert json.loads(out.read_text()) == json.loads((evald / "decision_model.json").read_text())
 
 

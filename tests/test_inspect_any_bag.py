@@ -52,3 +52,15 @@ def test_inspect_json_of_a_bag_without_a_camera(
         "/tf": 20,
         "/humans/bodies/tracked": 10,
     }
+
+
+def test_a_bag_without_a_camera_names_no_flag_the_command_lacks(tmp_path: Path) -> None:
+    """The advice used to be "pass --rgb-topic", a flag only `ros2 run` has."""
+    from readtheroom.errors import RecordingError
+    from readtheroom.recordings import open_recording
+
+    bag = _tf_and_humans_bag(tmp_path / "bag")
+    with pytest.raises(RecordingError) as err:
+        open_recording(bag)
+    assert "--rgb-topic" not in str(err.value)
+    assert "record the camera" in str(err.value)

@@ -109,7 +109,9 @@ def _empty_video(tmp: Path) -> Path:
 
 def _unreadable_video(tmp: Path) -> Path:
     f = tmp / "noise.avi"
-    f.write_bytes(os.urandom(5000))
+    f.write_bytes(
+        np.random.default_rng(7).integers(0, 256, 5000, dtype=np.uint8).tobytes()
+    )  # seeded: random bytes sometimes parse as a container
     return f
 
 

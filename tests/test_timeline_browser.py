@@ -3,6 +3,7 @@ click on a trigger scrolls to its event card and plays its clip from the trigger
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -14,6 +15,9 @@ from test_review_fixture import build_run, write_clip
 pytestmark = pytest.mark.browser
 
 CHROMIUM = Path("/usr/bin/chromium")
+# docs/report_timeline.png is refreshed only on request (READTHEROOM_SCREENSHOT=1), as
+# test_review_browser does with docs/review.png, so a test run never rewrites a tracked file
+DOCS_SCREENSHOT = Path(__file__).resolve().parents[1] / "docs" / "report_timeline.png"
 
 
 def test_clicking_a_trigger_plays_its_clip(tmp_path):
@@ -47,5 +51,13 @@ def test_clicking_a_trigger_plays_its_clip(tmp_path):
                 'document.getElementById("ep1/g1").getBoundingClientRect().top < innerHeight'
             )
             assert in_view
+            shot = (
+                DOCS_SCREENSHOT
+                if os.environ.get("READTHEROOM_SCREENSHOT") == "1"
+                else tmp_path / "report_timeline.png"
+            )
+            page.evaluate("document.querySelector('svg.tl').scrollIntoView()")
+            page.screenshot(path=str(shot))
+            assert shot.stat().st_size > 10_000  # a rendered page, not an empty image
         finally:
             browser.close()

@@ -172,9 +172,7 @@ def run(args: Any) -> int:
         name, path, cfg = items[0]
         detector = Path(cfg.model_path).name
         pose, kp = cfg.pose, cfg.keypoints_path
-        print(
-            startup_line("run", path, pose=pose, detector=detector, keypoints=kp), file=sys.stderr
-        )
+        line = startup_line("run", path, pose=pose, detector=detector, keypoints=kp)
         result, resumed = resume_or_run(
             path,
             cfg,
@@ -182,6 +180,7 @@ def run(args: Any) -> int:
             force=args.force,
             realtime=args.realtime,
             progress=not args.no_progress,
+            on_start=lambda: print(line, file=sys.stderr),
         )
         write_report(args.out)
         print(

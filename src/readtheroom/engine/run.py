@@ -93,14 +93,19 @@ def resume_or_run(
     force: bool = False,
     realtime: bool = False,
     progress: bool = False,
+    on_start: Callable[[], None] | None = None,
 ) -> tuple[RunResult, bool]:
     """The recording's result and whether it was resumed: a finished ``out_dir`` made
-    by this config is read back; one made otherwise is refused (``force``: run afresh)."""
+    by this config is read back; one made otherwise is refused (``force``: run afresh).
+    ``on_start`` is called once the run will really start (after the lock and the
+    resume check, so a refusal stays the only line the user sees)."""
     out = Path(out_dir)
     with locked(out):
         clean_leftovers(out)
         if is_done(out, fingerprint(config, Path(recording)), force=force):
             return _load_result(out), True
+        if on_start is not None:
+            on_start()
         return _run_recording(recording, config, out, realtime, progress, None), False
 
 

@@ -220,7 +220,7 @@ class BagRecording(Recording):
         first = self._first(rgb, _FPS_PROBE)
         if not first:
             raise RecordingError(
-                f"{self.path}: image topic {rgb} has no messages; record the camera or pass --rgb-topic"
+                f"{self.path}: image topic {rgb} has no messages; record the camera"
             )
         times = [stamp_ns(m) or log_ns for log_ns, m in first]
         self._t0_ns = times[0]

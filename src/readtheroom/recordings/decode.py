@@ -93,7 +93,7 @@ def decode_image(msg: Any, msgtype: str, *, topic: str = "image") -> ImageArray:
     if spec is None:
         raise RecordingError(
             f"{topic}: unsupported image encoding {enc!r}; supported: "
-            f"{', '.join(RGB_ENCODINGS)} (pass another topic with --rgb-topic)"
+            f"{', '.join(RGB_ENCODINGS)} (record the camera in one of them)"
         )
     channels, conversion = spec
     rows = _rows(msg, channels, topic)

@@ -110,7 +110,8 @@ def select_streams(
         found = ", ".join(f"{t} ({ty})" for t, ty in sorted(topics.items())) or "no topics"
         raise RecordingError(
             f"{where}: no RGB image topic (sensor_msgs/msg/{IMAGE.rsplit('/', 1)[-1]} or "
-            f"CompressedImage) besides depth; found {found}; record the camera or pass --rgb-topic"
+            f"CompressedImage) besides depth; found {found}; record the camera (`readtheroom inspect` lists a "
+            "bag's topics)"
         )
     return Streams(rgb, depth, twist, audio, audio_info, skeletons, notes)
 
