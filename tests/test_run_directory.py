@@ -56,6 +56,9 @@ def test_resume_with_changed_options_refuses(sim_bags, sim_model, tmp_path, caps
     assert record["config"]["strategy"] == "consistency" and record["version"]
     assert len(record["inputs"]["detector_sha256"]) == 64
     assert record["inputs"]["recording"]["size_bytes"] > 0 and record["config_hash"]
+    # the response cache was closed by the run, not left to the garbage collector (whose
+    # later WAL checkpoint rewrote cache.sqlite under the comparison below)
+    assert (out / "cache.sqlite").is_file() and not (out / "cache.sqlite-wal").exists()
     capsys.readouterr()
 
     assert main(_argv(sim_bags, sim_model, out)) == 0  # same options: resumed, not rerun

@@ -133,7 +133,11 @@ def run(args: argparse.Namespace) -> int:
         finally:
             await reasoner.backend.aclose()
 
-    summary = asyncio.run(go())
+    try:
+        summary = asyncio.run(go())
+    finally:
+        if cache is not None:
+            cache.close()  # checkpoints SQLite's WAL now, not at garbage collection
     actions = ", ".join(f"{k} {v}" for k, v in sorted(summary.actions.items())) or "none"
     print(
         f"reasoned {summary.done} event(s) ({actions}); skipped {summary.skipped} already done; "
