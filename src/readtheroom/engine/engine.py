@@ -41,7 +41,6 @@ from readtheroom.stage2.job import ClipJob, ClipReasoner, JobResult, reason_job
 if TYPE_CHECKING:  # the protocols only: perception's package pulls in its backends
     from readtheroom.perception.base import PoseBackend
     from readtheroom.stage1.gate import WindowScorer
-    from readtheroom.stage2.cache import ResponseCache
 
 log = logging.getLogger(__name__)
 
@@ -107,12 +106,7 @@ class Engine:
         self.detector = detector if detector is not None else load_detector(config.model_path)
         self.trigger = PreambleTrigger(self.detector, config.trigger, recording=config.recording)
         self.pose = pose if pose is not None else _build_pose(config)
-        # a cache this engine opened is closed by it (close()): SQLite's WAL checkpoint then
-        # happens at a known moment, not whenever the garbage collector gets to it
-        self._own_cache = open_cache(config) if reasoner is None else None
-        self.reasoner = (
-            reasoner if reasoner is not None else build_reasoner(config, cache=self._own_cache)
-        )
+        self.reasoner = reasoner if reasoner is not None else build_reasoner(config)
         self.decider = DecisionLayer(
             config.policy,
             config.gate,
@@ -210,8 +204,6 @@ class Engine:
             self._launch_due(float("inf"))
             self._drain(deadline)
         self._loop.close()
-        if self._own_cache is not None:
-            self._own_cache.close()
         return self._take_ready()
 
     def _drain(self, deadline: float) -> bool:
@@ -372,22 +364,15 @@ def _build_pose(config: EngineConfig) -> PoseBackend:
     return create_backend(config.pose_backend, **options)
 
 
-def open_cache(config: EngineConfig) -> ResponseCache | None:
-    """The response cache ``config`` asks for (None when it asks for none)."""
+def build_reasoner(config: EngineConfig) -> ClipReasoner:
     from readtheroom.stage2 import ResponseCache
-
-    if config.cache_path is None or config.cache_mode == "off":
-        return None
-    return ResponseCache(config.cache_path, reuse=config.cache_mode == "use")
-
-
-def build_reasoner(config: EngineConfig, cache: ResponseCache | None = None) -> ClipReasoner:
-    """The reasoner ``config`` asks for, over ``cache`` (opened here when not given; the
-    caller that does not pass one leaves its closing to the garbage collector)."""
     from readtheroom.stage2 import build_reasoner as build
 
-    if cache is None:
-        cache = open_cache(config)
+    cache = (
+        None
+        if config.cache_path is None or config.cache_mode == "off"
+        else ResponseCache(config.cache_path, reuse=config.cache_mode == "use")
+    )
     return build(
         config.vlm,
         dict(config.vlm_options),
