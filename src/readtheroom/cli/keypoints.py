@@ -1,8 +1,10 @@
-"""``readtheroom keypoints RECORDING --pose NAME --out kp.parquet``."""
+"""``readtheroom keypoints RECORDING --pose NAME --out kp.parquet``; ``readtheroom keypoints
+DATASET``: every episode of a dataset that has no keypoints yet."""
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any
 
 HELP = "track people with COCO-17 keypoints and distance into a keypoints Parquet file"
@@ -35,10 +37,17 @@ def register(sub: Any) -> None:
         epilog=_options_epilog(),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("recording", help="ROS bag (folder, .db3, .mcap, .bag) or video file")
+    parser.add_argument(
+        "recording",
+        help="ROS bag (folder, .db3, .mcap, .bag) or video file; or a dataset folder "
+        "(with dataset.json): each episode without keypoints, written beside its recording",
+    )
     add_pose_argument(parser, default=DEFAULT_BACKEND)
     add_deprecated_alias(parser, "--backend", "--pose", "pose")
-    parser.add_argument("--out", required=True, help="output .parquet path")
+    parser.add_argument("--out", help="output .parquet path (required for one recording)")
+    parser.add_argument(
+        "--force", action="store_true", help="dataset: recompute episodes that have keypoints"
+    )
     parser.add_argument("--start", type=float, default=None, metavar="S", help="start time, s")
     parser.add_argument("--end", type=float, default=None, metavar="S", help="end time, s")
     parser.add_argument(
@@ -55,10 +64,16 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from readtheroom.cli.flags import parse_key_values
+    from readtheroom.errors import ConfigError
     from readtheroom.formats import write_keypoints
+    from readtheroom.formats.manifest import MANIFEST
     from readtheroom.perception import POSE_BACKENDS, extract_keypoints
 
     options = parse_key_values(args.option, POSE_BACKENDS, args.pose, "--option")
+    if (Path(args.recording) / MANIFEST).is_file():
+        return _dataset(args, options)
+    if args.out is None:
+        raise ConfigError(f"keypoints {args.recording}: pass --out KP.parquet")
     df = extract_keypoints(
         args.recording,
         args.pose,
@@ -79,4 +94,24 @@ def run(args: argparse.Namespace) -> int:
         f"{args.out}: {len(df)} rows, {tracks} track(s), {df.attrs.get('frames', 0)} frames "
         f"({args.pose})"
     )
+    return 0
+
+
+def _dataset(args: argparse.Namespace, options: dict[str, Any]) -> int:
+    from readtheroom.perception.dataset_keypoints import dataset_keypoints
+
+    if args.out is not None or args.start is not None or args.end is not None:
+        from readtheroom.errors import ConfigError
+
+        raise ConfigError(
+            f"keypoints {args.recording}: a dataset's keypoints go beside each recording; "
+            "drop --out, --start and --end"
+        )
+    done = dataset_keypoints(
+        args.recording, args.pose, force=args.force, progress=not args.no_progress, **options
+    )
+    for ep in done:
+        what = "kept (--force recomputes)" if ep.kept else f"{ep.rows} rows, {ep.tracks} track(s)"
+        print(f"{ep.episode_id}: {ep.path}: {what}")
+    print(f"next: readtheroom review --annotate {args.recording}")
     return 0

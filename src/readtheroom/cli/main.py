@@ -24,6 +24,7 @@ from readtheroom.errors import ReadTheRoomError
 COMMAND_MODULES: tuple[str, ...] = (
     "inspect",
     "simulate",
+    "dataset",
     "keypoints",
     "train",
     "detect",

@@ -1,0 +1,65 @@
+"""Keypoints for every episode of a dataset that has none (``readtheroom keypoints DATASET``).
+
+Each episode's keypoints go beside its recording (``<stem>.keypoints.parquet``, see
+:func:`readtheroom.formats.discover.keypoints_path`) and the manifest is rewritten after
+each one, so an interrupted pass keeps what it finished and a rerun does only the rest.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import os
+from dataclasses import dataclass
+from typing import Any
+
+from readtheroom.formats import read_dataset, write_keypoints
+from readtheroom.formats.discover import keypoints_path
+
+from .extract import extract_keypoints
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, slots=True)
+class EpisodeKeypoints:
+    episode_id: str
+    path: str  # relative to the dataset folder
+    rows: int  # 0 and ``kept`` when the file was there already
+    tracks: int
+    kept: bool = False
+
+
+def dataset_keypoints(
+    root: str | os.PathLike[str],
+    backend: str,
+    *,
+    force: bool = False,
+    progress: bool = False,
+    **options: Any,
+) -> list[EpisodeKeypoints]:
+    """Run ``backend`` over each episode's recording that has no keypoints yet (every one
+    with ``force``) and record the files in ``dataset.json``."""
+    dataset = read_dataset(root)
+    done: list[EpisodeKeypoints] = []
+    for i, episode in enumerate(dataset.episodes):
+        if "keypoints" in episode.files and not force:
+            done.append(
+                EpisodeKeypoints(episode.episode_id, episode.files["keypoints"], 0, 0, True)
+            )
+            continue
+        rel = keypoints_path(episode.files["bag"]) if "bag" in episode.files else None
+        if rel is None:
+            dataset.path(episode, "bag")  # raises, naming the episode
+            continue
+        df = extract_keypoints(dataset.path(episode, "bag"), backend, progress=progress, **options)
+        meta = {k: df.attrs.get(k) for k in ("fps", "width_px", "height_px")}
+        write_keypoints(dataset.root / rel, df, metadata={**meta, "source": backend})
+        episodes = list(dataset.episodes)
+        episodes[i] = dataclasses.replace(episode, files={**episode.files, "keypoints": rel})
+        dataset = dataclasses.replace(dataset, episodes=tuple(episodes))
+        dataset.write()
+        tracks = int(df["track_id"].nunique()) if len(df) else 0
+        log.info("%s: %d rows, %d track(s)", rel, len(df), tracks)
+        done.append(EpisodeKeypoints(episode.episode_id, rel, len(df), tracks))
+    return done
