@@ -7,7 +7,7 @@ server being killed. Two tables:
   NULL = not judged), ``invented`` (count of invented behaviours, NULL = not judged),
   ``action`` (right | wrong | ambiguous | NULL), ``excluded`` (a low-quality clip left out
   of the metrics, as the paper excludes four), ``note``.
-- ``labels``: 2 s interval annotations made in the page, in the schema of the
+- ``labels``: interval annotations made in the page (the 2 s grid or free length), in the schema of the
   annotations CSV (docs/formats.md), keyed by (recording, person, annotator, t_start_s).
 """
 
@@ -31,6 +31,7 @@ from readtheroom.formats.annotations import ANNOTATION_COLUMNS, CUES, DECISIONS,
 
 VERDICTS_DB = "verdicts.sqlite"
 ACTION_VERDICTS = ("right", "wrong", "ambiguous")
+_TOUCH_S = 1e-6  # two intervals may touch (one's end is the next one's start)
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS verdicts (
@@ -182,10 +183,38 @@ class VerdictStore:
                 raise EvaluationError(f"label {rec}: {col} must be one of {', '.join(vocab)}")
             values[col] = v
         with self._lock, self._connect() as db:
+            # the annotations CSV refuses overlapping intervals, so the store does too
+            clash = db.execute(
+                "SELECT t_start_s, t_end_s FROM labels WHERE recording = ? AND person_id = ? "
+                "AND annotator = ? AND t_start_s != ? AND t_start_s < ? AND t_end_s > ? "
+                "ORDER BY t_start_s LIMIT 1",
+                (rec, pid, annotator, t0, t1 - _TOUCH_S, t0 + _TOUCH_S),
+            ).fetchone()
+            if clash is not None:
+                raise EvaluationError(
+                    f"label {rec}: interval {t0:g}-{t1:g} s of person {pid} overlaps the "
+                    f"labelled {clash[0]:g}-{clash[1]:g} s; delete that one first"
+                )
             db.execute(
                 "INSERT OR REPLACE INTO labels VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 (rec, pid, annotator, t0, t1, *values.values(), time.time()),
             )
+
+    def delete_label(
+        self, recording: str, person_id: int, annotator: str, t_start_s: float
+    ) -> bool:
+        """Forget one interval label; False when there was none."""
+        with self._lock, self._connect() as db:
+            cur = db.execute(
+                "DELETE FROM labels WHERE recording = ? AND person_id = ? AND annotator = ? "
+                "AND abs(t_start_s - ?) < ?",
+                (recording, person_id, annotator, t_start_s, _TOUCH_S),
+            )
+            return cur.rowcount > 0
+
+    def clear_labels(self) -> None:
+        with self._lock, self._connect() as db:
+            db.execute("DELETE FROM labels")
 
     def labels(self, recording: str | None = None) -> pd.DataFrame:
         """Interval labels as an annotations frame (``episode_id`` = the recording)."""

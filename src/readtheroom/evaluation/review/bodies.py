@@ -21,6 +21,7 @@ _MAX_INT_DIGITS = 15
 # What the page sends back with a verdict besides its fields (ignored: the store stamps it).
 _VERDICT_ECHO = frozenset({"updated_at"})
 _VERDICT_FIELDS = frozenset({"key", "log_correct", "invented", "action", "excluded", "note"})
+_LABEL_KEY_FIELDS = frozenset({"recording", "person_id", "annotator", "t_start_s"})
 _LABEL_FIELDS = frozenset(
     {"recording", "person_id", "annotator", "t_start_s", "t_end_s"}
     | {"preamble", "cue", "signal", "decision"}
@@ -133,3 +134,15 @@ def label_from_body(body: dict[str, Any], duration_s: float | None) -> dict[str,
     for col in ("annotator", "preamble", "cue", "signal", "decision"):
         _optional(body, col, str, what)
     return {**body, "t_start_s": t0, "t_end_s": t1}
+
+
+def label_key_from_body(body: dict[str, Any]) -> tuple[str, int, str, float]:
+    """(recording, person_id, annotator, t_start_s) of a POST /api/label/delete body."""
+    _refuse_unknown(body, _LABEL_KEY_FIELDS, "label")
+    rec = _optional(body, "recording", str, "label") or ""
+    what = f"label {rec}"
+    person = _optional(body, "person_id", int, what)
+    if person is None:
+        raise EvaluationError(f"{what}: 'person_id' must be a JSON integer")
+    annotator = (_optional(body, "annotator", str, what) or "a").strip() or "a"
+    return rec, person, annotator, _seconds(body, "t_start_s", what)

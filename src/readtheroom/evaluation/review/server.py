@@ -41,7 +41,13 @@ from urllib.parse import parse_qs, quote, unquote, urlsplit
 
 from readtheroom.errors import EvaluationError
 from readtheroom.evaluation.annotations_io import labels_csv
-from readtheroom.evaluation.review.bodies import label_from_body, parse_body, verdict_from_body
+from readtheroom.evaluation.review.bodies import (
+    label_from_body,
+    label_key_from_body,
+    parse_body,
+    verdict_from_body,
+)
+from readtheroom.evaluation.review.dataset import DatasetAnnotation, is_dataset_folder
 from readtheroom.evaluation.rundir import RunDir, load_run
 from readtheroom.evaluation.verdicts import VERDICTS_DB, VerdictStore
 
@@ -64,15 +70,34 @@ class ReviewApp:
     """State shared by the request handlers: the run, the store, the token."""
 
     def __init__(self, run_dir: str | Path, annotate: Sequence[str | Path] = ()) -> None:
-        self.run: RunDir = load_run(run_dir)
-        self.root = self.run.root.resolve()
-        self.store = VerdictStore(self.root)
         self.token = secrets.token_urlsafe(32)
         self.port = 0
-        self.media: list[tuple[str, Path]] = [_browser_media(self.root, Path(p)) for p in annotate]
+        # a dataset folder (dataset.json, no events): its episodes, to annotate per track
+        self.dataset = DatasetAnnotation(run_dir) if is_dataset_folder(run_dir) else None
+        if self.dataset is not None:
+            if annotate:
+                raise EvaluationError(
+                    f"{run_dir}: a dataset's recordings are its episodes; drop the other "
+                    "--annotate paths (or list them in dataset.json)"
+                )
+            self.run: RunDir | None = None
+            self.root = self.dataset.root
+            self.store = self.dataset.store
+            self.media: list[tuple[str, Path]] = self.dataset.media
+            return
+        self.run = load_run(run_dir)
+        self.root = self.run.root.resolve()
+        self.store = VerdictStore(self.root)
+        self.media = [_browser_media(self.root, Path(p)) for p in annotate]
+
+    @property
+    def mode(self) -> str:
+        return "run" if self.dataset is None else "dataset"
 
     # -- data ---------------------------------------------------------------------------
     def events(self) -> dict[str, Any]:
+        if self.run is None:
+            return {"run": self.root.name, "mode": self.mode, "items": []}
         verdicts = self.store.all()
         items = []
         for it in self.run.items:
@@ -107,12 +132,17 @@ class ReviewApp:
                     "verdict": verdicts[it.key].to_dict() if it.key in verdicts else None,
                 }
             )
-        return {"run": self.root.name, "items": items}
+        return {"run": self.root.name, "mode": self.mode, "items": items}
 
     def recordings(self) -> list[dict[str, Any]]:
         """Videos to annotate: those named on the command line, then every video in
         RUN_DIR outside clips/ folders, then the clips; each with the track ids the run's
-        events name for it (to offer as person ids)."""
+        events name for it (to offer as person ids). A dataset's: its episodes, each with
+        the track ids of its keypoints."""
+        if self.dataset is not None:
+            return self.dataset.recordings()
+        assert self.run is not None
+        run = self.run
         out: list[dict[str, Any]] = [
             {"name": name, "url": f"/media/{i}", "source": "command line"}
             for i, (name, _) in enumerate(self.media)
@@ -133,7 +163,7 @@ class ReviewApp:
             rec["people"] = sorted(
                 {
                     int(it.event.get("track_id", 0))
-                    for it in self.run.items
+                    for it in run.items
                     if rec["name"] in (it.episode, str(it.event.get("recording", "")))
                     or (it.clip is not None and rec["name"] == it.clip.rsplit(".", 1)[0])
                 }
@@ -142,6 +172,8 @@ class ReviewApp:
 
     def recording_duration_s(self, name: str) -> float | None:
         """Length of the recording ``name`` (as listed by :meth:`recordings`), or None."""
+        if self.dataset is not None:
+            return self.dataset.duration_s(name)
         for rec in self.recordings():
             if rec["name"] != name:
                 continue
@@ -275,6 +307,9 @@ class Handler(BaseHTTPRequestHandler):
             self._json(self.app.events())
         elif path == "/api/recordings":
             self._json(self.app.recordings())
+        elif path == "/api/tracks":
+            name = query.get("recording", [""])[0]
+            self._json(self.app.dataset.tracks(name) if self.app.dataset else {"track_id": []})
         elif path == "/api/labels":
             rec = query.get("recording", [None])[0]
             df = self.app.store.labels(rec)
@@ -391,18 +426,24 @@ class Handler(BaseHTTPRequestHandler):
         if body is None:
             return
         try:
-            if path == "/api/verdict":
+            if path == "/api/verdict" and self.app.run is not None:
                 verdict = verdict_from_body(body)
                 self.app.run.item(verdict.key)  # only keys of this run
                 self._json(self.app.store.put(verdict).to_dict())
-            elif path == "/api/label":
+            elif path in ("/api/label", "/api/label/delete"):
                 names = {r["name"] for r in self.app.recordings()}
                 if str(body.get("recording")) not in names:
                     self._error(HTTPStatus.BAD_REQUEST, "unknown recording")
                     return
-                duration = self.app.recording_duration_s(str(body["recording"]))
-                self.app.store.put_label(label_from_body(body, duration))
-                self._json({"ok": True})
+                if path == "/api/label":
+                    duration = self.app.recording_duration_s(str(body["recording"]))
+                    self.app.store.put_label(label_from_body(body, duration))
+                    deleted = None
+                else:
+                    deleted = self.app.store.delete_label(*label_key_from_body(body))
+                if self.app.dataset is not None:
+                    self.app.dataset.save()  # annotations.csv, atomically, after each change
+                self._json({"ok": True} if deleted is None else {"ok": True, "deleted": deleted})
             else:
                 self._error(404, "not found")
         except (EvaluationError, TypeError, ValueError) as err:
