@@ -173,7 +173,11 @@ document.addEventListener("keydown", (ev) => {
     togglePlay(annotating ? $("ann-video") : $("clip"));
     return;
   }
-  if (annotating || !items.length) return;
+  if (annotating) {
+    if (annotateKey(ev)) ev.preventDefault();
+    return;
+  }
+  if (!items.length) return;
   const keys = {
     j: () => show(cur + 1),
     k: () => show(cur - 1),
@@ -206,93 +210,356 @@ $("clip").addEventListener("error", () => {
   $("clip-status").textContent = `clip failed to load (MediaError ${err ? err.code : "?"})`;
 });
 
-// -- annotate a recording ------------------------------------------------------------
+// -- annotate a recording, person by person -------------------------------------------
+// Rows are the saved intervals of the chosen person (free length or grid) and the 2 s grid
+// intervals not yet labelled; a grid row that overlaps a saved interval is blocked (the
+// annotations CSV refuses overlaps). Keys: see the table on the page and docs/review.md.
 const PREAMBLES = ["none", "gaze-shift", "proxemic-entry"];
 const CUES = ["none", "wave", "posture-change", "look-away", "continue-activity"];
 const SIGNALS = ["none", "request", "reject", "ignoring", "unaware"];
 const DECISIONS = ["probe", "approach", "leave"];
+const COLUMNS = [["preamble", PREAMBLES, "q"], ["cue", CUES, "w"], ["signal", SIGNALS, "e"], ["decision", DECISIONS, "r"]];
+const GRID_S = 2;
+const EPS = 1e-6;
 let recordings = [];
+let annRows = [];
+let selT0 = null; // start of the selected row (kept across rebuilds)
+let col = 0; // the label column the digit keys set
+let openStart = null; // start of an interval being marked with `i`
+let track = null; // boxes of the recording: {frames: [{t, a, b}], ...columns}
+let building = 0;
+
+const roundMs = (t) => Math.round(t * 1000) / 1000;
 
 function annKey() {
   const rec = recordings[$("ann-recording").selectedIndex];
   return { rec, person: Number($("ann-person").value || 0), annotator: $("ann-annotator").value || "a" };
 }
 
+function rowsFor(saved, dur) {
+  const rows = saved.map((l) => ({ t0: l.t_start_s, t1: l.t_end_s, saved: l, free: Math.abs(l.t_start_s / GRID_S - Math.round(l.t_start_s / GRID_S)) > EPS || Math.abs(l.t_end_s - l.t_start_s - GRID_S) > EPS }));
+  const n = Math.ceil(dur / GRID_S - EPS);
+  for (let i = 0; i < n; i++) {
+    const t0 = GRID_S * i;
+    if (saved.some((l) => Math.abs(l.t_start_s - t0) < EPS)) continue;
+    const blocked = saved.some((l) => l.t_start_s < t0 + GRID_S - EPS && l.t_end_s > t0 + EPS);
+    rows.push({ t0, t1: t0 + GRID_S, saved: null, free: false, blocked });
+  }
+  return rows.sort((a, b) => a.t0 - b.t0);
+}
+
+function fmt(t) {
+  return Number.isInteger(t) ? String(t) : t.toFixed(2);
+}
+
 async function buildAnnTable() {
+  const mine = ++building;
   const { rec, person, annotator } = annKey();
   const tbody = document.querySelector("#ann-table tbody");
-  tbody.replaceChildren();
   if (!rec) return;
   $("ann-export").href = `/api/annotations.csv?recording=${encodeURIComponent(rec.name)}`;
-  const video = $("ann-video");
-  const dur = video.duration;
+  const dur = $("ann-video").duration;
   if (!isFinite(dur) || dur <= 0) return;
   const r = await fetch(`/api/labels?recording=${encodeURIComponent(rec.name)}`);
   const saved = (await r.json()).filter((l) => l.person_id === person && l.annotator === annotator);
-  const n = Math.ceil(dur / 2);
-  for (let i = 0; i < n; i++) {
-    const t0 = 2 * i;
-    const have = saved.find((l) => Math.abs(l.t_start_s - t0) < 1e-6) || {};
-    const tr = el("tr");
-    tr.dataset.t0 = t0;
-    const td = el("td", "", `${t0}–${t0 + 2} s`);
-    td.addEventListener("click", () => { video.currentTime = t0; video.play().catch(() => {}); });
+  if (mine !== building) return; // a newer rebuild is on its way
+  annRows = rowsFor(saved, dur);
+  tbody.replaceChildren();
+  annRows.forEach((row) => {
+    const tr = el("tr", [row.free ? "free" : "", row.blocked ? "blocked" : "", row.t0 === selT0 ? "sel" : ""].join(" ").trim());
+    tr.dataset.t0 = row.t0;
+    tr.dataset.t1 = row.t1;
+    const td = el("td", "", `${fmt(row.t0)}–${fmt(row.t1)} s`);
+    td.addEventListener("click", () => { select(row.t0); playRow(row); });
     tr.append(td);
-    for (const [col, vocab] of [["preamble", PREAMBLES], ["cue", CUES], ["signal", SIGNALS], ["decision", DECISIONS]]) {
+    for (const [name, vocab] of COLUMNS) {
       const sel = el("select");
-      sel.dataset.col = col;
+      sel.dataset.col = name;
       vocab.forEach((v) => sel.append(el("option", "", v)));
-      sel.value = have[col] || vocab[0];
-      sel.addEventListener("change", () => saveLabel(tr));
+      sel.value = (row.saved && row.saved[name]) || vocab[0];
+      sel.disabled = !!row.blocked;
+      sel.addEventListener("change", () => saveRow(row, { [name]: sel.value }));
       const cell = el("td");
       cell.append(sel);
       tr.append(cell);
     }
     tbody.append(tr);
-  }
+  });
+  document.querySelectorAll("#ann-table th").forEach((th, i) => th.classList.toggle("col-on", i === col + 1));
+  renderValues();
 }
 
-async function saveLabel(tr) {
+function renderValues() {
+  const [name, vocab, key] = COLUMNS[col];
+  $("ann-values").textContent = `${name} (${key}): ` + vocab.map((v, i) => `${i + 1} ${v}`).join(" · ");
+}
+
+function select(t0) {
+  selT0 = t0;
+  document.querySelectorAll("#ann-table tbody tr").forEach((tr) => {
+    tr.classList.toggle("sel", Number(tr.dataset.t0) === t0);
+    if (Number(tr.dataset.t0) === t0) tr.scrollIntoView({ block: "nearest" });
+  });
+}
+
+function selectedRow() {
+  return annRows.find((r) => r.t0 === selT0) || null;
+}
+
+function playRow(row) {
+  const video = $("ann-video");
+  video.currentTime = row.t0;
+  video.play().catch(() => {});
+}
+
+async function saveRow(row, change) {
   const { rec, person, annotator } = annKey();
-  const t0 = Number(tr.dataset.t0);
-  const body = { recording: rec.name, person_id: person, annotator, t_start_s: t0, t_end_s: t0 + 2 };
-  tr.querySelectorAll("select").forEach((s) => { body[s.dataset.col] = s.value; });
+  const body = { recording: rec.name, person_id: person, annotator, t_start_s: row.t0, t_end_s: row.t1 };
+  for (const [name, vocab] of COLUMNS) body[name] = (row.saved && row.saved[name]) || vocab[0];
+  Object.assign(body, change);
   try {
     await post("/api/label", body);
-    status(`saved label ${rec.name} ${t0}s`);
+    status(`saved label ${rec.name} p${person} ${fmt(row.t0)}–${fmt(row.t1)} s`);
   } catch (e) {
     status(`NOT saved: ${e.message}`, true);
   }
+  selT0 = row.t0;
+  await buildAnnTable();
 }
 
-async function openAnnotate() {
-  if (!recordings.length) {
+async function deleteRow(row) {
+  if (!row || !row.saved) return;
+  const { rec, person, annotator } = annKey();
+  try {
+    await post("/api/label/delete", { recording: rec.name, person_id: person, annotator, t_start_s: row.t0 });
+    status(`deleted label ${rec.name} p${person} ${fmt(row.t0)}–${fmt(row.t1)} s`);
+  } catch (e) {
+    status(`NOT deleted: ${e.message}`, true);
+  }
+  await buildAnnTable();
+}
+
+function markInterval() {
+  const t = roundMs($("ann-video").currentTime);
+  if (openStart === null) {
+    openStart = t;
+    $("ann-open").textContent = `interval from ${fmt(t)} s… (i to end, Esc to drop)`;
+    return;
+  }
+  const [t0, t1] = openStart <= t ? [openStart, t] : [t, openStart];
+  openStart = null;
+  $("ann-open").textContent = "";
+  if (t1 - t0 < 0.05) {
+    status("NOT saved: an interval needs two different times (play or seek, then i)", true);
+    return;
+  }
+  col = 0;
+  saveRow({ t0, t1, saved: null }, {});
+}
+
+function gridRowHere() {
+  const t = $("ann-video").currentTime;
+  const row = annRows.find((r) => !r.free && t >= r.t0 - EPS && t < r.t1 - EPS);
+  if (row) select(row.t0);
+}
+
+function moveSelection(step) {
+  if (!annRows.length) return;
+  let i = annRows.findIndex((r) => r.t0 === selT0);
+  i = i < 0 ? (step > 0 ? 0 : annRows.length - 1) : Math.max(0, Math.min(annRows.length - 1, i + step));
+  select(annRows[i].t0);
+  $("ann-video").currentTime = annRows[i].t0;
+}
+
+function setValue(digit) {
+  const row = selectedRow();
+  const [name, vocab] = COLUMNS[col];
+  if (!row || row.blocked || digit < 1 || digit > vocab.length) return;
+  saveRow(row, { [name]: vocab[digit - 1] });
+}
+
+function stepTrack(step) {
+  const { rec, person } = annKey();
+  const people = (rec && rec.people) || [];
+  if (!people.length) return;
+  let i = people.indexOf(person);
+  i = i < 0 ? 0 : (i + step + people.length) % people.length;
+  setPerson(people[i]);
+}
+
+function setPerson(id) {
+  $("ann-person").value = id;
+  selT0 = null;
+  renderTrackChips();
+  drawBoxes();
+  buildAnnTable();
+}
+
+function renderTrackChips() {
+  const { rec, person } = annKey();
+  $("ann-tracks").replaceChildren(...((rec && rec.people) || []).map((id) => {
+    const b = el("button", id === person ? "on" : "", `p${id}`);
+    b.addEventListener("click", () => setPerson(id));
+    return b;
+  }));
+}
+
+function seek(ds) {
+  const video = $("ann-video");
+  video.currentTime = Math.max(0, Math.min(video.duration || 0, video.currentTime + ds));
+}
+
+function annotateKey(ev) {
+  const fps = (track && track.fps) || 15;
+  const keys = {
+    ArrowLeft: () => seek(ev.shiftKey ? -GRID_S : -0.5),
+    ArrowRight: () => seek(ev.shiftKey ? GRID_S : 0.5),
+    ",": () => seek(-1 / fps),
+    ".": () => seek(1 / fps),
+    "[": () => stepTrack(-1),
+    "]": () => stepTrack(1),
+    i: markInterval,
+    g: gridRowHere,
+    j: () => moveSelection(1),
+    k: () => moveSelection(-1),
+    Enter: () => { const row = selectedRow(); if (row) playRow(row); },
+    x: () => deleteRow(selectedRow()),
+    Delete: () => deleteRow(selectedRow()),
+    Backspace: () => deleteRow(selectedRow()),
+    Escape: () => { openStart = null; $("ann-open").textContent = ""; },
+  };
+  COLUMNS.forEach(([, , key], i) => { keys[key] = () => { col = i; buildAnnTable(); }; });
+  for (let d = 1; d <= 5; d++) keys[String(d)] = () => setValue(d);
+  const f = keys[ev.key];
+  if (!f) return false;
+  f();
+  return true;
+}
+
+// -- the boxes of the recording's tracks, drawn over the video ---------------------------
+function indexTrack(data) {
+  const frames = [];
+  const t = data.t_s || [];
+  for (let i = 0; i < t.length; i++) {
+    if (!frames.length || frames[frames.length - 1].t !== t[i]) frames.push({ t: t[i], a: i, b: i + 1 });
+    else frames[frames.length - 1].b = i + 1;
+  }
+  return { ...data, frames };
+}
+
+function boxesAt(t) {
+  if (!track || !track.frames.length) return [];
+  const f = track.frames;
+  let lo = 0;
+  let hi = f.length - 1;
+  while (lo < hi) { // the last frame at or before t (plus half a frame of slack)
+    const mid = (lo + hi + 1) >> 1;
+    if (f[mid].t <= t + 0.5 / (track.fps || 15)) lo = mid; else hi = mid - 1;
+  }
+  const fr = f[lo];
+  if (Math.abs(fr.t - t) > 1.5 / (track.fps || 15)) return []; // nobody tracked in this frame
+  const out = [];
+  for (let i = fr.a; i < fr.b; i++) out.push({ id: track.track_id[i], x1: track.x1[i], y1: track.y1[i], x2: track.x2[i], y2: track.y2[i] });
+  return out;
+}
+
+function drawBoxes() {
+  const video = $("ann-video");
+  const canvas = $("ann-overlay");
+  const w = video.clientWidth;
+  const h = video.clientHeight;
+  if (canvas.width !== w || canvas.height !== h) { canvas.width = w; canvas.height = h; }
+  const ctx = canvas.getContext("2d");
+  ctx.clearRect(0, 0, w, h);
+  $("ann-time").textContent = `${video.currentTime.toFixed(2)} s`;
+  if (!track || !video.videoWidth || !track.width_px) { canvas.dataset.boxes = ""; return; }
+  const scale = Math.min(w / video.videoWidth, h / video.videoHeight);
+  const ox = (w - video.videoWidth * scale) / 2;
+  const oy = (h - video.videoHeight * scale) / 2;
+  const k = (scale * video.videoWidth) / track.width_px;
+  const { person } = annKey();
+  const boxes = boxesAt(video.currentTime);
+  ctx.font = "bold 13px system-ui, sans-serif";
+  for (const b of boxes) {
+    const on = b.id === person;
+    const x = ox + b.x1 * k;
+    const y = oy + b.y1 * k;
+    ctx.lineWidth = on ? 3 : 1.5;
+    ctx.strokeStyle = on ? "#ffb300" : "rgba(255,255,255,0.85)";
+    ctx.strokeRect(x, y, (b.x2 - b.x1) * k, (b.y2 - b.y1) * k);
+    const label = `p${b.id}`;
+    ctx.fillStyle = on ? "#ffb300" : "rgba(38,50,56,0.8)";
+    ctx.fillRect(x, y - 16, ctx.measureText(label).width + 8, 16);
+    ctx.fillStyle = on ? "#000" : "#fff";
+    ctx.fillText(label, x + 4, y - 4);
+  }
+  canvas.dataset.boxes = boxes.map((b) => b.id).join(",");
+}
+
+function drawLoop() {
+  drawBoxes();
+  const video = $("ann-video");
+  if (video.paused) return;
+  if (video.requestVideoFrameCallback) video.requestVideoFrameCallback(drawLoop);
+  else requestAnimationFrame(drawLoop);
+}
+
+function pickBoxAt(ev) {
+  const video = $("ann-video");
+  if (!track || !video.videoWidth) return;
+  const r = video.getBoundingClientRect();
+  const scale = Math.min(r.width / video.videoWidth, r.height / video.videoHeight);
+  const k = (scale * video.videoWidth) / track.width_px;
+  const x = (ev.clientX - r.left - (r.width - video.videoWidth * scale) / 2) / k;
+  const y = (ev.clientY - r.top - (r.height - video.videoHeight * scale) / 2) / k;
+  const hit = boxesAt(video.currentTime).find((b) => x >= b.x1 && x <= b.x2 && y >= b.y1 && y <= b.y2);
+  if (hit) { ev.preventDefault(); setPerson(hit.id); }
+}
+
+let opened = null;
+function openAnnotate() {
+  opened = opened || (async () => {
     recordings = await (await fetch("/api/recordings")).json();
     const sel = $("ann-recording");
     recordings.forEach((r) => sel.append(el("option", "", r.name)));
-    loadRecording();
-  }
+    await loadRecording();
+  })();
+  return opened;
 }
 
-function loadRecording() {
+async function loadRecording() {
   const { rec } = annKey();
   if (!rec) return;
   const people = rec.people || [];
   $("ann-people").replaceChildren(...people.map((p) => { const o = el("option"); o.value = p; return o; }));
   if (people.length) $("ann-person").value = people[0];
+  $("ann-hint").hidden = !rec.hint;
+  $("ann-hint").textContent = rec.hint || "";
+  selT0 = null;
+  openStart = null;
+  track = null;
+  renderTrackChips();
+  if (rec.keypoints) {
+    const r = await fetch(`/api/tracks?recording=${encodeURIComponent(rec.name)}`);
+    track = indexTrack(await r.json());
+  }
   $("ann-video").src = rec.url;
 }
 
-$("ann-recording").addEventListener("change", loadRecording);
-$("ann-person").addEventListener("change", buildAnnTable);
+$("ann-recording").addEventListener("change", () => { $("ann-recording").blur(); loadRecording(); });
+$("ann-person").addEventListener("change", () => setPerson(Number($("ann-person").value || 0)));
 $("ann-annotator").addEventListener("change", buildAnnTable);
-$("ann-video").addEventListener("loadedmetadata", buildAnnTable);
+$("ann-video").addEventListener("loadedmetadata", () => { buildAnnTable(); drawBoxes(); });
+$("ann-video").addEventListener("play", drawLoop);
+["seeked", "pause", "loadeddata"].forEach((e) => $("ann-video").addEventListener(e, drawBoxes));
+$("ann-video").addEventListener("click", pickBoxAt);
+window.addEventListener("resize", drawBoxes);
 $("ann-video").addEventListener("timeupdate", () => {
   const t = $("ann-video").currentTime;
   document.querySelectorAll("#ann-table tbody tr").forEach((tr) => {
-    const t0 = Number(tr.dataset.t0);
-    tr.classList.toggle("now", t >= t0 && t < t0 + 2);
+    tr.classList.toggle("now", t >= Number(tr.dataset.t0) && t < Number(tr.dataset.t1));
   });
+  if ($("ann-video").paused) drawBoxes();
 });
 
 function tab(name) {
@@ -309,6 +576,14 @@ async function init() {
   const r = await fetch("/api/events");
   const data = await r.json();
   items = data.items;
+  if (data.mode === "dataset") {
+    // a dataset folder: nothing to review, its episodes to annotate
+    $("tab-review").hidden = true;
+    tab("annotate");
+    await openAnnotate();
+    document.body.dataset.ready = "1";
+    return;
+  }
   const want = decodeURIComponent(location.hash.slice(1));
   const at = items.findIndex((it) => it.key === want);
   if (items.length) show(at >= 0 ? at : 0);
