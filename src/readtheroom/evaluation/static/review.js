@@ -227,9 +227,15 @@ let selT0 = null; // start of the selected row (kept across rebuilds)
 let col = 0; // the label column the digit keys set
 let openStart = null; // start of an interval being marked with `i`
 let track = null; // boxes of the recording: {frames: [{t, a, b}], ...columns}
-let building = 0;
 
 const roundMs = (t) => Math.round(t * 1000) / 1000;
+// Key presses that change labels run one after another, each on the table the previous
+// one left (a quick `i`, `2` labels the interval just made, not the one before it).
+let annQueue = Promise.resolve();
+function enqueue(f) {
+  annQueue = annQueue.then(f).catch((e) => status(`NOT saved: ${e.message}`, true));
+  return annQueue;
+}
 
 function annKey() {
   const rec = recordings[$("ann-recording").selectedIndex];
@@ -252,8 +258,8 @@ function fmt(t) {
   return Number.isInteger(t) ? String(t) : t.toFixed(2);
 }
 
+// Call only from the queue (enqueue), so that a rebuild never races a label change.
 async function buildAnnTable() {
-  const mine = ++building;
   const { rec, person, annotator } = annKey();
   const tbody = document.querySelector("#ann-table tbody");
   if (!rec) return;
@@ -262,7 +268,6 @@ async function buildAnnTable() {
   if (!isFinite(dur) || dur <= 0) return;
   const r = await fetch(`/api/labels?recording=${encodeURIComponent(rec.name)}`);
   const saved = (await r.json()).filter((l) => l.person_id === person && l.annotator === annotator);
-  if (mine !== building) return; // a newer rebuild is on its way
   annRows = rowsFor(saved, dur);
   tbody.replaceChildren();
   annRows.forEach((row) => {
@@ -278,18 +283,18 @@ async function buildAnnTable() {
       vocab.forEach((v) => sel.append(el("option", "", v)));
       sel.value = (row.saved && row.saved[name]) || vocab[0];
       sel.disabled = !!row.blocked;
-      sel.addEventListener("change", () => saveRow(row, { [name]: sel.value }));
+      sel.addEventListener("change", () => enqueue(() => saveRow(row, { [name]: sel.value })));
       const cell = el("td");
       cell.append(sel);
       tr.append(cell);
     }
     tbody.append(tr);
   });
-  document.querySelectorAll("#ann-table th").forEach((th, i) => th.classList.toggle("col-on", i === col + 1));
   renderValues();
 }
 
 function renderValues() {
+  document.querySelectorAll("#ann-table th").forEach((th, i) => th.classList.toggle("col-on", i === col + 1));
   const [name, vocab, key] = COLUMNS[col];
   $("ann-values").textContent = `${name} (${key}): ` + vocab.map((v, i) => `${i + 1} ${v}`).join(" · ");
 }
@@ -354,28 +359,38 @@ function markInterval() {
     return;
   }
   col = 0;
-  saveRow({ t0, t1, saved: null }, {});
+  enqueue(() => saveRow({ t0, t1, saved: null }, {}));
 }
 
 function gridRowHere() {
   const t = $("ann-video").currentTime;
-  const row = annRows.find((r) => !r.free && t >= r.t0 - EPS && t < r.t1 - EPS);
-  if (row) select(row.t0);
+  enqueue(() => {
+    const row = annRows.find((r) => !r.free && t >= r.t0 - EPS && t < r.t1 - EPS);
+    if (row && row.blocked) status("the 2 s interval here overlaps a labelled one", true);
+    else if (row) select(row.t0);
+  });
 }
 
 function moveSelection(step) {
-  if (!annRows.length) return;
-  let i = annRows.findIndex((r) => r.t0 === selT0);
-  i = i < 0 ? (step > 0 ? 0 : annRows.length - 1) : Math.max(0, Math.min(annRows.length - 1, i + step));
-  select(annRows[i].t0);
-  $("ann-video").currentTime = annRows[i].t0;
+  const open = annRows.filter((r) => !r.blocked); // a blocked grid row cannot be labelled
+  if (!open.length) return;
+  let i = open.findIndex((r) => r.t0 === selT0);
+  i = i < 0 ? (step > 0 ? 0 : open.length - 1) : Math.max(0, Math.min(open.length - 1, i + step));
+  select(open[i].t0);
+  $("ann-video").currentTime = open[i].t0;
 }
 
 function setValue(digit) {
-  const row = selectedRow();
   const [name, vocab] = COLUMNS[col];
-  if (!row || row.blocked || digit < 1 || digit > vocab.length) return;
-  saveRow(row, { [name]: vocab[digit - 1] });
+  enqueue(async () => {
+    const row = selectedRow();
+    if (digit < 1 || digit > vocab.length) return;
+    if (!row || row.blocked) {
+      status("select an interval first (i to mark one, g for the 2 s one here, j/k)", true);
+      return;
+    }
+    await saveRow(row, { [name]: vocab[digit - 1] });
+  });
 }
 
 function stepTrack(step) {
@@ -392,7 +407,7 @@ function setPerson(id) {
   selT0 = null;
   renderTrackChips();
   drawBoxes();
-  buildAnnTable();
+  enqueue(buildAnnTable);
 }
 
 function renderTrackChips() {
@@ -406,7 +421,9 @@ function renderTrackChips() {
 
 function seek(ds) {
   const video = $("ann-video");
-  video.currentTime = Math.max(0, Math.min(video.duration || 0, video.currentTime + ds));
+  const t = Math.max(0, Math.min(video.duration || 0, video.currentTime + ds));
+  video.currentTime = t;
+  $("ann-time").textContent = `${t.toFixed(2)} s`;
 }
 
 function annotateKey(ev) {
@@ -414,21 +431,23 @@ function annotateKey(ev) {
   const keys = {
     ArrowLeft: () => seek(ev.shiftKey ? -GRID_S : -0.5),
     ArrowRight: () => seek(ev.shiftKey ? GRID_S : 0.5),
+    Home: () => seek(-Infinity),
+    End: () => seek(Infinity),
     ",": () => seek(-1 / fps),
     ".": () => seek(1 / fps),
     "[": () => stepTrack(-1),
     "]": () => stepTrack(1),
     i: markInterval,
     g: gridRowHere,
-    j: () => moveSelection(1),
-    k: () => moveSelection(-1),
+    j: () => enqueue(() => moveSelection(1)),
+    k: () => enqueue(() => moveSelection(-1)),
     Enter: () => { const row = selectedRow(); if (row) playRow(row); },
-    x: () => deleteRow(selectedRow()),
-    Delete: () => deleteRow(selectedRow()),
-    Backspace: () => deleteRow(selectedRow()),
+    x: () => enqueue(() => deleteRow(selectedRow())),
+    Delete: () => enqueue(() => deleteRow(selectedRow())),
+    Backspace: () => enqueue(() => deleteRow(selectedRow())),
     Escape: () => { openStart = null; $("ann-open").textContent = ""; },
   };
-  COLUMNS.forEach(([, , key], i) => { keys[key] = () => { col = i; buildAnnTable(); }; });
+  COLUMNS.forEach(([, , key], i) => { keys[key] = () => { col = i; renderValues(); }; });
   for (let d = 1; d <= 5; d++) keys[String(d)] = () => setValue(d);
   const f = keys[ev.key];
   if (!f) return false;
@@ -548,8 +567,8 @@ async function loadRecording() {
 
 $("ann-recording").addEventListener("change", () => { $("ann-recording").blur(); loadRecording(); });
 $("ann-person").addEventListener("change", () => setPerson(Number($("ann-person").value || 0)));
-$("ann-annotator").addEventListener("change", buildAnnTable);
-$("ann-video").addEventListener("loadedmetadata", () => { buildAnnTable(); drawBoxes(); });
+$("ann-annotator").addEventListener("change", () => enqueue(buildAnnTable));
+$("ann-video").addEventListener("loadedmetadata", () => { enqueue(buildAnnTable); drawBoxes(); });
 $("ann-video").addEventListener("play", drawLoop);
 ["seeked", "pause", "loadeddata"].forEach((e) => $("ann-video").addEventListener(e, drawBoxes));
 $("ann-video").addEventListener("click", pickBoxAt);
