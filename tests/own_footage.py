@@ -89,11 +89,17 @@ def write_video(path: Path) -> Path:
     return path
 
 
-def own_folder(root: Path, names: tuple[str, ...] = ("day1/a.mp4", "day1/b.mp4", "day2/c.mp4")) -> Path:
+def own_folder(
+    root: Path, names: tuple[str, ...] = ("day1/a.mp4", "day1/b.mp4", "day2/c.mp4")
+) -> Path:
     """``root/videos`` holding ``names`` (videos only), and ``root/pose.parquet``."""
     first = write_video(root / "videos" / names[0])
     for name in names[1:]:
         (root / "videos" / name).parent.mkdir(parents=True, exist_ok=True)
         (root / "videos" / name).write_bytes(first.read_bytes())
-    write_keypoints(root / "pose.parquet", keypoints_table(), metadata={"fps": float(FPS), "width_px": SIZE[0], "height_px": SIZE[1]})
+    write_keypoints(
+        root / "pose.parquet",
+        keypoints_table(),
+        metadata={"fps": float(FPS), "width_px": SIZE[0], "height_px": SIZE[1]},
+    )
     return root / "videos"

@@ -58,13 +58,32 @@ def _annotate_person_one(page, saves: int) -> int:
 def test_quickstart_from_a_folder_of_videos(tmp_path: Path) -> None:
     if not CHROMIUM.is_file():
         pytest.skip("/usr/bin/chromium missing: `make test-browser` installs chromium")
-    sync_api = pytest.importorskip("playwright.sync_api", reason="pip install 'readtheroom[browser]'")
+    sync_api = pytest.importorskip(
+        "playwright.sync_api", reason="pip install 'readtheroom[browser]'"
+    )
     videos = own_folder(tmp_path, NAMES)
     pose = tmp_path / "pose.parquet"
 
     assert main(["dataset", "init", str(videos)]) == 0
-    assert main(["keypoints", str(videos), "--pose", "precomputed", "--option", f"path={pose}", "--no-progress"]) == 0
-    shot = DOCS_SCREENSHOT if os.environ.get("READTHEROOM_SCREENSHOT") == "1" else tmp_path / "annotate.png"
+    assert (
+        main(
+            [
+                "keypoints",
+                str(videos),
+                "--pose",
+                "precomputed",
+                "--option",
+                f"path={pose}",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
+    shot = (
+        DOCS_SCREENSHOT
+        if os.environ.get("READTHEROOM_SCREENSHOT") == "1"
+        else tmp_path / "annotate.png"
+    )
 
     with ReviewServer(videos, port=0) as srv, sync_api.sync_playwright() as pw:
         ctx = pw.chromium.launch_persistent_context(
@@ -108,7 +127,9 @@ def test_quickstart_from_a_folder_of_videos(tmp_path: Path) -> None:
             page.screenshot(path=str(shot))
             for name in ("day1_b", "day2_c"):
                 page.select_option("#ann-recording", name)
-                page.wait_for_function(f"document.getElementById('ann-export').href.endsWith('{name}')")
+                page.wait_for_function(
+                    f"document.getElementById('ann-export').href.endsWith('{name}')"
+                )
                 saves = _annotate_person_one(page, saves)
             _keys(page, "]", "g", "1")  # p2 of day2_c: a quiet 0-2 s row
             _saved(page, saves := saves + 1)
@@ -133,8 +154,26 @@ def test_quickstart_from_a_folder_of_videos(tmp_path: Path) -> None:
     assert main(["train", str(videos), "--out", str(model), "--grid", "tiny", "--folds", "2"]) == 0
     metrics = json.loads(model.with_name("model.metrics.json").read_text())
     assert metrics
-    assert main(["eval", "stage1", str(videos), "--detector", str(model), "--out", str(tmp_path / "e1")]) == 0
-    assert main(["run", str(videos), "--detector", str(model), "--out", str(tmp_path / "run"), "--no-progress"]) == 0
+    assert (
+        main(
+            ["eval", "stage1", str(videos), "--detector", str(model), "--out", str(tmp_path / "e1")]
+        )
+        == 0
+    )
+    assert (
+        main(
+            [
+                "run",
+                str(videos),
+                "--detector",
+                str(model),
+                "--out",
+                str(tmp_path / "run"),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     # run goes over the test split: the day the detector did not learn from
     runs = sorted(p.name for p in (tmp_path / "run").iterdir() if (p / "events.jsonl").is_file())
     assert runs == ["day2_c"]

@@ -33,7 +33,20 @@ def dataset(own: tuple[Path, Path], tmp_path: Path) -> Path:
         dst.parent.mkdir(parents=True, exist_ok=True)
         dst.write_bytes(src.read_bytes())
     init_dataset(root)
-    assert main(["keypoints", str(root), "--pose", "precomputed", "--option", f"path={pose}", "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "keypoints",
+                str(root),
+                "--pose",
+                "precomputed",
+                "--option",
+                f"path={pose}",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     return root
 
 
@@ -43,7 +56,14 @@ def _post(srv: ReviewServer, path: str, body: dict) -> tuple[int, dict]:
 
 
 def label(t0: float, t1: float, **kw: object) -> dict:
-    return {"recording": "day1_a", "person_id": 1, "annotator": "a", "t_start_s": t0, "t_end_s": t1, **kw}
+    return {
+        "recording": "day1_a",
+        "person_id": 1,
+        "annotator": "a",
+        "t_start_s": t0,
+        "t_end_s": t1,
+        **kw,
+    }
 
 
 def test_recordings_are_episodes_with_their_tracks(dataset: Path) -> None:
@@ -61,21 +81,31 @@ def test_recordings_are_episodes_with_their_tracks(dataset: Path) -> None:
         assert tracks["track_id"][:2] == [1, 2] and tracks["x1"][0] < tracks["x2"][0]
         status, _, raw = _req(srv, "GET", recs[0]["url"], headers={"Range": "bytes=0-3"})
         assert status == 206
-        status, body = _post(srv, "/api/verdict", {"key": "x"})
+        status, _ = _post(srv, "/api/verdict", {"key": "x"})
         assert status == 404  # nothing to review in a dataset
 
 
 def test_labels_go_to_the_csv_train_reads(dataset: Path) -> None:
     with ReviewServer(dataset, port=0) as srv:
-        assert _post(srv, "/api/label", label(2.5, 3.6, preamble="gaze-shift")) == (200, {"ok": True})
-        assert _post(srv, "/api/label", label(6.0, 8.0, preamble="none", decision="approach"))[0] == 200
+        assert _post(srv, "/api/label", label(2.5, 3.6, preamble="gaze-shift")) == (
+            200,
+            {"ok": True},
+        )
+        assert (
+            _post(srv, "/api/label", label(6.0, 8.0, preamble="none", decision="approach"))[0]
+            == 200
+        )
         status, body = _post(srv, "/api/label", label(3.0, 4.0))
         assert status == 400 and "overlaps the labelled 2.5-3.6 s" in body["error"]
-        assert _post(srv, "/api/label", label(3.6, 4.0, cue="look-away"))[0] == 200  # touching is fine
+        assert (
+            _post(srv, "/api/label", label(3.6, 4.0, cue="look-away"))[0] == 200
+        )  # touching is fine
         ds = read_dataset(dataset)
         assert [e.files.get("annotations") for e in ds.episodes] == ["annotations.csv"] * 2
         df = read_annotations(dataset / "annotations.csv", {e.episode_id for e in ds.episodes})
-        assert list(zip(df["t_start_s"], df["t_end_s"], df["preamble"], df["cue"], strict=True)) == [
+        assert list(
+            zip(df["t_start_s"], df["t_end_s"], df["preamble"], df["cue"], strict=True)
+        ) == [
             (2.5, 3.6, "gaze-shift", "none"),
             (3.6, 4.0, "none", "look-away"),
             (6.0, 8.0, "none", "none"),
@@ -106,7 +136,10 @@ def test_episodes_without_keypoints_say_the_command(dataset: Path, tmp_path: Pat
     with ReviewServer(dataset, port=0) as srv:
         recs = json.loads(_req(srv, "GET", "/api/recordings")[2])
         assert [r["name"] for r in recs] == ["day2_b"]
-        assert recs[0]["people"] == [] and f"readtheroom keypoints {dataset.resolve()}" in recs[0]["hint"]
+        assert (
+            recs[0]["people"] == []
+            and f"readtheroom keypoints {dataset.resolve()}" in recs[0]["hint"]
+        )
         assert [e.episode_id for e in srv.app.dataset.elsewhere] == ["day1_a"]
     with pytest.raises(EvaluationError, match="drop the other --annotate"):
         ReviewServer(dataset, port=0, annotate=[tmp_path])
