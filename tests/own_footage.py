@@ -46,7 +46,7 @@ def keypoints_table() -> pd.DataFrame:
             "bbox_x1": np.nanmin(xy[..., 0], 1) - 12,
             "bbox_y1": np.nanmin(xy[..., 1], 1) - 14,
             "bbox_x2": np.nanmax(xy[..., 0], 1) + 12,
-            "bbox_y2": np.nanmax(xy[..., 1], 1) + 40,
+            "bbox_y2": np.nanmax(xy[..., 1], 1) + 28,  # the legs
             "distance_m": dist,
         }
         for k, name in enumerate(COCO17):
@@ -62,8 +62,8 @@ def _draw(xy: np.ndarray, img: np.ndarray) -> None:
     sh = xy[5:7].mean(0)
     hip = xy[11:13].mean(0)
     cv2.line(img, tuple(int(v) for v in sh), tuple(int(v) for v in hip), (40, 90, 200), 14)
-    cv2.line(img, tuple(int(v) for v in hip), (int(hip[0]) - 6, int(hip[1]) + 40), (50, 50, 60), 6)
-    cv2.line(img, tuple(int(v) for v in hip), (int(hip[0]) + 6, int(hip[1]) + 40), (50, 50, 60), 6)
+    cv2.line(img, tuple(int(v) for v in hip), (int(hip[0]) - 6, int(hip[1]) + 26), (50, 50, 60), 6)
+    cv2.line(img, tuple(int(v) for v in hip), (int(hip[0]) + 6, int(hip[1]) + 26), (50, 50, 60), 6)
     cv2.circle(img, tuple(int(v) for v in head), 11, (60, 40, 30), -1)
     nose = xy[0]
     if np.isfinite(nose).all():  # the face shows where the head points

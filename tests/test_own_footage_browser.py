@@ -116,14 +116,14 @@ def test_quickstart_from_a_folder_of_videos(tmp_path: Path) -> None:
             _keys(page, "x")
             _saved(page, saves := saves + 1)
             page.wait_for_function(
-                "document.getElementById('status').textContent === 'deleted label day1_a p1 4–4.50 s'"
+                "document.getElementById('status').textContent === 'deleted label day1_a p1 4.00–4.50 s'"
             )
-            # the screenshot: the first gaze shift selected, mid-turn at 3 s
+            # the screenshot: the first gaze shift selected, p1 facing the camera at 3.5 s
             _keys(page, "Home", "j", "j")  # nothing selected: the first row, then the next
             page.wait_for_selector("#ann-table tr.sel[data-t0='2.5']")
-            _keys(page, "ArrowRight")
+            _keys(page, "ArrowRight", "ArrowRight")
             page.wait_for_function("document.getElementById('ann-overlay').dataset.boxes === '1,2'")
-            assert page.text_content("#ann-time") == "3.00 s"
+            assert page.text_content("#ann-time") == "3.50 s"
             page.screenshot(path=str(shot))
             for name in ("day1_b", "day2_c"):
                 page.select_option("#ann-recording", name)

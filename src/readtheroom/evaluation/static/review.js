@@ -254,8 +254,10 @@ function rowsFor(saved, dur) {
   return rows.sort((a, b) => a.t0 - b.t0);
 }
 
-function fmt(t) {
-  return Number.isInteger(t) ? String(t) : t.toFixed(2);
+// "0–2 s" for a grid row, "2.50–3.50 s" for a free one
+function span(t0, t1) {
+  const whole = Number.isInteger(t0) && Number.isInteger(t1);
+  return whole ? `${t0}–${t1} s` : `${t0.toFixed(2)}–${t1.toFixed(2)} s`;
 }
 
 // Call only from the queue (enqueue), so that a rebuild never races a label change.
@@ -274,7 +276,7 @@ async function buildAnnTable() {
     const tr = el("tr", [row.free ? "free" : "", row.blocked ? "blocked" : "", row.t0 === selT0 ? "sel" : ""].join(" ").trim());
     tr.dataset.t0 = row.t0;
     tr.dataset.t1 = row.t1;
-    const td = el("td", "", `${fmt(row.t0)}–${fmt(row.t1)} s`);
+    const td = el("td", "", span(row.t0, row.t1));
     td.addEventListener("click", () => { select(row.t0); playRow(row); });
     tr.append(td);
     for (const [name, vocab] of COLUMNS) {
@@ -324,7 +326,7 @@ async function saveRow(row, change) {
   Object.assign(body, change);
   try {
     await post("/api/label", body);
-    status(`saved label ${rec.name} p${person} ${fmt(row.t0)}–${fmt(row.t1)} s`);
+    status(`saved label ${rec.name} p${person} ${span(row.t0, row.t1)}`);
   } catch (e) {
     status(`NOT saved: ${e.message}`, true);
   }
@@ -337,7 +339,7 @@ async function deleteRow(row) {
   const { rec, person, annotator } = annKey();
   try {
     await post("/api/label/delete", { recording: rec.name, person_id: person, annotator, t_start_s: row.t0 });
-    status(`deleted label ${rec.name} p${person} ${fmt(row.t0)}–${fmt(row.t1)} s`);
+    status(`deleted label ${rec.name} p${person} ${span(row.t0, row.t1)}`);
   } catch (e) {
     status(`NOT deleted: ${e.message}`, true);
   }
@@ -348,7 +350,7 @@ function markInterval() {
   const t = roundMs($("ann-video").currentTime);
   if (openStart === null) {
     openStart = t;
-    $("ann-open").textContent = `interval from ${fmt(t)} s… (i to end, Esc to drop)`;
+    $("ann-open").textContent = `interval from ${t.toFixed(2)} s… (i to end, Esc to drop)`;
     return;
   }
   const [t0, t1] = openStart <= t ? [openStart, t] : [t, openStart];
@@ -573,11 +575,15 @@ $("ann-video").addEventListener("play", drawLoop);
 ["seeked", "pause", "loadeddata"].forEach((e) => $("ann-video").addEventListener(e, drawBoxes));
 $("ann-video").addEventListener("click", pickBoxAt);
 window.addEventListener("resize", drawBoxes);
-$("ann-video").addEventListener("timeupdate", () => {
+function markNow() {
   const t = $("ann-video").currentTime;
   document.querySelectorAll("#ann-table tbody tr").forEach((tr) => {
     tr.classList.toggle("now", t >= Number(tr.dataset.t0) && t < Number(tr.dataset.t1));
   });
+}
+$("ann-video").addEventListener("seeked", markNow);
+$("ann-video").addEventListener("timeupdate", () => {
+  markNow();
   if ($("ann-video").paused) drawBoxes();
 });
 
