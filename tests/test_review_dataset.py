@@ -150,3 +150,20 @@ def test_cli_needs_a_run_or_a_dataset(capsys: pytest.CaptureFixture[str], tmp_pa
     assert "give a RUN_DIR" in capsys.readouterr().err
     assert main(["review", "--annotate", str(tmp_path)]) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+
+def test_keypoints_of_a_dataset_keep_what_is_there(
+    dataset: Path, own: tuple[Path, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    _videos, pose = own
+    capsys.readouterr()
+    flags = ["--pose", "precomputed", "--option", f"path={pose}", "--no-progress"]
+    assert main(["keypoints", str(dataset), *flags]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0] == "day1_a: day1/a.keypoints.parquet: kept (--force recomputes)"
+    assert out[-1] == f"next: readtheroom review --annotate {dataset}"
+    assert main(["keypoints", str(dataset), *flags, "--out", "x.parquet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "drop --out, --start and --end" in err
+    assert main(["keypoints", str(dataset / "day1" / "a.mp4"), *flags]) == 2
+    assert "pass --out KP.parquet" in capsys.readouterr().err
