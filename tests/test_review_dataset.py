@@ -145,11 +145,16 @@ def test_episodes_without_keypoints_say_the_command(dataset: Path, tmp_path: Pat
         ReviewServer(dataset, port=0, annotate=[tmp_path])
 
 
-def test_cli_needs_a_run_or_a_dataset(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+def test_cli_needs_a_run_or_a_dataset(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, dataset: Path
+) -> None:
+    capsys.readouterr()
     assert main(["review"]) == 2
     assert "give a RUN_DIR" in capsys.readouterr().err
     assert main(["review", "--annotate", str(tmp_path)]) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
+    assert main(["review", str(tmp_path), "--annotate", str(dataset)]) == 2
+    assert "annotate a dataset on its own" in capsys.readouterr().err
 
 
 def test_keypoints_of_a_dataset_keep_what_is_there(

@@ -7,7 +7,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-HELP = "review a run's Stage II outputs in the browser (serves on 127.0.0.1 only)"
+HELP = "review a run's Stage II outputs, or annotate a dataset, in the browser (127.0.0.1 only)"
 
 
 def register(sub: Any) -> None:
@@ -15,7 +15,9 @@ def register(sub: Any) -> None:
         "review",
         help=HELP,
         description="Serve a page listing the run's events: clip, analyses, synthesis, action; "
-        "the expert's verdicts are saved at once in RUN_DIR/verdicts.sqlite.",
+        "the expert's verdicts are saved at once in RUN_DIR/verdicts.sqlite. Given a dataset "
+        "folder (`review --annotate DATASET`), serve the annotate page instead: each episode's "
+        "tracks boxed on the video, labelled by keyboard into DATASET/annotations.csv.",
     )
     parser.add_argument(
         "run_dir",
@@ -48,6 +50,10 @@ def run(args: argparse.Namespace) -> int:
                 "--annotate DATASET (a folder with dataset.json)"
             )
         args.run_dir, args.annotate = args.annotate[0], []
+    if any(is_dataset_folder(p) for p in args.annotate):
+        raise ConfigError(
+            "review: annotate a dataset on its own: readtheroom review --annotate DATASET"
+        )
     if is_dataset_folder(args.run_dir):
         return _annotate_dataset(args)
     if args.annotate:
