@@ -172,3 +172,15 @@ def test_keypoints_of_a_dataset_keep_what_is_there(
     assert len(err.splitlines()) == 1 and "drop --out, --start and --end" in err
     assert main(["keypoints", str(dataset / "day1" / "a.mp4"), *flags]) == 2
     assert "pass --out KP.parquet" in capsys.readouterr().err
+
+
+def test_concurrent_labels_all_reach_the_csv(dataset: Path) -> None:
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ReviewServer(dataset, port=0) as srv:
+        bodies = [label(0.25 * i, 0.25 * (i + 1)) for i in range(24)]
+        with ThreadPoolExecutor(8) as pool:
+            codes = list(pool.map(lambda b: _post(srv, "/api/label", b)[0], bodies))
+        assert codes == [200] * 24
+    df = read_annotations(dataset / "annotations.csv")
+    assert df["t_start_s"].tolist() == [0.25 * i for i in range(24)]

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import threading
 from functools import cached_property
 from pathlib import Path
 from typing import Any
@@ -48,6 +49,9 @@ class DatasetAnnotation:
         work = self.root / WORK_DIR
         work.mkdir(exist_ok=True)
         self.store = VerdictStore(work / LABELS_DB)
+        # the server's threads save one at a time: each save reads the store after every
+        # change that came before it, so the last CSV written holds them all
+        self._saving = threading.Lock()
         self.episodes: tuple[EpisodeEntry, ...] = tuple(
             e
             for e in self.dataset.episodes
@@ -158,6 +162,10 @@ class DatasetAnnotation:
     # -- after every change --------------------------------------------------------------
     def save(self) -> None:
         """Write the labels to ``annotations.csv`` (atomically) and name it in the manifest."""
+        with self._saving:
+            self._save()
+
+    def _save(self) -> None:
         df = self.store.labels()  # its episode_id column holds the recording's name
         write_annotations(self.csv_path, df)
         episodes = tuple(
