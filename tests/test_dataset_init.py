@@ -33,8 +33,9 @@ def write_video(path: Path, frames: int = 8, size: tuple[int, int] = (64, 48)) -
     return path
 
 
-def write_bag(path: Path, frames: int = 3, depth: bool = True) -> Path:
-    with BagWriter(path, rgb_encoding="rgb8", depth_encoding="32FC1" if depth else None) as w:
+def write_bag(path: Path, frames: int = 3, depth: bool = True, storage: str = "sqlite3") -> Path:
+    encoding = "32FC1" if depth else None
+    with BagWriter(path, rgb_encoding="rgb8", depth_encoding=encoding, storage=storage) as w:  # type: ignore[arg-type]
         for i in range(frames):
             w.write_frame(i / 10, np.full((24, 32, 3), i, np.uint8))
             if depth:
@@ -168,3 +169,17 @@ def test_cli_refuses_overwrite_and_bad_input(
     assert "not a folder" in capsys.readouterr().err
     assert main(["dataset", "init", str(tmp_path), "--force", "--test-days", "9"]) == 2
     assert "test day(s) 9 not among the days" in capsys.readouterr().err
+
+
+def test_mcap_and_ros1_bags_are_episodes(tmp_path: Path) -> None:
+    write_bag(tmp_path / "day1" / "m", storage="mcap")
+    write_bag(tmp_path / "day2" / "r.bag", storage="ros1")
+    result = init_dataset(tmp_path)
+    assert [(e.files["bag"], e.day) for e in result.dataset.episodes] == [
+        ("day1/m", 1),
+        ("day2/r.bag", 2),
+    ]
+    assert [f.kind for f in result.found] == ["ros2 bag", "ros1 bag"]
+    assert {f.started_from for f in result.found} == {"bag metadata"}
+    assert keypoints_path("day1/m") == "day1/m.keypoints.parquet"
+    assert keypoints_path("day2/r.bag") == "day2/r.keypoints.parquet"
