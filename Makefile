@@ -11,7 +11,7 @@ $(STAMP): pyproject.toml Makefile
 	$(PY) -m pip install --quiet --upgrade pip
 	# mediapipe 0.10.14 ships its .tflite models; --no-deps keeps jax (unused) out.
 	$(PY) -m pip install --quiet --no-deps mediapipe==0.10.14
-	$(PY) -m pip install --quiet -e '.[dev,ros2,browser]'
+	$(PY) -m pip install --quiet -e '.[dev,ros2,browser,ray]'
 	touch $(STAMP)
 
 lint: $(STAMP)

@@ -19,6 +19,7 @@ RANK = {
     "registry": 0,
     "options": 0,
     "atomic": 0,
+    "executors": 0,  # where tasks run (local, Ray): knows nothing of what they do
     "recordings": 1,
     "formats": 1,
     "sim": 2,  # a source of datasets beside the recordings; only the CLI drives it

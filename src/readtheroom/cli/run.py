@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from readtheroom.cli.executor import add_executor_arguments, executor_from_args
 from readtheroom.cli.reason import VLM_OPTIONS, add_cache_mode_arguments, add_vlm_arguments
 
 if TYPE_CHECKING:
@@ -134,6 +135,7 @@ def register(sub: Any) -> None:
         help="dataset split to run (default: test; 'all' for every episode)",
     )
     p.add_argument("--no-progress", action="store_true")
+    add_executor_arguments(p)
     p.add_argument(
         "--force",
         action="store_true",
@@ -157,6 +159,7 @@ def run(args: Any) -> int:
 
     config = config_from_args(args)
     check_backend(config.vlm, config.vlm_options)  # before perception: one line, exit 2
+    executor = executor_from_args(args)  # a missing extra too
     from readtheroom.engine.engine import load_detector
 
     print(f"detector: {load_detector(config.model_path).describe()}")  # loaded once, cached
@@ -201,15 +204,19 @@ def run(args: Any) -> int:
     }
     if (args.recording / "dataset.json").is_file():
         meta["dataset"] = str(args.recording.resolve())
-    batch = run_many(
-        items,
-        args.out,
-        realtime=args.realtime,
-        progress=not args.no_progress,
-        on_error=report,
-        meta=meta,
-        force=args.force,
-    )
+    try:
+        batch = run_many(
+            items,
+            args.out,
+            realtime=args.realtime,
+            progress=not args.no_progress,
+            on_error=report,
+            meta=meta,
+            force=args.force,
+            executor=executor,
+        )
+    finally:
+        executor.close()
     summary = batch.to_dict()
     if not batch.results:  # nothing to report on: say so, not "is this the --out folder"
         print(
@@ -220,7 +227,8 @@ def run(args: Any) -> int:
         return 2
     write_report(args.out)
     print(
-        f"{summary['recordings']} recordings ({len(batch.skipped)} resumed, {len(batch.failures)} failed): "
+        f"{len(items)} recordings ({len(batch.results) - len(batch.skipped)} done, "
+        f"{len(batch.skipped)} resumed, {len(batch.failures)} failed): "
         f"calls {format_counts(summary['calls'])}, decisions {format_counts(summary['decisions'])}"
     )
     if batch.failures:

@@ -365,13 +365,13 @@ def _build_pose(config: EngineConfig) -> PoseBackend:
 
 
 def build_reasoner(config: EngineConfig) -> ClipReasoner:
-    from readtheroom.stage2 import ResponseCache
     from readtheroom.stage2 import build_reasoner as build
+    from readtheroom.stage2.cache import open_cache
 
     cache = (
         None
         if config.cache_path is None or config.cache_mode == "off"
-        else ResponseCache(config.cache_path, reuse=config.cache_mode == "use")
+        else open_cache(config.cache_path, reuse=config.cache_mode == "use")
     )
     return build(
         config.vlm,

@@ -20,12 +20,13 @@ from collections import Counter
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from readtheroom.atomic import write_json, write_jsonl
 from readtheroom.engine.config import EngineConfig
 from readtheroom.engine.engine import CallRecord, Engine
 from readtheroom.engine.outdir import (
+    LOCK,
     clean_leftovers,
     config_hash,
     fingerprint,
@@ -33,8 +34,11 @@ from readtheroom.engine.outdir import (
     locked,
     write_record,
 )
-from readtheroom.errors import ConfigError, ReadTheRoomError
+from readtheroom.errors import ConfigError
 from readtheroom.records import Decision
+
+if TYPE_CHECKING:
+    from readtheroom.executors import Executor, TaskResources
 
 log = logging.getLogger(__name__)
 
@@ -281,6 +285,31 @@ class MultiRunResult:
         }
 
 
+@dataclass(frozen=True)
+class RecordingJob:
+    """One recording's run, as an executor ships it to a worker: paths and the config,
+    never frames (the worker reads the recording itself, from storage every node sees).
+    ``take_over`` lets a retried task take the folder's lock over whatever pid it names
+    (the batch's own lock keeps any other run out, and a scheduler retries a task only
+    once its worker is gone, maybe on another machine, where that pid means nothing)."""
+
+    path: Path
+    config: EngineConfig
+    out_dir: Path
+    realtime: bool = False
+    progress: bool = False
+    take_over: bool = False
+
+
+def run_job(job: RecordingJob) -> RunResult:
+    """Run one :class:`RecordingJob` (module-level, so a remote executor can ship it)."""
+    if job.take_over:
+        (job.out_dir / LOCK).unlink(missing_ok=True)
+    return run_recording(
+        job.path, job.config, job.out_dir, realtime=job.realtime, progress=job.progress
+    )
+
+
 def run_many(
     items: list[tuple[str, Path, EngineConfig]],
     out_dir: Path,
@@ -290,6 +319,7 @@ def run_many(
     on_error: Callable[[str, str], None] | None = None,
     meta: dict[str, Any] | None = None,
     force: bool = False,
+    executor: Executor | None = None,
 ) -> MultiRunResult:
     """Run several recordings into ``out_dir/<name>/``; a failure is reported, listed in
     ``out_dir/failures.json`` and skipped, and the rest still run.
@@ -298,9 +328,18 @@ def run_many(
     folder made otherwise is refused (:class:`ConfigError`) unless ``force``. ``meta``
     (the dataset folder, the strategy ...) is written to ``out_dir/run.json`` with the
     version, each recording's config hash and the time, so that evaluation can find the
-    ground truth."""
-    from readtheroom import __version__
+    ground truth.
 
+    ``executor`` runs the recordings (default: one after the other, here); results are
+    listed in the order of ``items`` whichever finishes first. A distributed executor
+    shares one response cache folder (``out_dir/responses/`` unless the config names
+    one) and refuses a SQLite cache, which is not safe across machines."""
+    from readtheroom import __version__
+    from readtheroom.executors import create_executor
+
+    runner = executor or create_executor("local")
+    if runner.distributed:
+        items = [(name, path, _shared_cache(cfg, out_dir)) for name, path, cfg in items]
     with locked(out_dir):
         clean_leftovers(out_dir)
         prints = {name: fingerprint(cfg, Path(path)) for name, path, cfg in items}
@@ -317,33 +356,45 @@ def run_many(
                 "created_unix_s": time.time(),
             },
         )
-        results: list[RunResult] = []
+        jobs = [
+            (
+                name,
+                RecordingJob(
+                    path,
+                    dataclasses.replace(config, recording=name),
+                    out_dir / name,
+                    realtime=realtime,
+                    progress=progress and not runner.distributed,
+                    take_over=runner.distributed,
+                ),
+            )
+            for name, path, config in items
+            if name not in done
+        ]
+        finished: dict[str, RunResult] = {}
         failures: dict[str, str] = {}
-        skipped: list[str] = []
-        for name, path, config in items:
-            sub = out_dir / name
-            if name in done:
-                skipped.append(name)
-                results.append(_load_result(sub))
-                continue
-            try:
-                results.append(
-                    run_recording(
-                        path,
-                        dataclasses.replace(config, recording=name),
-                        sub,
-                        realtime=realtime,
-                        progress=progress,
-                    )
-                )
-            except ConfigError:
-                raise  # a bad key or option fails every recording alike: stop at the first
-            except Exception as err:  # one bad recording (even a bug) must not end the batch
-                message = str(err) if isinstance(err, ReadTheRoomError) else _describe(err)
-                log.debug("recording %s failed", name, exc_info=True)
-                failures[name] = message
+        outcomes = runner.run(run_job, jobs, _resources(items))
+        try:
+            for outcome in outcomes:
+                if outcome.config_error:
+                    # a bad key or option fails every recording alike: stop at the first
+                    raise ConfigError(outcome.error or "configuration error")
+                if outcome.result is not None:
+                    finished[outcome.key] = outcome.result
+                    continue
+                failures[outcome.key] = outcome.error or "failed"
                 if on_error:
-                    on_error(name, message)
+                    on_error(outcome.key, failures[outcome.key])
+        finally:
+            close = getattr(outcomes, "close", None)
+            if close is not None:
+                close()  # stopped early: the executor cancels what is still running
+        results = [
+            _load_result(out_dir / name) if name in done else finished[name]
+            for name, _, _ in items
+            if name in done or name in finished
+        ]
+        skipped = [name for name, _, _ in items if name in done]
         write_json(
             out_dir / "failures.json",
             [
@@ -357,15 +408,37 @@ def run_many(
         return batch
 
 
+def _shared_cache(config: EngineConfig, out_dir: Path) -> EngineConfig:
+    """The config with a response cache every node can share (a folder of files)."""
+    from readtheroom.stage2.cache import is_folder_cache
+
+    if config.cache_mode == "off":
+        return config
+    if config.cache_path is None:
+        return dataclasses.replace(config, cache_path=out_dir / "responses")
+    if not is_folder_cache(config.cache_path):
+        raise ConfigError(
+            f"--cache {config.cache_path}: a SQLite cache is not safe across machines; "
+            "with --executor ray pass --cache DIR (a folder: one file per reply)"
+        )
+    return config
+
+
+def _resources(items: list[tuple[str, Path, EngineConfig]]) -> TaskResources:
+    """What one recording asks of a node: a core (perception, the detector and clip
+    encoding run one frame at a time), and a GPU when its pose backend is set on one."""
+    from readtheroom.executors import TaskResources
+
+    on_gpu = any(
+        str(cfg.pose_options.get("device", "cpu")).startswith(("cuda", "gpu"))
+        for _, _, cfg in items
+    )
+    return TaskResources(num_cpus=1.0, num_gpus=1.0 if on_gpu else 0.0)
+
+
 def fingerprint_config(print_: dict[str, Any]) -> dict[str, Any]:
     """The resolved config part of a fingerprint (the batch's run.json shows it once)."""
     return dict(print_.get("config", {}))
-
-
-def _describe(err: Exception) -> str:
-    """One line for an error that is not one of ours (a bug or a library's)."""
-    first = str(err).strip().splitlines()
-    return f"{type(err).__name__}: {first[0] if first else 'no message'}"
 
 
 #: The name ``MultiRunResult`` had before (kept for one release).

@@ -22,6 +22,7 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 from readtheroom.errors import StageTwoError
 
@@ -89,6 +90,79 @@ class CachedReply:
     backend: str
     model: str
     structured: bool = False
+
+
+class ReplyStore(Protocol):
+    """What a response cache offers (:class:`ResponseCache`, one SQLite file for one
+    machine; :class:`~readtheroom.stage2.filecache.FileResponseCache`, a folder of files
+    for storage several machines share)."""
+
+    path: Path
+    reuse: bool
+    hits: int
+    misses: int
+
+    def get(self, key: str) -> CachedReply | None: ...
+
+    def find(self, content: str, model: str | None = None) -> CachedReply | None: ...
+
+    def put(
+        self,
+        key: str,
+        *,
+        content: str,
+        backend: str,
+        model: str,
+        purpose: str,
+        sample_index: int,
+        temperature: float,
+        media_sha256: str,
+        prompt: str,
+        text: str,
+        latency_s: float,
+        tokens_in: int | None,
+        tokens_out: int | None,
+        cost_usd: float | None,
+        structured: bool = False,
+    ) -> None: ...
+
+    def put_failure(
+        self,
+        key: str,
+        *,
+        content: str,
+        backend: str,
+        model: str,
+        purpose: str,
+        sample_index: int,
+        text: str,
+    ) -> None: ...
+
+    def failures(self) -> int: ...
+
+    def __len__(self) -> int: ...
+
+    def close(self) -> None: ...
+
+
+#: Suffixes of a new cache path that ask for the SQLite file (any other new path is a folder).
+SQLITE_SUFFIXES = (".sqlite", ".sqlite3", ".db")
+
+
+def is_folder_cache(path: str | os.PathLike[str]) -> bool:
+    """An existing folder, or a new path without a SQLite suffix: the file-per-reply store."""
+    p = Path(path)
+    return p.is_dir() or (not p.exists() and p.suffix.lower() not in SQLITE_SUFFIXES)
+
+
+def open_cache(path: str | os.PathLike[str], *, reuse: bool = True) -> ReplyStore:
+    """The cache at ``path``: a folder of files (safe on storage several machines share)
+    or a SQLite file (one machine), by :func:`is_folder_cache`."""
+    if is_folder_cache(path):
+        from readtheroom.stage2.filecache import FileResponseCache
+
+        return FileResponseCache(path, reuse=reuse)
+    return ResponseCache(path, reuse=reuse)
 
 
 class ResponseCache:

@@ -18,7 +18,7 @@ from readtheroom.errors import BackendError, ConfigError, ParseError
 from readtheroom.records import Action, Clip, Intent, ReasoningResult, ReasoningStatus, VLMCall
 from readtheroom.stage2.backends.base import VLMBackend, VLMRequest, create_backend
 from readtheroom.stage2.backends.cached import CachedBackend
-from readtheroom.stage2.cache import ResponseCache, content_key, sample_key
+from readtheroom.stage2.cache import ReplyStore, content_key, sample_key
 from readtheroom.stage2.context import ClipContext
 from readtheroom.stage2.parsing import parse_action
 from readtheroom.stage2.prompts import PromptSet, load_prompt_set
@@ -42,7 +42,7 @@ class Reasoner:
         backend: VLMBackend,
         strategy: str | Strategy = "consistency",
         prompts: str | PromptSet = "paper",
-        cache: ResponseCache | None = None,
+        cache: ReplyStore | None = None,
         *,
         k: int = 5,
         temperature: float = 0.7,
@@ -255,7 +255,7 @@ def result_from_dict(d: dict[str, Any]) -> ReasoningResult:
 def build_reasoner(
     vlm: str,
     backend_options: dict[str, Any] | None = None,
-    cache: ResponseCache | None = None,
+    cache: ReplyStore | None = None,
     **reasoner_options: Any,
 ) -> Reasoner:
     """A :class:`Reasoner` over the named backend, wrapped by ``cache``. The ``replay``

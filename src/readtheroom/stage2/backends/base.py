@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Protocol, TypeVar, runtime_checkable
 
 from readtheroom.errors import BackendError, ConfigError
+from readtheroom.executors.budget import current_gate
 from readtheroom.options import PluginOptions, option
 from readtheroom.registry import Registry
 from readtheroom.stage2.structured import STRUCTURED_MODES, render
@@ -275,10 +276,15 @@ class MalformedReplyError(Exception):
 
 async def with_retries(call: Callable[[], Awaitable[T]], policy: RetryPolicy, what: str) -> T:
     """Run ``call``; on :class:`TransientError` wait and try again, up to
-    ``policy.attempts``; a :class:`MalformedReplyError` is asked again once."""
+    ``policy.attempts``; a :class:`MalformedReplyError` is asked again once. Every
+    attempt waits for the executor's request budget first (if one is installed), and a
+    server's Retry-After pauses every task sharing that budget, not only this one."""
     attempt = 0
     malformed = 0
     while True:
+        gate = current_gate()
+        if gate is not None:
+            await gate.acquire()
         try:
             return await call()
         except MalformedReplyError as err:
@@ -294,6 +300,8 @@ async def with_retries(call: Callable[[], Awaitable[T]], policy: RetryPolicy, wh
                     "check the server, or raise --retries"
                 ) from err
             wait = policy.wait_s(attempt - 1, err.retry_after_s)
+            if gate is not None and err.retry_after_s is not None:
+                gate.retry_after(wait)
             asked = "" if err.retry_after_s is None else f" (Retry-After {err.retry_after_s:g} s)"
             log.warning("%s: %s; retry %d in %.2f s%s", what, err, attempt, wait, asked)
             await asyncio.sleep(wait)

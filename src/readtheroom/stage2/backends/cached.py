@@ -16,7 +16,7 @@ from __future__ import annotations
 import dataclasses
 
 from readtheroom.stage2.backends.base import VLMBackend, VLMReply, VLMRequest
-from readtheroom.stage2.cache import ResponseCache, sample_key
+from readtheroom.stage2.cache import ReplyStore, sample_key
 from readtheroom.stage2.parsing import readable
 
 
@@ -24,7 +24,7 @@ class CachedBackend:
     """Same ``name``, ``model`` and ``options_key`` as ``inner`` (so keys do not depend on
     the wrapper); ``cache.hits`` / ``cache.misses`` count what it saved."""
 
-    def __init__(self, inner: VLMBackend, cache: ResponseCache) -> None:
+    def __init__(self, inner: VLMBackend, cache: ReplyStore) -> None:
         self.inner = inner
         self.cache = cache
         self.name = inner.name

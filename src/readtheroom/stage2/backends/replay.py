@@ -12,14 +12,14 @@ from dataclasses import dataclass
 from readtheroom.errors import ConfigError, StageTwoError
 from readtheroom.options import PluginOptions, option
 from readtheroom.stage2.backends.base import VLM_BACKENDS, VLMReply, VLMRequest
-from readtheroom.stage2.cache import ResponseCache
+from readtheroom.stage2.cache import ReplyStore, open_cache
 
 
 @dataclass(frozen=True)
 class ReplayOptions(PluginOptions):
     """``cache`` is the reasoner's own cache, handed over by ``build_reasoner``."""
 
-    cache: ResponseCache | str | os.PathLike[str] | None = option(
+    cache: ReplyStore | str | os.PathLike[str] | None = option(
         None, "the response cache to answer from", cli=False
     )
     model: str | None = option(None, "answer only with replies of this model (default: any)")
@@ -33,7 +33,7 @@ class ReplayBackend:
         o = options or ReplayOptions()
         if o.cache is None:
             raise ConfigError("replay backend needs a response cache; pass --cache PATH")
-        self.cache = o.cache if isinstance(o.cache, ResponseCache) else ResponseCache(o.cache)
+        self.cache = open_cache(o.cache) if isinstance(o.cache, str | os.PathLike) else o.cache
         self.source_model = o.model
         self.model = o.model or "any"
 

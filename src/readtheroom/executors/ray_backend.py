@@ -1,0 +1,190 @@
+"""``ray``: one Ray task per job, on a local Ray instance or a cluster (the ``ray`` extra).
+
+``address=None`` starts a local instance with this machine's CPUs (or ``num_cpus``);
+``auto`` joins the cluster ``ray start`` runs on this machine; ``HOST:6379`` or
+``ray://HOST:10001`` another one (docs/scale.md). A driver already connected (a test, a
+notebook) is reused and left connected.
+
+A task asks for the job's CPUs (and GPUs); a worker that dies (killed, out of memory, a
+node lost) has its task run again, up to ``max_retries`` times, which is why a task must
+be idempotent: write its outputs atomically and mark them done last. The VLM request
+budget lives in one named actor (:data:`BUDGET_ACTOR`), so every task of every node
+shares one quota and one Retry-After pause.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from typing import Any, TypeVar
+
+from readtheroom.errors import ConfigError, MissingExtraError
+from readtheroom.executors.base import (
+    EXECUTORS,
+    ExecutorOptions,
+    TaskOutcome,
+    TaskResources,
+    run_task,
+)
+from readtheroom.executors.budget import TokenBudget, install_gate
+from readtheroom.options import option
+
+log = logging.getLogger(__name__)
+J = TypeVar("J")
+R = TypeVar("R")
+
+NAMESPACE = "readtheroom"
+BUDGET_ACTOR = "readtheroom-vlm-budget"
+
+
+@dataclass(frozen=True)
+class RayOptions(ExecutorOptions):
+    address: str | None = option(
+        None,
+        "Ray cluster to run on: auto (the one `ray start` runs here), HOST:6379 or "
+        "ray://HOST:10001; default: a local Ray instance",
+    )
+    num_cpus: int | None = option(
+        None, "CPUs of a local Ray instance (default: all of this machine's)", min=1
+    )
+    max_retries: int = option(3, "times a task whose worker died is run again", min=0)
+
+
+class BudgetActor:
+    """The cluster's :class:`TokenBudget`, as a Ray actor (one per cluster, by name)."""
+
+    def __init__(self, requests_per_min: float) -> None:
+        self.budget = TokenBudget(requests_per_min)
+
+    def reserve(self, n: int = 1) -> float:
+        return self.budget.reserve(n)
+
+    def pause(self, seconds: float) -> None:
+        self.budget.pause(seconds)
+
+    def granted(self) -> int:
+        return self.budget.granted
+
+
+class ActorGate:
+    """A request gate over the budget actor: the actor says how long to wait, the task
+    sleeps on its own clock (no clocks compared across nodes)."""
+
+    def __init__(self, actor: Any) -> None:
+        self.actor = actor
+
+    async def acquire(self) -> None:
+        wait = await self.actor.reserve.remote(1)
+        if wait > 0:
+            await asyncio.sleep(wait)
+
+    def retry_after(self, seconds: float) -> None:
+        self.actor.pause.remote(seconds)  # fire and forget: the next reserve sees it
+
+
+def ray_task(fn: Callable[[J], R], key: str, job: J, budget: Any | None) -> TaskOutcome[R]:
+    """What runs on a worker: the job under the cluster's request budget."""
+    previous = install_gate(ActorGate(budget) if budget is not None else None)
+    try:
+        return run_task(fn, key, job)
+    finally:
+        install_gate(previous)
+
+
+def _import_ray() -> Any:
+    try:
+        import ray
+    except ImportError as err:
+        raise MissingExtraError("--executor ray", "ray", "ray") from err
+    return ray
+
+
+@EXECUTORS.register("ray", options=RayOptions, extra="ray", requires=("ray",))
+class RayExecutor:
+    name = "ray"
+    distributed = True
+
+    def __init__(self, options: RayOptions | None = None) -> None:
+        self.options = options or RayOptions()
+        self._ray = _import_ray()
+        self._owns_connection = False
+
+    def _connect(self) -> None:
+        ray = self._ray
+        if ray.is_initialized():
+            return
+        o = self.options
+        kwargs: dict[str, Any] = {
+            "namespace": NAMESPACE,
+            "include_dashboard": False,
+            "logging_level": logging.WARNING,
+        }
+        if o.address is None:
+            kwargs["num_cpus"] = o.num_cpus
+        else:
+            kwargs["address"] = o.address
+        where = o.address or "a local Ray instance"
+        try:
+            ray.init(**kwargs)
+        except Exception as err:  # ConnectionError, a start-up timeout: Ray's own types
+            first = str(err).strip().splitlines()
+            raise ConfigError(
+                f"--executor ray: cannot start or reach {where} ({first[0] if first else err}); "
+                "check --ray-address, or start a cluster with `ray start --head`"
+            ) from err
+        self._owns_connection = True
+
+    def _budget(self) -> Any | None:
+        rate = self.options.vlm_requests_per_min
+        if not rate:
+            return None
+        actor = self._ray.remote(num_cpus=0)(BudgetActor)
+        return actor.options(name=BUDGET_ACTOR, namespace=NAMESPACE, get_if_exists=True).remote(
+            rate
+        )
+
+    def run(
+        self,
+        fn: Callable[[J], R],
+        jobs: Sequence[tuple[str, J]],
+        resources: TaskResources | None = None,
+    ) -> Iterator[TaskOutcome[R]]:
+        if not jobs:
+            return
+        self._connect()
+        ray = self._ray
+        budget = self._budget()
+        resources = resources or TaskResources()
+        task = ray.remote(ray_task).options(
+            num_cpus=resources.num_cpus,
+            num_gpus=resources.num_gpus,
+            max_retries=self.options.max_retries,
+        )
+        keys = {task.remote(fn, key, job, budget): key for key, job in jobs}
+        pending = list(keys)
+        try:
+            while pending:
+                ready, pending = ray.wait(pending, num_returns=1)
+                yield self._outcome(ready[0], keys[ready[0]])
+        finally:
+            for ref in pending:  # the caller stopped early (a config error): cancel the rest
+                ray.cancel(ref, force=True)
+
+    def _outcome(self, ref: Any, key: str) -> TaskOutcome[Any]:
+        try:
+            outcome: TaskOutcome[Any] = self._ray.get(ref)
+        except self._ray.exceptions.RayError as err:  # the task's retries are spent
+            first = str(err).strip().splitlines()
+            return TaskOutcome(
+                key,
+                error=f"Ray task failed after {self.options.max_retries} retries "
+                f"({type(err).__name__}: {first[0] if first else 'no message'})",
+            )
+        return outcome
+
+    def close(self) -> None:
+        if self._owns_connection and self._ray.is_initialized():
+            self._ray.shutdown()
+        self._owns_connection = False
