@@ -37,6 +37,7 @@ R = TypeVar("R")
 
 NAMESPACE = "readtheroom"
 BUDGET_ACTOR = "readtheroom-vlm-budget"
+LOCAL_START_ATTEMPTS = 3
 
 
 @dataclass(frozen=True)
@@ -126,14 +127,24 @@ class RayExecutor:
         else:
             kwargs["address"] = o.address
         where = o.address or "a local Ray instance"
-        try:
-            ray.init(**kwargs)
-        except Exception as err:  # ConnectionError, a start-up timeout: Ray's own types
-            first = str(err).strip().splitlines()
-            raise ConfigError(
-                f"--executor ray: cannot start or reach {where} ({first[0] if first else err}); "
-                "check --ray-address, or start a cluster with `ray start --head`"
-            ) from err
+        # A local instance waits a fixed 30 s for its raylet; a loaded machine can miss
+        # that, and the next try usually does not. A cluster's address is tried once.
+        attempts = LOCAL_START_ATTEMPTS if o.address is None else 1
+        for attempt in range(1, attempts + 1):
+            try:
+                ray.init(**kwargs)
+                break
+            except Exception as err:  # ConnectionError, a start-up timeout: Ray's own types
+                ray.shutdown()
+                first = str(err).strip().splitlines()
+                reason = first[0] if first else type(err).__name__
+                if attempt < attempts:
+                    log.warning("%s did not start (%s); trying again", where, reason)
+                    continue
+                raise ConfigError(
+                    f"--executor ray: cannot start or reach {where} ({reason}); "
+                    "check --ray-address, or start a cluster with `ray start --head`"
+                ) from err
         self._owns_connection = True
 
     def _budget(self) -> Any | None:

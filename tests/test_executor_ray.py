@@ -1,0 +1,143 @@
+"""``run --executor ray`` on a real local Ray instance (2 CPUs, started once for the
+module): the same decisions, events, calls, clips and metrics as ``--executor local``;
+a worker killed mid-run has its recording retried, and a rerun finds everything done,
+nothing lost, nothing duplicated (issue 20)."""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from readtheroom.cli.main import main
+from readtheroom.engine.outdir import LOCK
+from readtheroom.formats import read_dataset
+from test_determinism import _content
+
+ray = pytest.importorskip("ray", reason="the ray extra: pip install 'readtheroom[ray]'")
+
+
+@pytest.fixture(scope="module")
+def ray_instance() -> Iterator[Any]:
+    """One local Ray instance for the module (its start-up takes seconds); the executor
+    finds it connected and leaves it so."""
+    from readtheroom.executors.ray_backend import NAMESPACE
+
+    ray.init(
+        num_cpus=2, include_dashboard=False, namespace=NAMESPACE, logging_level=logging.WARNING
+    )
+    yield ray
+    ray.shutdown()
+
+
+def _argv(sim_bags: Path, sim_model: Path, out: Path, *extra: str) -> list[str]:
+    return [
+        "run",
+        str(sim_bags),
+        "--detector",
+        str(sim_model),
+        "--out",
+        str(out),
+        "--no-progress",
+        *extra,
+    ]
+
+
+def _outputs(out: Path) -> dict[str, Any]:
+    """What must be identical: every recording's events, calls, decisions, clips and
+    summary, and the batch's summary and failures (clock fields left out, as in
+    test_determinism). The caches differ in kind on purpose (SQLite here, a folder of
+    files on Ray), and report.html names no cache: it is compared too."""
+    keep = {"events.jsonl", "calls.jsonl", "decisions.jsonl", "summary.json", "failures.json"}
+    files = {}
+    for p in sorted(out.rglob("*")):
+        rel = p.relative_to(out).as_posix()
+        if p.is_file() and (p.name in keep or p.suffix == ".mp4" or rel == "report.html"):
+            files[rel] = _content(p)
+    return files
+
+
+class _WorkerKiller(threading.Thread):
+    """Kills the first Ray worker that takes a recording's lock (its pid is in the lock
+    file), once that recording has started writing clips, so it dies mid-recording."""
+
+    def __init__(self, out: Path) -> None:
+        super().__init__(daemon=True)
+        self.out = out
+        self.killed: tuple[str, int] | None = None
+        self.stop = threading.Event()
+
+    def run(self) -> None:
+        while not self.stop.is_set() and self.killed is None:
+            for lock in self.out.glob(f"*/{LOCK}"):
+                try:
+                    pid = int(lock.read_text().strip() or 0)
+                except (OSError, ValueError):
+                    continue
+                if pid and pid != os.getpid() and any((lock.parent / "clips").glob("*.mp4")):
+                    os.kill(pid, signal.SIGKILL)
+                    self.killed = (lock.parent.name, pid)
+                    return
+            time.sleep(0.02)
+
+
+def test_ray_matches_local_and_survives_a_killed_worker(
+    ray_instance: Any, sim_bags: Path, sim_model: Path, tmp_path: Path, capsys
+) -> None:
+    names = {e.episode_id for e in read_dataset(sim_bags).split("test")}
+    assert len(names) >= 2  # two recordings at once on two CPUs
+
+    # The same path for both runs (paths are written into the outputs), one after the other.
+    out = tmp_path / "run"
+    assert main(_argv(sim_bags, sim_model, out)) == 0
+    local = _outputs(out)
+    out.rename(tmp_path / "run-local")
+
+    killer = _WorkerKiller(out)
+    killer.start()
+    try:
+        assert main(_argv(sim_bags, sim_model, out, "--executor", "ray")) == 0
+    finally:
+        killer.stop.set()
+        killer.join()
+    assert killer.killed is not None, "no worker was caught mid-recording"
+    name, pid = killer.killed
+    assert name in names
+    with pytest.raises(ProcessLookupError):
+        os.kill(pid, 0)  # it really died; Ray ran its recording again
+    assert "0 failed" in capsys.readouterr().out
+
+    on_ray = _outputs(out)
+    assert sorted(on_ray) == sorted(local)
+    assert [f for f in local if local[f] != on_ray[f]] == []
+    # the shared cache is the file store, and no lock or temp is left anywhere
+    assert any((out / "responses" / "replies").rglob("*.json"))
+    assert not list(out.rglob(LOCK)) and not list(out.rglob("*.tmp"))
+
+    # A rerun finds every recording done: nothing run twice, nothing lost.
+    assert main(_argv(sim_bags, sim_model, out, "--executor", "ray")) == 0
+    assert f"0 done, {len(names)} resumed, 0 failed" in capsys.readouterr().out
+    assert _outputs(out) == on_ray
+
+
+def test_the_request_budget_is_one_actor_for_the_cluster(ray_instance: Any) -> None:
+    """Two handles to the budget are one actor: its reservations are spaced for both."""
+    from readtheroom.executors.ray_backend import RayExecutor, RayOptions
+
+    first = RayExecutor(RayOptions(vlm_requests_per_min=600.0))._budget()
+    second = RayExecutor(RayOptions(vlm_requests_per_min=600.0))._budget()
+    waits = [ray.get(h.reserve.remote(1)) for h in (first, second, first, second)]
+    assert ray.get(first.granted.remote()) == 4
+    # 600 / min: one request every 0.1 s, whichever handle asked
+    assert waits[0] == pytest.approx(0.0, abs=0.05)
+    assert waits[3] == pytest.approx(0.3, abs=0.1)
+    ray.get(second.pause.remote(5.0))
+    assert ray.get(first.reserve.remote(1)) > 4.0  # a Retry-After pauses every handle
+    ray.kill(first)
