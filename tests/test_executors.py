@@ -1,0 +1,202 @@
+"""Executors without a Ray instance (issue 20): the registry and its flags, the local
+executor, the VLM request budget and its place in the retry loop, the file-per-reply
+response cache, and the one-line errors (Ray missing, a SQLite cache on Ray)."""
+
+from __future__ import annotations
+
+import asyncio
+import multiprocessing
+import sys
+from pathlib import Path
+
+import pytest
+
+from readtheroom.cli.main import main
+from readtheroom.engine import EngineConfig
+from readtheroom.engine.run import run_many
+from readtheroom.errors import ConfigError, MissingExtraError, RecordingError
+from readtheroom.executors import EXECUTORS, TokenBudget, create_executor, install_gate
+from readtheroom.executors.base import run_task
+from readtheroom.executors.budget import LocalGate
+from readtheroom.stage2.backends.base import RetryPolicy, TransientError, with_retries
+from readtheroom.stage2.cache import ResponseCache, open_cache
+from readtheroom.stage2.filecache import FileResponseCache
+
+
+def test_the_registry_lists_local_and_ray_with_its_extra() -> None:
+    assert EXECUTORS.names() == ["local", "ray"]
+    assert EXECUTORS.plugin("ray").extra == "ray"
+    with pytest.raises(ConfigError, match="unknown executor 'dask'; choose one of: local, ray"):
+        create_executor("dask")
+    with pytest.raises(ConfigError, match="vlm_requests_per_min"):
+        create_executor("local", vlm_requests_per_min=0.0)
+
+
+def _square(x: int) -> int:
+    if x < 0:
+        raise ValueError(f"negative\n{x}")
+    if x == 0:
+        raise RecordingError("zero.bag: cannot open")
+    return x * x
+
+
+def test_local_runs_in_order_and_turns_errors_into_one_line() -> None:
+    outcomes = list(create_executor("local").run(_square, [("a", 2), ("b", -1), ("c", 0)]))
+    assert [(o.key, o.result, o.error) for o in outcomes] == [
+        ("a", 4, None),
+        ("b", None, "ValueError: negative"),
+        ("c", None, "zero.bag: cannot open"),
+    ]
+    bad = run_task(lambda _: (_ for _ in ()).throw(ConfigError("bad key")), "k", 1)
+    assert bad.config_error and bad.error == "bad key"
+
+
+def test_the_budget_spaces_requests_and_a_retry_after_pauses_them() -> None:
+    now = [100.0]
+    budget = TokenBudget(120.0, clock=lambda: now[0])  # one every 0.5 s
+    assert [budget.reserve() for _ in range(3)] == [0.0, 0.5, 1.0]
+    now[0] += 10.0  # idle: no debt carried into a burst
+    assert budget.reserve() == 0.0
+    budget.pause(4.0)
+    assert budget.reserve() == pytest.approx(4.0)
+    assert budget.reserve() == pytest.approx(4.5)
+    with pytest.raises(ConfigError, match="must be > 0"):
+        TokenBudget(0.0)
+
+
+class _RecordingGate:
+    def __init__(self) -> None:
+        self.acquired = 0
+        self.pauses: list[float] = []
+
+    async def acquire(self) -> None:
+        self.acquired += 1
+
+    def retry_after(self, seconds: float) -> None:
+        self.pauses.append(seconds)
+
+
+async def test_every_attempt_asks_the_gate_and_a_retry_after_reaches_it() -> None:
+    gate = _RecordingGate()
+    calls = []
+
+    async def call() -> str:
+        calls.append(1)
+        if len(calls) == 1:
+            raise TransientError("HTTP 429", retry_after_s=0.01)
+        if len(calls) == 2:
+            raise TransientError("HTTP 503")  # no Retry-After: nothing to share
+        return "ok"
+
+    previous = install_gate(gate)
+    try:
+        policy = RetryPolicy(attempts=4, initial_delay_s=0.001, max_retry_after_s=5.0)
+        assert await with_retries(call, policy, "test") == "ok"
+    finally:
+        install_gate(previous)
+    assert gate.acquired == 3 and gate.pauses == [0.01]
+
+
+async def test_a_local_gate_makes_requests_wait_their_turn() -> None:
+    gate = LocalGate(TokenBudget(1200.0))  # 50 ms apart
+    loop = asyncio.get_running_loop()
+    t0 = loop.time()
+    await asyncio.gather(*(gate.acquire() for _ in range(4)))
+    assert loop.time() - t0 >= 0.14  # the fourth waited three intervals
+
+
+def _put(cache: FileResponseCache | ResponseCache, key: str, text: str, model: str = "m") -> None:
+    cache.put(
+        key,
+        content="c" + key[-1],
+        backend="b",
+        model=model,
+        purpose="analysis",
+        sample_index=0,
+        temperature=0.7,
+        media_sha256="",
+        prompt="p",
+        text=text,
+        latency_s=0.5,
+        tokens_in=3,
+        tokens_out=4,
+        cost_usd=None,
+    )
+
+
+def test_the_file_cache_behaves_as_the_sqlite_cache(tmp_path: Path) -> None:
+    files = open_cache(tmp_path / "responses")
+    sqlite = open_cache(tmp_path / "cache.sqlite")
+    assert isinstance(files, FileResponseCache) and isinstance(sqlite, ResponseCache)
+    for cache in (files, sqlite):
+        assert cache.get("k1") is None
+        _put(cache, "k1", "first")
+        _put(cache, "k2", "other model", model="n")
+        _put(cache, "k1", "again")  # the same key: replaced, not added
+        hit = cache.get("k1")
+        assert hit is not None and (hit.text, hit.latency_s, hit.tokens_out) == ("again", 0.5, 4)
+        assert len(cache) == 2 and (cache.hits, cache.misses) == (1, 1)
+        found = cache.find("c1")
+        assert found is not None and found.text == "again"
+        assert cache.find("c2", model="m") is None
+        cache.put_failure(
+            "k3", content="c3", backend="b", model="m", purpose="analysis", sample_index=0, text=""
+        )
+        assert cache.failures() == 1 and cache.get("k3") is None
+    assert open_cache(tmp_path / "responses", reuse=False).get("k1") is None
+    # a reply being written (its temp) is neither served nor counted
+    (tmp_path / "responses" / "replies" / "k4").mkdir()
+    (tmp_path / "responses" / "replies" / "k4" / ".k4x.json.abcd.tmp").write_text("{")
+    assert len(files) == 2 and files.get("k4x") is None
+
+
+def _writer(folder: str, worker: int) -> None:
+    cache = FileResponseCache(folder)
+    for i in range(60):
+        _put(cache, f"key{i % 20}", f"w{worker}-{i}")
+
+
+def test_the_file_cache_takes_writers_from_several_processes(tmp_path: Path) -> None:
+    ctx = multiprocessing.get_context("fork")  # no re-import: a writer starts at once
+    procs = [ctx.Process(target=_writer, args=(str(tmp_path), w)) for w in range(2)]
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join(60)
+        assert p.exitcode == 0
+    cache = FileResponseCache(tmp_path)
+    assert len(cache) == 20
+    assert all(
+        (r := cache.get(f"key{i}")) is not None and r.text.startswith("w") for i in range(20)
+    )
+
+
+class _Distributed:
+    name = "fake"
+    distributed = True
+
+    def run(self, fn, jobs, resources=None):  # pragma: no cover - refused before
+        raise AssertionError("nothing may run")
+
+    def close(self) -> None:
+        return None
+
+
+def test_a_sqlite_cache_is_refused_on_a_distributed_executor(tmp_path: Path) -> None:
+    cfg = EngineConfig(model_path=Path("geometric"), cache_path=tmp_path / "shared.sqlite")
+    items = [("a", tmp_path / "a.bag", cfg)]
+    with pytest.raises(ConfigError, match=r"not safe across machines; .*--cache DIR"):
+        run_many(items, tmp_path / "run", executor=_Distributed())
+
+
+def test_ray_missing_is_one_line_naming_the_extra(monkeypatch, tmp_path, capsys) -> None:
+    monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` now raises ImportError
+    with pytest.raises(MissingExtraError, match=r"pip install 'readtheroom\[ray\]'"):
+        create_executor("ray")
+    argv = ["run", str(tmp_path), "--detector", "geometric", "--out", str(tmp_path / "o")]
+    assert main([*argv, "--executor", "ray", "--ray-address", "auto"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [
+        "readtheroom run: error: --executor ray needs an optional dependency (ray): "
+        "install it with `pip install 'readtheroom[ray]'`"
+    ]
