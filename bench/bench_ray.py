@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import logging
 import math
 import os
 import statistics
@@ -54,15 +53,10 @@ def batch_once(data: Path, out: Path) -> tuple[float, list[float], float]:
 def on_workers(data: Path, root: Path, workers: int, repeats: int) -> dict[str, Any]:
     import ray
 
-    from readtheroom.executors.ray_backend import NAMESPACE
+    from readtheroom.executors.ray_backend import connect
 
     t0 = time.perf_counter()
-    ray.init(
-        num_cpus=workers,
-        include_dashboard=False,
-        namespace=NAMESPACE,
-        logging_level=logging.WARNING,
-    )
+    connect(num_cpus=workers)
     startup = time.perf_counter() - t0
     try:
         batch_once(data, root / f"warmup{workers}")  # starts the workers, imports the stages

@@ -5,7 +5,6 @@ nothing lost, nothing duplicated (issue 20)."""
 
 from __future__ import annotations
 
-import logging
 import os
 import signal
 import threading
@@ -28,11 +27,9 @@ ray = pytest.importorskip("ray", reason="the ray extra: pip install 'readtheroom
 def ray_instance() -> Iterator[Any]:
     """One local Ray instance for the module (its start-up takes seconds); the executor
     finds it connected and leaves it so."""
-    from readtheroom.executors.ray_backend import NAMESPACE
+    from readtheroom.executors.ray_backend import connect
 
-    ray.init(
-        num_cpus=2, include_dashboard=False, namespace=NAMESPACE, logging_level=logging.WARNING
-    )
+    assert connect(num_cpus=2)
     yield ray
     ray.shutdown()
 

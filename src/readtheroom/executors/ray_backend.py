@@ -38,6 +38,7 @@ R = TypeVar("R")
 NAMESPACE = "readtheroom"
 BUDGET_ACTOR = "readtheroom-vlm-budget"
 LOCAL_START_ATTEMPTS = 3
+AGENT_START_TIMEOUT_MS = 120_000
 
 
 @dataclass(frozen=True)
@@ -94,6 +95,47 @@ def ray_task(fn: Callable[[J], R], key: str, job: J, budget: Any | None) -> Task
         install_gate(previous)
 
 
+def connect(address: str | None = None, num_cpus: int | None = None) -> bool:
+    """Connect this process to Ray: to the cluster at ``address``, or to a new local
+    instance (``num_cpus``, default all); True when this call made the connection (and
+    so should end it), False when one was there already."""
+    ray = _import_ray()
+    if ray.is_initialized():
+        return False
+    kwargs: dict[str, Any] = {
+        "namespace": NAMESPACE,
+        "include_dashboard": False,
+        "logging_level": logging.WARNING,
+    }
+    if address is None:
+        kwargs["num_cpus"] = num_cpus
+        # The raylet waits for its agents (Python processes) to start; on a loaded
+        # machine they take longer than the 30 s it allows by default.
+        kwargs["_system_config"] = {"agent_register_timeout_ms": AGENT_START_TIMEOUT_MS}
+    else:
+        kwargs["address"] = address
+    where = address or "a local Ray instance"
+    # The driver too waits a fixed 30 s for a new node; a loaded machine can miss that,
+    # and the next try usually does not. A cluster's address is tried once.
+    attempts = LOCAL_START_ATTEMPTS if address is None else 1
+    for attempt in range(1, attempts + 1):
+        try:
+            ray.init(**kwargs)
+            return True
+        except Exception as err:  # ConnectionError, a start-up timeout: Ray's own types
+            ray.shutdown()
+            first = str(err).strip().splitlines()
+            reason = first[0] if first else type(err).__name__
+            if attempt < attempts:
+                log.warning("%s did not start (%s); trying again", where, reason)
+                continue
+            raise ConfigError(
+                f"--executor ray: cannot start or reach {where} ({reason}); "
+                "check --ray-address, or start a cluster with `ray start --head`"
+            ) from err
+    return False  # pragma: no cover - the loop returns or raises
+
+
 def _import_ray() -> Any:
     try:
         import ray
@@ -113,39 +155,7 @@ class RayExecutor:
         self._owns_connection = False
 
     def _connect(self) -> None:
-        ray = self._ray
-        if ray.is_initialized():
-            return
-        o = self.options
-        kwargs: dict[str, Any] = {
-            "namespace": NAMESPACE,
-            "include_dashboard": False,
-            "logging_level": logging.WARNING,
-        }
-        if o.address is None:
-            kwargs["num_cpus"] = o.num_cpus
-        else:
-            kwargs["address"] = o.address
-        where = o.address or "a local Ray instance"
-        # A local instance waits a fixed 30 s for its raylet; a loaded machine can miss
-        # that, and the next try usually does not. A cluster's address is tried once.
-        attempts = LOCAL_START_ATTEMPTS if o.address is None else 1
-        for attempt in range(1, attempts + 1):
-            try:
-                ray.init(**kwargs)
-                break
-            except Exception as err:  # ConnectionError, a start-up timeout: Ray's own types
-                ray.shutdown()
-                first = str(err).strip().splitlines()
-                reason = first[0] if first else type(err).__name__
-                if attempt < attempts:
-                    log.warning("%s did not start (%s); trying again", where, reason)
-                    continue
-                raise ConfigError(
-                    f"--executor ray: cannot start or reach {where} ({reason}); "
-                    "check --ray-address, or start a cluster with `ray start --head`"
-                ) from err
-        self._owns_connection = True
+        self._owns_connection = connect(self.options.address, self.options.num_cpus)
 
     def _budget(self) -> Any | None:
         rate = self.options.vlm_requests_per_min
