@@ -5,6 +5,7 @@ response cache, and the one-line errors (Ray missing, a SQLite cache on Ray)."""
 from __future__ import annotations
 
 import asyncio
+import json
 import multiprocessing
 import sys
 from pathlib import Path
@@ -200,3 +201,33 @@ def test_ray_missing_is_one_line_naming_the_extra(monkeypatch, tmp_path, capsys)
         "readtheroom run: error: --executor ray needs an optional dependency (ray): "
         "install it with `pip install 'readtheroom[ray]'`"
     ]
+
+
+def test_keypoints_over_a_folder_resumes_and_goes_past_a_bad_recording(
+    sim_bags: Path, tmp_path: Path, capsys
+) -> None:
+    from readtheroom.formats import read_dataset, read_keypoints
+
+    ds = read_dataset(sim_bags)
+    eps = list(ds.episodes)[:2]
+    folder = tmp_path / "recordings"
+    folder.mkdir()
+    for ep in eps:
+        (folder / ep.episode_id).symlink_to(ds.path(ep, "bag"), target_is_directory=True)
+    (folder / "broken.mp4").write_bytes(b"not a video")
+    kp = ds.path(eps[0], "keypoints")  # the precomputed backend: fast, and the same table
+    argv = ["keypoints", str(folder), "--pose", "precomputed", "--option", f"path={kp}"]
+    out = tmp_path / "kp"
+    assert main([*argv, "--out", str(out), "--no-progress"]) == 2
+    captured = capsys.readouterr()
+    assert "broken: error:" in captured.err and "(2 done, 0 resumed, 1 failed)" in captured.out
+    for ep in eps:
+        assert len(read_keypoints(out / f"{ep.episode_id}.parquet")) == len(read_keypoints(kp))
+    assert [f["recording"] for f in json.loads((out / "failures.json").read_text())] == ["broken"]
+
+    (folder / "broken.mp4").unlink()
+    assert main([*argv, "--out", str(out), "--no-progress"]) == 0
+    assert "(0 done, 2 resumed, 0 failed)" in capsys.readouterr().out
+    other = ds.path(eps[1], "keypoints")  # other options: made again, not resumed
+    assert main([*argv[:-1], f"path={other}", "--out", str(out), "--no-progress"]) == 0
+    assert "(2 done, 0 resumed, 0 failed)" in capsys.readouterr().out

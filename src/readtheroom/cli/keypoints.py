@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import sys
+from pathlib import Path
 from typing import Any
 
 HELP = "track people with COCO-17 keypoints and distance into a keypoints Parquet file"
@@ -35,7 +37,11 @@ def register(sub: Any) -> None:
         epilog=_options_epilog(),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("recording", help="ROS bag (folder, .db3, .mcap, .bag) or video file")
+    parser.add_argument(
+        "recording",
+        help="ROS bag (folder, .db3, .mcap, .bag) or video file; or a folder of them or a "
+        "dataset: then --out is a folder, one NAME.parquet each",
+    )
     add_pose_argument(parser, default=DEFAULT_BACKEND)
     add_deprecated_alias(parser, "--backend", "--pose", "pose")
     parser.add_argument("--out", required=True, help="output .parquet path")
@@ -50,6 +56,12 @@ def register(sub: Any) -> None:
         "weights=yolo11n-pose.pt for ultralytics, detect_every=3 for mediapipe; all below)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--force", action="store_true", help="over many recordings: make every file again"
+    )
+    from readtheroom.cli.executor import add_executor_arguments
+
+    add_executor_arguments(parser)
     parser.set_defaults(func=run)
 
 
@@ -59,6 +71,9 @@ def run(args: argparse.Namespace) -> int:
     from readtheroom.perception import POSE_BACKENDS, extract_keypoints
 
     options = parse_key_values(args.option, POSE_BACKENDS, args.pose, "--option")
+    many = _many(Path(args.recording))
+    if many is not None:
+        return _run_many(args, many, options)
     df = extract_keypoints(
         args.recording,
         args.pose,
@@ -80,3 +95,37 @@ def run(args: argparse.Namespace) -> int:
         f"({args.pose})"
     )
     return 0
+
+
+def _many(target: Path) -> list[tuple[str, Path]] | None:
+    """``(name, recording)`` of a dataset or a folder of recordings; None for one recording."""
+    from readtheroom.formats.manifest import MANIFEST, read_dataset
+    from readtheroom.recordings import is_recording
+
+    if (target / MANIFEST).is_file():
+        ds = read_dataset(target)
+        return [(ep.episode_id, ds.path(ep, "bag")) for ep in ds.episodes if "bag" in ep.files]
+    if target.is_dir() and not is_recording(target):
+        found = sorted(p for p in target.iterdir() if is_recording(p))
+        return [(p.stem if p.is_file() else p.name, p) for p in found] or None
+    return None
+
+
+def _run_many(args: argparse.Namespace, items: list[tuple[str, Path]], options: Any) -> int:
+    from readtheroom.cli.executor import executor_from_args
+    from readtheroom.perception.batch import keypoints_many
+
+    executor = executor_from_args(args)
+    try:
+        batch = keypoints_many(
+            items, Path(args.out), args.pose, options, executor=executor, force=args.force
+        )
+    finally:
+        executor.close()
+    for name, message in batch.failures.items():
+        print(f"readtheroom keypoints: {name}: error: {message} (skipped)", file=sys.stderr)
+    print(
+        f"{len(items)} recordings ({len(batch.done)} done, {len(batch.skipped)} resumed, "
+        f"{len(batch.failures)} failed) into {args.out}/ ({args.pose})"
+    )
+    return 2 if batch.failures else 0

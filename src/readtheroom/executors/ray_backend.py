@@ -155,7 +155,8 @@ class RayExecutor:
         self._owns_connection = False
 
     def _connect(self) -> None:
-        self._owns_connection = connect(self.options.address, self.options.num_cpus)
+        made = connect(self.options.address, self.options.num_cpus)
+        self._owns_connection = self._owns_connection or made
 
     def _budget(self) -> Any | None:
         rate = self.options.vlm_requests_per_min
