@@ -121,7 +121,10 @@ def test_ray_matches_local_and_survives_a_killed_worker(
     # A rerun finds every recording done: nothing run twice, nothing lost.
     assert main(_argv(sim_bags, sim_model, out, "--executor", "ray")) == 0
     assert f"0 done, {len(names)} resumed, 0 failed" in capsys.readouterr().out
-    assert _outputs(out) == on_ray
+    again = _outputs(out)
+    assert again.pop("summary.json")["resumed"] == sorted(names)
+    assert on_ray.pop("summary.json")["resumed"] == []
+    assert again == on_ray
 
 
 def test_the_request_budget_is_one_actor_for_the_cluster(ray_instance: Any) -> None:
