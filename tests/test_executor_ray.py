@@ -47,6 +47,20 @@ def _argv(sim_bags: Path, sim_model: Path, out: Path, *extra: str) -> list[str]:
     ]
 
 
+#: Whether an answer was paid for: a retried recording finds in the shared cache the
+#: answers its killed worker had already stored (that is the cache's point), so its calls
+#: say ``cached`` and its summary counts fewer requests; the answers are the same.
+PAID_FIELDS = frozenset({"cached", "vlm_requests"})
+
+
+def _unpaid(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _unpaid(v) for k, v in obj.items() if k not in PAID_FIELDS}
+    if isinstance(obj, list):
+        return [_unpaid(v) for v in obj]
+    return obj
+
+
 def _outputs(out: Path) -> dict[str, Any]:
     """What must be identical: every recording's events, calls, decisions, clips and
     summary, and the batch's summary and failures (clock fields left out, as in
@@ -59,6 +73,10 @@ def _outputs(out: Path) -> dict[str, Any]:
         if p.is_file() and (p.name in keep or p.suffix == ".mp4" or rel == "report.html"):
             files[rel] = _content(p)
     return files
+
+
+def _requests(files: dict[str, Any]) -> int:
+    return sum(v["vlm_requests"] for k, v in files.items() if k.endswith("/summary.json"))
 
 
 class _WorkerKiller(threading.Thread):
@@ -113,7 +131,13 @@ def test_ray_matches_local_and_survives_a_killed_worker(
 
     on_ray = _outputs(out)
     assert sorted(on_ray) == sorted(local)
-    assert [f for f in local if local[f] != on_ray[f]] == []
+    exact = [f for f in local if not f.endswith(("calls.jsonl", "summary.json"))]
+    assert any(f.endswith("decisions.jsonl") for f in exact) and any(
+        f.endswith(".mp4") for f in exact
+    )
+    assert [f for f in exact if local[f] != on_ray[f]] == []
+    assert [f for f in local if _unpaid(local[f]) != _unpaid(on_ray[f])] == []
+    assert 0 < _requests(on_ray) <= _requests(local)  # nothing paid for twice
     # the shared cache is the file store, and no lock or temp is left anywhere
     assert any((out / "responses" / "replies").rglob("*.json"))
     assert not list(out.rglob(LOCK)) and not list(out.rglob("*.tmp"))
