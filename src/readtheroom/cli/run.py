@@ -176,15 +176,18 @@ def run(args: Any) -> int:
         detector = Path(cfg.model_path).name
         pose, kp = cfg.pose, cfg.keypoints_path
         line = startup_line("run", path, pose=pose, detector=detector, keypoints=kp)
-        result, resumed = resume_or_run(
-            path,
-            cfg,
-            args.out,
-            force=args.force,
-            realtime=args.realtime,
-            progress=not args.no_progress,
-            on_start=lambda: print(line, file=sys.stderr),
-        )
+        from readtheroom.executors import local_budget
+
+        with local_budget(args.vlm_requests_per_min):  # one recording runs here, any executor
+            result, resumed = resume_or_run(
+                path,
+                cfg,
+                args.out,
+                force=args.force,
+                realtime=args.realtime,
+                progress=not args.no_progress,
+                on_start=lambda: print(line, file=sys.stderr),
+            )
         write_report(args.out)
         print(
             f"{name}{' (resumed)' if resumed else ''}: {result.frames} frames, {result.events} events "

@@ -20,7 +20,13 @@ from readtheroom.executors.base import (
     create_executor,
     run_task,
 )
-from readtheroom.executors.budget import RequestGate, TokenBudget, current_gate, install_gate
+from readtheroom.executors.budget import (
+    RequestGate,
+    TokenBudget,
+    current_gate,
+    install_gate,
+    local_budget,
+)
 
 __all__ = [
     "EXECUTORS",
@@ -33,5 +39,6 @@ __all__ = [
     "create_executor",
     "current_gate",
     "install_gate",
+    "local_budget",
     "run_task",
 ]

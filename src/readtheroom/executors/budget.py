@@ -13,9 +13,10 @@ nothing waits.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Protocol
 
 from readtheroom.errors import ConfigError
@@ -95,3 +96,17 @@ def install_gate(gate: RequestGate | None) -> RequestGate | None:
 
 def current_gate() -> RequestGate | None:
     return _gate
+
+
+@contextlib.contextmanager
+def local_budget(requests_per_min: float | None) -> Iterator[None]:
+    """This process's VLM requests held to ``requests_per_min`` while the block runs
+    (``None``: no limit, nothing installed)."""
+    if not requests_per_min:
+        yield
+        return
+    previous = install_gate(LocalGate(TokenBudget(requests_per_min)))
+    try:
+        yield
+    finally:
+        install_gate(previous)

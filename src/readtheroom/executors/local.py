@@ -14,7 +14,7 @@ from readtheroom.executors.base import (
     TaskResources,
     run_task,
 )
-from readtheroom.executors.budget import LocalGate, TokenBudget, install_gate
+from readtheroom.executors.budget import local_budget
 
 J = TypeVar("J")
 R = TypeVar("R")
@@ -39,14 +39,9 @@ class LocalExecutor:
         jobs: Sequence[tuple[str, J]],
         resources: TaskResources | None = None,
     ) -> Iterator[TaskOutcome[R]]:
-        rate = self.options.vlm_requests_per_min
-        previous = install_gate(LocalGate(TokenBudget(rate))) if rate else None
-        try:
+        with local_budget(self.options.vlm_requests_per_min):
             for key, job in jobs:
                 yield run_task(fn, key, job)
-        finally:
-            if rate:
-                install_gate(previous)
 
     def close(self) -> None:
         return None
