@@ -1,5 +1,5 @@
 """``--executor local|ray`` and the executors' options (``--ray-address``,
-``--vlm-requests-per-min`` ...), built from the registry like the other plug-in flags."""
+``--vlm-rpm`` ...), built from the registry like the other plug-in flags."""
 
 from __future__ import annotations
 
@@ -10,7 +10,12 @@ if TYPE_CHECKING:
     from readtheroom.executors import Executor
 
 EXECUTOR_OPTIONS = "_executor_options"
-RENAME = {"address": "--ray-address", "num_cpus": "--ray-cpus", "max_retries": "--ray-retries"}
+RENAME = {
+    "address": "--ray-address",
+    "num_cpus": "--ray-cpus",
+    "max_retries": "--ray-retries",
+    "vlm_requests_per_min": "--vlm-rpm",  # requests per minute, as providers write quotas
+}
 
 
 def add_executor_arguments(parser: argparse.ArgumentParser) -> None:
@@ -36,3 +41,13 @@ def executor_from_args(args: Any) -> Executor:
 
     options = chosen_options(args, EXECUTORS, args.executor, EXECUTOR_OPTIONS)
     return create_executor(args.executor, **options)
+
+
+def requests_per_min(args: Any) -> float | None:
+    """``--vlm-rpm`` as given (for a run that needs no executor: one recording)."""
+    from readtheroom.cli.flags import chosen_options
+    from readtheroom.executors import EXECUTORS
+
+    options = chosen_options(args, EXECUTORS, args.executor, EXECUTOR_OPTIONS)
+    rate = options.get("vlm_requests_per_min")
+    return float(rate) if rate is not None else None

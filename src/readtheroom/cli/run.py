@@ -7,7 +7,11 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from readtheroom.cli.executor import add_executor_arguments, executor_from_args
+from readtheroom.cli.executor import (
+    add_executor_arguments,
+    executor_from_args,
+    requests_per_min,
+)
 from readtheroom.cli.reason import VLM_OPTIONS, add_cache_mode_arguments, add_vlm_arguments
 
 if TYPE_CHECKING:
@@ -178,7 +182,7 @@ def run(args: Any) -> int:
         line = startup_line("run", path, pose=pose, detector=detector, keypoints=kp)
         from readtheroom.executors import local_budget
 
-        with local_budget(args.vlm_requests_per_min):  # one recording runs here, any executor
+        with local_budget(requests_per_min(args)):  # one recording runs here, any executor
             result, resumed = resume_or_run(
                 path,
                 cfg,
