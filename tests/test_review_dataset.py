@@ -167,9 +167,9 @@ def test_keypoints_of_a_dataset_keep_what_is_there(
     out = capsys.readouterr().out.splitlines()
     assert out[0] == "day1_a: day1/a.keypoints.parquet: kept (--force recomputes)"
     assert out[-1] == f"next: readtheroom review --annotate {dataset}"
-    assert main(["keypoints", str(dataset), *flags, "--out", "x.parquet"]) == 2
+    assert main(["keypoints", str(dataset), *flags, "--start", "1"]) == 2
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "drop --out, --start and --end" in err
+    assert len(err.splitlines()) == 1 and "drop --start and --end" in err
     assert main(["keypoints", str(dataset / "day1" / "a.mp4"), *flags]) == 2
     assert "pass --out KP.parquet" in capsys.readouterr().err
 

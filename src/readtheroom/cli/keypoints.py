@@ -1,9 +1,11 @@
 """``readtheroom keypoints RECORDING --pose NAME --out kp.parquet``; ``readtheroom keypoints
-DATASET``: every episode of a dataset that has no keypoints yet."""
+DATASET``: every episode of a dataset that has no keypoints yet, beside its recording;
+``readtheroom keypoints FOLDER_OR_DATASET --out DIR [--executor ray]``: one file each."""
 
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -39,14 +41,14 @@ def register(sub: Any) -> None:
     )
     parser.add_argument(
         "recording",
-        help="ROS bag (folder, .db3, .mcap, .bag) or video file; or a dataset folder "
-        "(with dataset.json): each episode without keypoints, written beside its recording",
+        help="ROS bag (folder, .db3, .mcap, .bag) or video file; a dataset folder (with "
+        "dataset.json) without --out: each episode without keypoints, written beside its "
+        "recording; a folder of recordings or a dataset with --out DIR: one NAME.parquet each",
     )
     add_pose_argument(parser, default=DEFAULT_BACKEND)
     add_deprecated_alias(parser, "--backend", "--pose", "pose")
-    parser.add_argument("--out", help="output .parquet path (required for one recording)")
     parser.add_argument(
-        "--force", action="store_true", help="dataset: recompute episodes that have keypoints"
+        "--out", help="output .parquet path (required for one recording); a folder for many"
     )
     parser.add_argument("--start", type=float, default=None, metavar="S", help="start time, s")
     parser.add_argument("--end", type=float, default=None, metavar="S", help="end time, s")
@@ -59,6 +61,14 @@ def register(sub: Any) -> None:
         "weights=yolo11n-pose.pt for ultralytics, detect_every=3 for mediapipe; all below)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="over many recordings or a dataset: make every file again, even those that exist",
+    )
+    from readtheroom.cli.executor import add_executor_arguments
+
+    add_executor_arguments(parser)
     parser.set_defaults(func=run)
 
 
@@ -70,8 +80,13 @@ def run(args: argparse.Namespace) -> int:
     from readtheroom.perception import POSE_BACKENDS, extract_keypoints
 
     options = parse_key_values(args.option, POSE_BACKENDS, args.pose, "--option")
-    if (Path(args.recording) / MANIFEST).is_file():
+    if args.out is None and (Path(args.recording) / MANIFEST).is_file():
         return _dataset(args, options)
+    many = _many(Path(args.recording))
+    if many is not None:
+        if args.out is None:
+            raise ConfigError(f"keypoints {args.recording}: pass --out DIR for many recordings")
+        return _run_many(args, many, options)
     if args.out is None:
         raise ConfigError(f"keypoints {args.recording}: pass --out KP.parquet")
     df = extract_keypoints(
@@ -100,12 +115,12 @@ def run(args: argparse.Namespace) -> int:
 def _dataset(args: argparse.Namespace, options: dict[str, Any]) -> int:
     from readtheroom.perception.dataset_keypoints import dataset_keypoints
 
-    if args.out is not None or args.start is not None or args.end is not None:
+    if args.start is not None or args.end is not None:
         from readtheroom.errors import ConfigError
 
         raise ConfigError(
-            f"keypoints {args.recording}: a dataset's keypoints go beside each recording; "
-            "drop --out, --start and --end"
+            f"keypoints {args.recording}: a dataset's keypoints cover whole recordings; "
+            "drop --start and --end"
         )
     done = dataset_keypoints(
         args.recording, args.pose, force=args.force, progress=not args.no_progress, **options
@@ -115,3 +130,37 @@ def _dataset(args: argparse.Namespace, options: dict[str, Any]) -> int:
         print(f"{ep.episode_id}: {ep.path}: {what}")
     print(f"next: readtheroom review --annotate {args.recording}")
     return 0
+
+
+def _many(target: Path) -> list[tuple[str, Path]] | None:
+    """``(name, recording)`` of a dataset or a folder of recordings; None for one recording."""
+    from readtheroom.formats.manifest import MANIFEST, read_dataset
+    from readtheroom.recordings import is_recording
+
+    if (target / MANIFEST).is_file():
+        ds = read_dataset(target)
+        return [(ep.episode_id, ds.path(ep, "bag")) for ep in ds.episodes if "bag" in ep.files]
+    if target.is_dir() and not is_recording(target):
+        found = sorted(p for p in target.iterdir() if is_recording(p))
+        return [(p.stem if p.is_file() else p.name, p) for p in found] or None
+    return None
+
+
+def _run_many(args: argparse.Namespace, items: list[tuple[str, Path]], options: Any) -> int:
+    from readtheroom.cli.executor import executor_from_args
+    from readtheroom.perception.batch import keypoints_many
+
+    executor = executor_from_args(args)
+    try:
+        batch = keypoints_many(
+            items, Path(args.out), args.pose, options, executor=executor, force=args.force
+        )
+    finally:
+        executor.close()
+    for name, message in batch.failures.items():
+        print(f"readtheroom keypoints: {name}: error: {message} (skipped)", file=sys.stderr)
+    print(
+        f"{len(items)} recordings ({len(batch.done)} done, {len(batch.skipped)} resumed, "
+        f"{len(batch.failures)} failed) into {args.out}/ ({args.pose})"
+    )
+    return 2 if batch.failures else 0
