@@ -16,8 +16,10 @@ relative to the shoulder midpoint, in torso lengths (the track's median torso).
   deg/s toward the camera within 35 deg), and of the torso length (relative change).
 - ``dropout``: share of a track's frames with a head keypoint missing (NaN or
   confidence 0), and share of grid points inside a track's span with no detection.
-- ``ear_flips``: head-yaw steps over 60 deg in one grid step (left and right swapped;
-  ``stage1.features.MAX_YAW_STEP_DEG``) per 100 s of track.
+- ``flips``: head-yaw steps over 60 deg in one grid step (left and right swapped;
+  ``stage1.features.MAX_YAW_STEP_DEG``; the yaw wrapped, since a back view's crosses
+  180 deg) per 100 s of back view (|yaw| > 90 deg over most of the surrounding 2 s)
+  and of the rest.
 - ``confidence``: 5th / 50th / 95th percentiles for face, ears, shoulders and hips.
 - ``turns``: per labelled turn (``turn_toward_camera``, ``turn_away``), the head-yaw
   estimate's amplitude (deg), peak angular speed (deg/s, over 0.2 s) and 10-90 % time.
@@ -67,7 +69,12 @@ class Track:
         self.native_fps = 1.0 / float(np.median(np.diff(g["t_s"].to_numpy(float))))
         px = head_pixel_features(self.xy)
         self.torso_px = float(np.nanmedian(px[:, 7])) if np.isfinite(px[:, 7]).any() else math.nan
-        self.torso_rel = px[:, 7] / self.torso_px
+        # the scale of each grid point: the torso over the surrounding second, so a
+        # camera driving up to the person (the robot) does not read as jitter
+        self.torso_local = (
+            pd.Series(px[:, 7]).rolling(15, center=True, min_periods=3).median().to_numpy()
+        )
+        self.torso_rel = px[:, 7] / self.torso_local
         scaled = px[:, :7].copy()
         scaled[:, :6] /= self.torso_px
         self.yaw_deg = head_yaw_deg(scaled)
@@ -77,7 +84,7 @@ class Track:
     def head_rel(self) -> np.ndarray:
         """(m, 5, 2) head keypoints minus the shoulder midpoint, in torso lengths."""
         sm = 0.5 * (self.xy[:, KP["left_shoulder"]] + self.xy[:, KP["right_shoulder"]])
-        return (self.xy[:, [KP[k] for k in HEAD]] - sm[:, None]) / self.torso_px
+        return (self.xy[:, [KP[k] for k in HEAD]] - sm[:, None]) / self.torso_local[:, None, None]
 
 
 def jitter_steps(track: Track, still: np.ndarray) -> np.ndarray:
@@ -109,14 +116,19 @@ def track_counts(track: Track) -> dict[str, float]:
     yaw = track.yaw_deg
     # wrapped: a back view's yaw crosses +-180 deg without any motion
     jumps = np.abs((np.diff(yaw) + 180.0) % 360.0 - 180.0)
-    flips = int(np.nansum((jumps > MAX_YAW_STEP_DEG) & (np.diff(track.ks) == 1)))
+    flip = (jumps > MAX_YAW_STEP_DEG) & (np.diff(track.ks) == 1)
+    # a back view (|yaw| over 90 deg for most of the surrounding 2 s) or not
+    back = pd.Series(np.abs(yaw) > 90).rolling(31, center=True, min_periods=1).mean() > 0.5
+    back = back.to_numpy()[1:]
     return {
         "grid_points": float(seen.sum()),
         "missing_head": float(missing[seen].sum()),
         "head_slots": float(missing[seen].size),
         "samples": float(track.n_samples),
         "span_frames": float(track.span_frames),
-        "flips": float(flips),
+        "flips_back": float((flip & back).sum()),
+        "flips_front": float((flip & ~back).sum()),
+        "back_seconds": float(back.sum() / FPS),
         "seconds": float(seen.sum() / FPS),
     }
 
@@ -162,7 +174,11 @@ def aggregate(counts: list[dict[str, float]]) -> dict[str, float]:
     return {
         "head_keypoint_missing_frac": _r(tot["missing_head"] / max(1.0, tot["head_slots"]), 5),
         "track_frames_missing_frac": _r(1 - tot["samples"] / max(1.0, tot["span_frames"]), 4),
-        "ear_flips_per_100s": _r(100 * tot["flips"] / max(1e-9, tot["seconds"]), 2),
+        "flips_per_100s_back_view": _r(100 * tot["flips_back"] / max(1e-9, tot["back_seconds"]), 2),
+        "flips_per_100s_front_view": _r(
+            100 * tot["flips_front"] / max(1e-9, tot["seconds"] - tot["back_seconds"]), 2
+        ),
+        "back_view_seconds": _r(tot["back_seconds"], 1),
         "track_seconds": _r(tot["seconds"], 1),
     }
 
@@ -210,6 +226,7 @@ def measure_real(clips_dir: Path, cache_dir: Path | None, size: str) -> dict[str
         **aggregate(counts),
         "confidence": confidence(all_tracks),
         "turns": turns,
+        "turns_toward_camera": turn_summary([k for k in turns if k["event"] == TURN_EVENTS[0]]),
         "per_clip": per_clip,
     }
 
@@ -233,7 +250,7 @@ def measure_sim(profile: str, episodes: int = 40) -> dict[str, Any]:
     steps: list[np.ndarray] = []
     counts: list[dict[str, float]] = []
     all_tracks: list[Track] = []
-    peaks: list[float] = []
+    turns: list[dict[str, float]] = []
     for plan in plan_dataset(SimConfig(profile=profile))[:episodes]:
         sim = simulate_episode(plan)
         for p, mo, pr in zip(plan.people, sim.motions, sim.projected, strict=True):
@@ -245,16 +262,28 @@ def measure_sim(profile: str, episodes: int = 40) -> dict[str, Any]:
             all_tracks.append(tr)
             steps.append(jitter_steps(tr, sim_still(mo, pr, tr.ks)))
             if math.isfinite(mo.t_gaze_turn_s):
-                rate = np.degrees(np.abs(np.gradient(np.unwrap(mo.head_yaw_rad)))) * FPS
-                i = int(mo.t_gaze_turn_s * FPS)
-                peaks.append(float(rate[max(0, i - 8) : i + 8].max()))
+                # measured like the real turns: from the noisy keypoints' yaw estimate
+                t0 = mo.events.t_gaze_s
+                k = turn_kinematics([tr], t0, 2 * mo.t_gaze_turn_s - t0)
+                if k is not None:
+                    turns.append(k)
     return {
         "source": f"simulator, profile {profile}, first {episodes} episodes of seed 0",
         "jitter": summarise(steps),
         **aggregate(counts),
         "confidence": confidence(all_tracks),
-        "gaze_shift_peak_speed_dps": [_r(np.percentile(peaks, q), 1) for q in (10, 50, 90)],
+        "gaze_shifts": turn_summary(turns),
     }
+
+
+def turn_summary(turns: list[dict[str, Any]], min_deg: float = 15.0) -> dict[str, Any]:
+    """10th / 50th / 90th percentiles of turns toward the camera of ``min_deg`` or more."""
+    big = [k for k in turns if k["yaw_start_deg"] - k["yaw_end_deg"] >= min_deg]
+    out: dict[str, Any] = {"turns": len(big), "of": len(turns)}
+    for key in ("amplitude_deg", "peak_speed_dps", "rise_10_90_s"):
+        v = [k[key] for k in big]
+        out[key] = [_r(np.percentile(v, q), 2) for q in (10, 50, 90)] if v else []
+    return out
 
 
 def sim_still(motion: Any, projected: Any, ks: np.ndarray) -> np.ndarray:

@@ -28,6 +28,14 @@ def register(sub: Any) -> None:
         help="skip rendering and bags (fast training datasets)",
     )
     parser.add_argument("--jobs", type=int, default=2, help="parallel worker processes")
+    parser.add_argument(
+        "--profile",
+        choices=("paper", "hard"),
+        default="paper",
+        help="paper: calibrated for the paper's Stage I figures (default); hard: the pose "
+        "noise measured on real footage and the hard negatives of real people "
+        "(docs/simulator.md)",
+    )
     parser.set_defaults(func=run)
 
 
@@ -42,6 +50,7 @@ def run(args: argparse.Namespace) -> int:
         storage=args.storage,
         keypoints_only=args.keypoints_only,
         jobs=args.jobs,
+        profile=args.profile,
         progress=True,
     )
     n_test = len(ds.split("test"))

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
+from readtheroom.sim import hard_negatives
+from readtheroom.sim.profiles import PAPER, Profile
 from readtheroom.sim.scenario import FPS, PersonPlan
 from readtheroom.sim.timeline import CAMERA_HEIGHT_M, PersonEvents, Timeline
 
@@ -108,6 +110,7 @@ def build_motion(
     tl: Timeline,
     companions_xy: list[np.ndarray],
     rng: np.random.Generator,
+    prof: Profile = PAPER,
 ) -> PersonMotion:
     t = tl.t_s
     n = len(t)
@@ -154,13 +157,18 @@ def build_motion(
     t_busy_end = ev.t_gaze_s if np.isfinite(ev.t_gaze_s) else t[-1] + 1
     segs += _distractions(plan, t, body, to_robot, companions_xy, xy, t_busy_end, rng)
     home = _Segment(0.0, rel(float(rng.uniform(-0.08, 0.08))), base_pitch, 0.0)
+    if prof.hard_negatives:
+        segs = _with_hard_negatives(
+            segs, ev.t_gaze_s, body, to_robot, base_pitch, xy, companions_xy, rng
+        )
     gaze: _Segment | None = None
     if np.isfinite(ev.t_gaze_s):
         tg = ev.t_gaze_s
         segs = [s for s in segs if s.t0_s < tg - 0.05]
-        # log-uniform 60-220 deg/s: unhurried turns (the real clips' 60 deg/s) as often as
-        # quick ones
-        gaze = _Segment(tg, to_robot, pitch_robot, float(np.exp(rng.uniform(4.09, 5.39))), 1.0)
+        # log-uniform (paper: 60-220 deg/s, hard: 40-110 as measured on real turns):
+        # unhurried turns as often as quick ones
+        speed = float(np.exp(rng.uniform(*prof.gaze_speed_log_dps)))
+        gaze = _Segment(tg, to_robot, pitch_robot, speed, 1.0)
         segs.append(gaze)
         hold = float(rng.uniform(0.3, 1.2))  # the paper's glance: 0.7 s between the two peaks
         tc = ev.t_cue_s if np.isfinite(cue_t) else t[-1] + 1
@@ -187,6 +195,9 @@ def build_motion(
     if plan.activity in ("laptop", "phone"):
         pitch = pitch + 1.2 * DEG * busy * _smooth_noise(rng, n, 1.5)
     roll = 3.0 * DEG * _smooth_noise(rng, n, 8.0) + float(rng.normal(0, 3)) * DEG
+    if prof.hard_negatives:
+        g_yaw, g_pitch, g_roll = hard_negatives.gestures(t, plan.activity, rng)
+        yaw, pitch, roll = yaw + g_yaw, pitch + g_pitch, roll + g_roll
     # the neck limits the head's yaw relative to the torso
     yaw = body + np.clip(_wrap(yaw - body), -MAX_HEAD_REL, MAX_HEAD_REL)
     arms = _arms(plan, ev, t, rng)
@@ -195,6 +206,34 @@ def build_motion(
         speed = np.hypot(*np.gradient(xy, axis=0).T) * FPS
         gait = np.cumsum(2 * np.pi * 1.8 * np.clip(speed / 1.0, 0, 1.3) / FPS)
     return PersonMotion(plan, xy, body, yaw, pitch, roll, lean, arms, gait, ev, t_turn)
+
+
+def _with_hard_negatives(
+    segs: list[_Segment],
+    t_gaze_s: float,
+    body: np.ndarray,
+    to_robot: np.ndarray,
+    base_pitch: float,
+    xy: np.ndarray,
+    companions_xy: list[np.ndarray],
+    rng: np.random.Generator,
+) -> list[_Segment]:
+    """The hard profile's moves before the gaze shift (sim/hard_negatives.py)."""
+
+    def seg(m: hard_negatives.Move) -> _Segment:
+        return _Segment(m.t0_s, m.yaw_rad, m.pitch_rad, m.peak_dps, m.max_s)
+
+    first = hard_negatives.facing_start(t_gaze_s, body, to_robot, base_pitch, rng)
+    if first:
+        return [seg(m) for m in first]
+    comp = None
+    if companions_xy:
+        d = companions_xy[int(rng.integers(len(companions_xy)))] - xy
+        comp = np.arctan2(d[:, 1], d[:, 0])
+    pre = hard_negatives.before_shift(t_gaze_s, body, to_robot, base_pitch, comp, rng)
+    if not pre:
+        return segs
+    return [s for s in segs if s.t0_s < pre[0].t0_s - 0.3] + [seg(m) for m in pre]
 
 
 def _fidget(rng: np.random.Generator) -> float:

@@ -184,6 +184,7 @@ def simulate(
     jobs: int = 2,
     progress: bool = False,
     config: SimConfig | None = None,
+    profile: str = "paper",
 ) -> Dataset:
     """Simulate a café deployment into ``out_dir`` and return its manifest.
 
@@ -196,6 +197,7 @@ def simulate(
         storage=storage,
         keypoints_only=keypoints_only,
         jobs=jobs,
+        profile=profile,
     )
     root = Path(out_dir)
     if root.exists() and not root.is_dir():
@@ -220,6 +222,7 @@ def simulate(
                 "storage": None if cfg.keypoints_only else cfg.storage,
                 "keypoints_only": cfg.keypoints_only,
                 "max_duration_s": cfg.max_duration_s,
+                "profile": cfg.profile,
                 "depth": None
                 if cfg.keypoints_only
                 else {

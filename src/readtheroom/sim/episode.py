@@ -13,6 +13,7 @@ from readtheroom.sim.annotate import annotate
 from readtheroom.sim.behaviour import PersonMotion, build_motion
 from readtheroom.sim.body import Projected, project
 from readtheroom.sim.noise import NoisyKeypoints, add_noise
+from readtheroom.sim.profiles import profile
 from readtheroom.sim.scenario import FPS, EpisodePlan
 from readtheroom.sim.timeline import Timeline, simulate_timeline
 
@@ -63,6 +64,7 @@ def keypoint_table(
 
 def simulate_episode(plan: EpisodePlan) -> SimulatedEpisode:
     r_tl, r_motion, r_noise, r_annot = rngs(plan.seed, 4)
+    prof = profile(plan.profile)
     tl = simulate_timeline(plan, r_tl)
     motions = []
     for p in plan.people:
@@ -71,9 +73,9 @@ def simulate_episode(plan: EpisodePlan) -> SimulatedEpisode:
             for q in plan.people
             if q.person_id != p.person_id and q.role != "bystander"
         ]
-        motions.append(build_motion(p, tl, others if p.role != "bystander" else [], r_motion))
+        motions.append(build_motion(p, tl, others if p.role != "bystander" else [], r_motion, prof))
     projected = tuple(project(m, tl) for m in motions)
-    noisy = [add_noise(pr, r_noise) for pr in projected]
+    noisy = [add_noise(pr, r_noise, prof) for pr in projected]
     table = keypoint_table(plan, projected, noisy)
     turns = {m.plan.person_id: m.t_gaze_turn_s for m in motions}
     ann = annotate(plan, tl, r_annot, turns)

@@ -21,17 +21,17 @@ from scipy.signal import lfilter
 
 from readtheroom.records import KP
 from readtheroom.sim.body import FX_PX, Projected
-from readtheroom.sim.scenario import HEIGHT_PX, WIDTH_PX
+from readtheroom.sim.profiles import PAPER, Profile
+from readtheroom.sim.scenario import FPS, HEIGHT_PX, WIDTH_PX
 
 FACE = [KP["nose"], KP["left_eye"], KP["right_eye"]]
 EARS = [KP["left_ear"], KP["right_ear"]]
 BODY = list(range(5, 17))
-# Jitter scales, fractions of the apparent head width (body: of the shoulder width),
-# calibrated against mediapipe Pose on the real clips (docs/simulator.md).
-FACE_JITTER = 0.0025
-EAR_JITTER = 0.0035
-BODY_JITTER = 0.003
+# Jitter scales per profile (sim/profiles.py); the shared part is the same in both.
 SHARED_JITTER = 0.004
+# left/right keypoint pairs of COCO-17, swapped when the estimator mirrors a skeleton
+MIRROR = np.array([0, 2, 1, 4, 3, 6, 5, 8, 7, 10, 9, 12, 11, 14, 13, 16, 15])
+HIPS = [KP["left_hip"], KP["right_hip"]]
 PIXEL_FLOOR_PX = 0.03
 
 
@@ -67,16 +67,75 @@ def _sticky(rng: np.random.Generator, p_start: np.ndarray, p_stay: float) -> np.
     return out
 
 
-def add_noise(pr: Projected, rng: np.random.Generator) -> NoisyKeypoints:
+def _spans(rng: np.random.Generator, p_start: np.ndarray, min_s: float, max_s: float) -> np.ndarray:
+    """Frames inside spans that start with probability ``p_start`` (T,) and last
+    ``min_s``-``max_s`` seconds."""
+    n = len(p_start)
+    out = np.zeros(n, bool)
+    for i in np.flatnonzero(rng.random(n) < p_start):
+        out[i : i + max(1, round(float(rng.uniform(min_s, max_s)) * FPS))] = True
+    return out
+
+
+def _estimator_quirks(
+    pr: Projected,
+    rng: np.random.Generator,
+    prof: Profile,
+    xy: np.ndarray,
+    conf: np.ndarray,
+    far_miss: np.ndarray,
+    missing: np.ndarray,
+    b: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What mediapipe does on real footage beyond jitter (sim/profiles.py, HARD)."""
+    n = xy.shape[0]
+    # confidence about 0.999 for every landmark, hidden or not: 1 - lognormal with the
+    # measured median (0.999) and 5th percentile (0.985)
+    conf = 1.0 - np.minimum(0.99, 0.001 * np.exp(1.65 * rng.normal(size=conf.shape)))
+    # back views mirrored into front views for 0.2-1.5 s (the woman walking off in
+    # backs_to_camera.mp4): every left/right pair swaps
+    back = pr.face_facing < -0.3
+    mirrored = _spans(rng, np.where(back, prof.mirror_per_s / FPS, 0.0), 0.2, 1.5) & back
+    xy[mirrored] = xy[mirrored][:, MIRROR]
+    conf[mirrored] = conf[mirrored][:, MIRROR]
+    missing[mirrored] = missing[mirrored][:, MIRROR]
+    # hips behind a table: reported, with low confidence and loosely placed
+    if rng.random() < prof.hidden_hips and float(np.median(pr.world_m[:, HIPS[0], 2])) < 0.6:
+        conf[:, HIPS] = rng.uniform(0.05, 0.4, (n, 2))
+        xy[:, HIPS] += rng.normal(0, 0.08, (n, 2, 2)) * b
+    # someone walks in front of the person: lost for 0.2-0.8 s, a new track after
+    lost = _spans(rng, np.full(n, prof.lost_per_s / FPS), 0.2, 0.8)
+    return xy, conf, far_miss | lost
+
+
+def _settle_births(
+    rng: np.random.Generator, xy: np.ndarray, present: np.ndarray, size_px: np.ndarray
+) -> np.ndarray:
+    """A new track's head starts off by a few percent of the torso and settles over
+    about 0.5 s (mediapipe's first frame comes from its detector's coarse box)."""
+    idx = np.flatnonzero(present)
+    if not len(idx):
+        return xy
+    starts = idx[np.concatenate([[True], np.diff(idx) > 0.3 * FPS])]
+    for s in starts:
+        k = np.arange(s, min(len(xy), s + int(0.8 * FPS)))
+        decay = np.exp(-(k - s) / (0.2 * FPS))[:, None, None]
+        jump = rng.normal(0, 1.0, (1, 5, 2)) * size_px[s]
+        xy[k, :5] += decay * jump
+    return xy
+
+
+def add_noise(pr: Projected, rng: np.random.Generator, prof: Profile = PAPER) -> NoisyKeypoints:
     xy = pr.xy_px.copy()
     n = xy.shape[0]
     h = 2.0 * pr.head_radius_px[:, None, None]  # apparent head width, px
     b = (FX_PX * 0.4 / np.maximum(pr.torso_depth_m, 0.2))[:, None, None]  # shoulder width
     ear_occ = np.clip((0.3 - pr.ear_facing) / 0.9, 0.0, 1.0)  # (T, 2): 0 visible, 1 hidden
     sigma = np.zeros((n, 17, 1))
-    sigma[:, FACE] = FACE_JITTER * h
-    sigma[:, EARS] = EAR_JITTER * h * (1.0 + 1.5 * ear_occ[:, :, None])
-    sigma[:, BODY] = BODY_JITTER * b
+    sigma[:, FACE] = prof.face_jitter * h
+    sigma[:, EARS] = prof.ear_jitter * h * (1.0 + prof.occluded_ear_gain * ear_occ[:, :, None])
+    sigma[:, BODY] = prof.body_jitter * b
+    sigma[:, HIPS] *= prof.hip_jitter_gain
     # small people: the estimator's error does not shrink below about 0.2 px
     sigma = np.sqrt(sigma**2 + PIXEL_FLOOR_PX**2)
     # how well the estimator does on this person (clothes, light, blur) varies: mediapipe's
@@ -90,6 +149,7 @@ def add_noise(pr: Projected, rng: np.random.Generator) -> NoisyKeypoints:
     # spurious jumps: ears mostly, and mostly when self-occluded (the paper's "abrupt,
     # spurious changes"); eyes rarely
     p_jump = np.concatenate([0.0005 + 0.015 * ear_occ, np.full((n, 3), 0.0005)], 1)
+    p_jump = p_jump * prof.jump_scale
     for cols, p, size in ((EARS, p_jump[:, :2], 0.4), (FACE, p_jump[:, 2:], 0.25)):
         starts = rng.random((n, len(cols))) < p
         for ti, ci in zip(*np.nonzero(starts), strict=True):
@@ -101,9 +161,13 @@ def add_noise(pr: Projected, rng: np.random.Generator) -> NoisyKeypoints:
     conf[:, EARS] = 0.93 * _sigmoid(5.0 - 8.0 * ear_occ) + rng.normal(0, 0.04, (n, 2))
     conf[:, BODY] = 0.9 + rng.normal(0, 0.03, (n, len(BODY)))
     p_drop = np.zeros((n, 17))
-    # an ear behind the head is not reported; one in view almost always is
-    p_drop[:, EARS] = 0.002 + np.clip(ear_occ - 0.5, 0, None) ** 2
-    p_drop[:, FACE] = 0.003 + 0.2 * np.clip(-face, 0, 1)
+    if prof.confidence_tracks_occlusion:
+        # an ear behind the head is not reported; one in view almost always is
+        p_drop[:, EARS] = 0.002 + np.clip(ear_occ - 0.5, 0, None) ** 2
+        p_drop[:, FACE] = 0.003 + 0.2 * np.clip(-face, 0, 1)
+    else:
+        # mediapipe reports every landmark of a person it tracks, hidden ones guessed
+        p_drop[:, EARS + FACE] = prof.head_dropout
     p_drop[:, BODY] = 0.004
     dropped = _sticky(rng, p_drop, 0.6)
     inside = (
@@ -115,11 +179,16 @@ def add_noise(pr: Projected, rng: np.random.Generator) -> NoisyKeypoints:
     )
     missing = dropped | ~inside
     conf = np.clip(conf, 0.01, 0.999)
+    far_miss = (pr.torso_depth_m > 6.0) & (rng.random(n) < 0.15)
+    if prof.name != PAPER.name:
+        # after every draw of the paper profile, so that profile keeps its datasets
+        xy, conf, far_miss = _estimator_quirks(pr, rng, prof, xy, conf, far_miss, missing, b)
     conf[missing] = 0.0
     xy[missing] = np.nan
     valid = ~missing
-    far_miss = (pr.torso_depth_m > 6.0) & (rng.random(n) < 0.15)
     present = (valid.sum(1) >= 5) & (pr.torso_depth_m > 0.3) & ~far_miss
+    if prof.birth_offset > 0:
+        xy = _settle_births(rng, xy, present, prof.birth_offset * b[:, 0, 0])
     bbox = np.full((n, 4), np.nan)
     if present.any():
         x = np.where(valid, xy[..., 0], np.nan)[present]

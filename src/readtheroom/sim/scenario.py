@@ -19,6 +19,7 @@ import numpy as np
 from scipy.special import betaincinv
 
 from readtheroom.errors import ConfigError
+from readtheroom.sim.profiles import PROFILES, profile
 
 SIM_VERSION = "1"
 FPS = 15.0
@@ -60,6 +61,9 @@ class SimConfig:
     jpeg_quality: int = 85
     # Cap on episode length (None: the paper's 2-31 s); short runs for tests and demos.
     max_duration_s: float | None = None
+    # "paper" (calibrated for the paper's Stage I figures) or "hard" (the pose noise
+    # measured on real footage, the hard negatives real people produce): sim/profiles.py
+    profile: str = "paper"
 
     def __post_init__(self) -> None:
         if self.days < 1:
@@ -70,6 +74,10 @@ class SimConfig:
             raise ConfigError(f"--storage must be sqlite3 or mcap, got {self.storage!r}")
         if self.jobs < 1:
             raise ConfigError(f"--jobs must be at least 1, got {self.jobs}")
+        if self.profile not in PROFILES:
+            raise ConfigError(
+                f"--profile must be one of {', '.join(PROFILES)}, got {self.profile!r}"
+            )
 
 
 @dataclass(frozen=True, slots=True)
@@ -117,6 +125,7 @@ class EpisodePlan:
     seed: int
     decision_frac: float  # where in the episode the main person's cue falls (0-1)
     meta: dict[str, float] = field(default_factory=dict)
+    profile: str = "paper"  # see PROFILES
 
     @property
     def n_frames(self) -> int:
@@ -200,7 +209,12 @@ def _cue_for(rng: np.random.Generator, intent: str, seated: bool) -> str:
 
 
 def _people(
-    rng: np.random.Generator, group: bool, disposal: bool, seated: bool, outlier: bool
+    rng: np.random.Generator,
+    group: bool,
+    disposal: bool,
+    seated: bool,
+    outlier: bool,
+    facing_scale: float = 1.0,
 ) -> tuple[tuple[PersonPlan, ...], float]:
     if disposal:
         main_intent = "interact"
@@ -217,6 +231,8 @@ def _people(
     rel = float(
         rng.choice((-1.0, 1.0)) * (rng.uniform(0.1, 0.35) if near else rng.uniform(0.35, 1.7))
     )
+    if abs(rel) > 0.35:
+        rel = math.copysign(0.35 + facing_scale * (abs(rel) - 0.35), rel)
     toward_robot = bearing + math.pi
     walking = not seated
     speed = float(rng.uniform(0.2, 0.45)) if walking else 0.0
@@ -338,7 +354,12 @@ def plan_dataset(cfg: SimConfig) -> list[EpisodePlan]:
         counter[day] = counter.get(day, 0) + 1
         erng = np.random.default_rng(child[i])
         people, bearing = _people(
-            erng, not single[i], bool(disposal[i]), bool(seated[i]), i == outlier_ix
+            erng,
+            not single[i],
+            bool(disposal[i]),
+            bool(seated[i]),
+            i == outlier_ix,
+            profile(cfg.profile).facing_scale,
         )
         people = people + _bystanders(erng, len(people) + 1)
         dur = float(durations[i])
@@ -361,6 +382,7 @@ def plan_dataset(cfg: SimConfig) -> list[EpisodePlan]:
                 seed=int(child[i].generate_state(1)[0]),
                 decision_frac=frac,
                 meta={"bearing_rad": bearing},
+                profile=cfg.profile,
             )
         )
     return plans
