@@ -146,6 +146,7 @@ def turn_kinematics(tracks: list[Track], t0_s: float, t1_s: float) -> dict[str, 
     """Amplitude, peak speed and 10-90 % time of the head yaw around a labelled turn."""
     for tr in tracks:
         inside = (tr.t_s >= t0_s - 0.3) & (tr.t_s <= t1_s + 0.3)
+        inside &= np.isfinite(tr.yaw_deg)
         if inside.sum() < 6:
             continue
         yaw = pd.Series(np.abs(tr.yaw_deg[inside])).rolling(3, center=True, min_periods=1)
@@ -247,12 +248,21 @@ def _cached(video: Path, size: str, cache_dir: Path | None) -> pd.DataFrame | No
 def measure_sim(profile: str, episodes: int = 40) -> dict[str, Any]:
     from readtheroom.sim import SimConfig, plan_dataset, simulate_episode
 
+    sims = [simulate_episode(p) for p in plan_dataset(SimConfig(profile=profile))[:episodes]]
+    return {
+        "source": f"simulator, profile {profile}, first {episodes} episodes of seed 0",
+        **measure_episodes(sims),
+    }
+
+
+def measure_episodes(sims: list[Any]) -> dict[str, Any]:
+    """The same statistics on simulated episodes (``sim.SimulatedEpisode``)."""
     steps: list[np.ndarray] = []
     counts: list[dict[str, float]] = []
     all_tracks: list[Track] = []
     turns: list[dict[str, float]] = []
-    for plan in plan_dataset(SimConfig(profile=profile))[:episodes]:
-        sim = simulate_episode(plan)
+    for sim in sims:
+        plan = sim.plan
         for p, mo, pr in zip(plan.people, sim.motions, sim.projected, strict=True):
             g = sim.keypoints[sim.keypoints["track_id"] == p.person_id]
             if p.role == "bystander" or len(g) < 10:
@@ -268,7 +278,6 @@ def measure_sim(profile: str, episodes: int = 40) -> dict[str, Any]:
                 if k is not None:
                     turns.append(k)
     return {
-        "source": f"simulator, profile {profile}, first {episodes} episodes of seed 0",
         "jitter": summarise(steps),
         **aggregate(counts),
         "confidence": confidence(all_tracks),
