@@ -7,6 +7,8 @@ real clips' turns sit at the low end), 40-130 deg/s for the other turns (talking
 around the room, glancing at a phone), which are the hard negatives a gaze-shift
 detector must not fire on. On top sits small continuous head motion (typing, reading,
 breathing), larger while busy with an activity than while looking at the robot.
+The ``hard`` profile (sim/profiles.py) makes gaze shifts as slow and small as the real
+clips' turns and adds the hard negatives of sim/hard_negatives.py.
 """
 
 from __future__ import annotations

@@ -10,6 +10,11 @@ apparent head size ``h`` (pixels), which is what sets its error in practice:
   confidence falling with it, dropouts (NaN, conf 0) that persist a few frames,
   and occasional spurious jumps of half a head for 1-3 frames;
 - keypoints outside the image are missing; people beyond 6 m are missed now and then.
+
+That is the ``paper`` profile. The ``hard`` profile (sim/profiles.py) takes its figures
+from mediapipe on real footage instead: smaller jitter, confidence about 0.999 whatever
+the view, almost no dropouts and no jumps, but mirrored back views, track births that
+settle, people lost behind passers-by, hips hidden by tables.
 """
 
 from __future__ import annotations
