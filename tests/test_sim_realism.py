@@ -187,3 +187,22 @@ def test_profile_option() -> None:
     assert SimConfig().profile == "paper"
     with pytest.raises(ConfigError, match="--profile"):
         SimConfig(profile="harder")
+
+
+def test_cli_profile(tmp_path: Path) -> None:
+    from readtheroom.cli.main import build_parser, main
+    from readtheroom.sim.profiles import PROFILES
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    action = sub.choices["simulate"]._option_string_actions["--profile"]
+    assert tuple(action.choices) == tuple(PROFILES)
+    out = tmp_path / "sim"
+    flags = ["--episodes", "2", "--days", "1", "--keypoints-only", "--jobs", "1"]
+    rc = main(["simulate", "--out", str(out), *flags, "--profile", "hard"])
+    assert rc == 0
+    manifest = json.loads((out / "dataset.json").read_text())
+    assert manifest["simulator"]["profile"] == "hard"
+    with pytest.raises(SystemExit) as err:
+        main(["simulate", "--out", str(out), "--profile", "harder"])
+    assert err.value.code == 2
