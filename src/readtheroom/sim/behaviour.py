@@ -167,7 +167,7 @@ def build_motion(
     if np.isfinite(ev.t_gaze_s):
         tg = ev.t_gaze_s
         segs = [s for s in segs if s.t0_s < tg - 0.05]
-        # log-uniform (paper: 60-220 deg/s, hard: 40-110 as measured on real turns):
+        # log-uniform (paper: 60-220 deg/s, hard: 35-90, nearer the real turns):
         # unhurried turns as often as quick ones
         speed = float(np.exp(rng.uniform(*prof.gaze_speed_log_dps)))
         gaze = _Segment(tg, to_robot, pitch_robot, speed, 1.0)
