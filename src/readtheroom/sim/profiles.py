@@ -86,6 +86,8 @@ HARD = Profile(
     jump_scale=0.0,
     mirror_per_s=0.015,
     birth_offset=0.03,
+    # not measured (no clip has a passer-by in front of anyone: 0.12 % of real track
+    # frames missing); a modelling choice for the "partial occlusion"
     lost_per_s=1.0 / 40.0,
     hidden_hips=0.3,
     facing_scale=0.15,  # 20-32 deg
