@@ -7,19 +7,17 @@ the command line works without it. See docs/ros2.md.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 from pathlib import Path
 from typing import Any
 
-from readtheroom.cli.run import add_engine_arguments, config_from_args
+from readtheroom.cli.reason import VLM_OPTIONS
+from readtheroom.cli.run import add_engine_arguments
+from readtheroom.engine.ros2.settings import NodeConfig
 from readtheroom.errors import ConfigError
 
-# The defaults of readtheroom.engine.ros2.node.NodeConfig, without importing rclpy here.
-DEFAULT_RGB_TOPIC = "/zed/zed_node/rgb/image_rect_color/compressed"
-
-#: Events, outcomes and decisions the live engine keeps (its report is the topic).
-LIVE_HISTORY = 1000
+_NODE = NodeConfig()  # its defaults are the flags' (rclpy-free: settings imports no ROS)
+DEFAULT_RGB_TOPIC = _NODE.rgb_topic
 
 
 HELP = "the ROS 2 node (needs the ros2 extra)"
@@ -29,8 +27,14 @@ def register(sub: Any) -> None:
     p = sub.add_parser("ros2", help=HELP)
     verbs = p.add_subparsers(dest="ros2_command", metavar="VERB", required=True)
 
-    run = verbs.add_parser("run", help="run the pipeline on live camera topics")
-    add_engine_arguments(run)
+    run = verbs.add_parser(
+        "run",
+        help="run the pipeline on live camera topics",
+        description="Every flag is also a ROS parameter (docs/ros2.md): "
+        "`--ros-args -p name:=value`, `--params-file FILE` and `-r from:=to` remaps "
+        "go last and win over the flags.",
+    )
+    add_engine_arguments(run, detector_required=False)  # a params file may name it
     run.add_argument(
         "--rgb-topic",
         default=DEFAULT_RGB_TOPIC,
@@ -39,12 +43,12 @@ def register(sub: Any) -> None:
     fmt = run.add_mutually_exclusive_group()
     fmt.add_argument("--compressed", dest="rgb_compressed", action="store_const", const=True)
     fmt.add_argument("--raw", dest="rgb_compressed", action="store_const", const=False)
+    run.add_argument("--depth-topic", default=_NODE.depth_topic, help="'' for none")
     run.add_argument(
-        "--depth-topic", default="/zed/zed_node/depth/depth_registered", help="'' for none"
+        "--twist-topic", default=_NODE.twist_topic, help="velocity commands; '' for none"
     )
-    run.add_argument("--twist-topic", default="/cmd_vel", help="velocity commands; '' for none")
-    run.add_argument("--decision-topic", default="/readtheroom/decision")
-    run.add_argument("--image-topic", default="/readtheroom/annotated", help="'' for none")
+    run.add_argument("--decision-topic", default=_NODE.decision_topic)
+    run.add_argument("--image-topic", default=_NODE.image_topic, help="'' for none")
     run.add_argument("--fps", type=float, default=None, help="camera rate (default: measured)")
     run.add_argument(
         "--reliable",
@@ -73,6 +77,19 @@ def _add_ros_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--localhost-only", action="store_true", help="keep DDS discovery on this machine"
     )
+    parser.add_argument(
+        "--ros-args",
+        dest="ros_args",
+        nargs=argparse.REMAINDER,
+        default=[],
+        metavar="ARG",
+        help="the rest goes to ROS (rclpy.init): -p name:=value, --params-file FILE, "
+        "-r from:=to, --log-level ...; must come last",
+    )
+
+
+def _ros_args(args: Any) -> list[str]:
+    return ["--ros-args", *args.ros_args] if args.ros_args else []
 
 
 def _setup_ros(args: Any) -> None:
@@ -84,23 +101,59 @@ def _setup_ros(args: Any) -> None:
         restrict_discovery_to_localhost()  # os.environ, read by the rmw at rclpy.init
 
 
+def parameter_defaults(args: Any) -> dict[str, Any]:
+    """The engine parameters' defaults from the flags (``-p`` and params files win)."""
+    from readtheroom.cli.flags import chosen_options
+    from readtheroom.stage2 import VLM_BACKENDS
+
+    def text(path: Path | None) -> str:
+        return "" if path is None else str(path)
+
+    values: dict[str, Any] = {
+        "out": text(args.out),
+        "detector": text(args.detector),
+        "keypoints": text(args.keypoints),
+        "vlm": args.vlm,
+        "strategy": args.strategy,
+        "prompts": args.prompts,
+        "k": args.k,
+        "temperature": args.temperature,
+        "eta": args.eta,
+        "seed": args.seed,
+        "cache": text(args.cache),
+        "cache_mode": args.cache_mode,
+        "blur_bystanders": args.blur_bystanders,
+        "policy": args.policy,
+        "gate": args.gate_kind,
+        "decision_model": text(args.decision_model),
+    }
+    if args.pose is not None:
+        values["pose"] = args.pose
+    for name, value in chosen_options(args, VLM_BACKENDS, args.vlm, VLM_OPTIONS).items():
+        values[f"vlm_options.{args.vlm}.{name}"] = value
+    return values
+
+
+def _check_flags(args: Any) -> None:
+    """The files named by flags, before rclpy is even imported (the node checks the
+    parameters' values again, whichever way they came)."""
+    from readtheroom.stage1 import DETECTORS
+
+    detector = args.detector
+    if detector is not None and not (
+        Path(detector).is_file() or str(detector) in DETECTORS.names()
+    ):
+        raise ConfigError(f"--detector {detector}: no such file; check the path")
+    if args.keypoints is not None and not Path(args.keypoints).is_file():
+        raise ConfigError(f"--keypoints {args.keypoints}: no such file; check the path")
+
+
 def run_node(args: Any) -> int:
     _setup_ros(args)
-    config = config_from_args(args)
-    # The engine is built once the camera's rate is known; check its inputs before that.
-    for flag, path in (("--detector", config.model_path), ("--keypoints", config.keypoints_path)):
-        if path is not None and not Path(path).is_file():
-            raise ConfigError(f"{flag} {path}: no such file; check the path")
-    from readtheroom.engine import Engine
-    from readtheroom.engine.ros2.node import NodeConfig
+    _check_flags(args)
     from readtheroom.engine.ros2.node import run_node as spin
+    from readtheroom.engine.ros2.tuning import EngineFromParameters
 
-    config = dataclasses.replace(
-        config,
-        recording="ros2",
-        clip_dir=None if args.out is None else args.out / "clips",
-        history=LIVE_HISTORY,  # a robot runs for hours: the engine keeps only the recent past
-    )
     node_config = NodeConfig(
         rgb_topic=args.rgb_topic,
         rgb_compressed=args.rgb_compressed,
@@ -113,18 +166,22 @@ def run_node(args: Any) -> int:
         queue_depth=100 if args.reliable else 5,
         close_timeout_s=args.close_timeout,
     )
-    result = spin(lambda fps: Engine(config, fps), node_config, domain_id=args.domain_id)
+    factory = EngineFromParameters(parameter_defaults(args))
+    result = spin(factory, node_config, domain_id=args.domain_id, ros_args=_ros_args(args))
     stats = result.stats
+    topic = result.parameters.get("decision_topic", args.decision_topic)
     print(
         f"readtheroom ros2: {stats.frames_processed} frames, "
-        f"{stats.decisions_published} decisions published on {args.decision_topic}"
+        f"{stats.decisions_published} decisions published on {topic}"
         + (f", {stats.bad_messages} bad messages skipped" if stats.bad_messages else "")
     )
-    if args.out is not None:
+    out = result.parameters.get("out")
+    if out:
         from readtheroom.atomic import write_jsonl
 
-        write_jsonl(args.out / "decisions.jsonl", (d.to_dict() for d in result.decisions))
-        print(f"decisions: {args.out / 'decisions.jsonl'}")
+        path = Path(out) / "decisions.jsonl"
+        write_jsonl(path, (d.to_dict() for d in result.decisions))
+        print(f"decisions: {path}")
     return 0
 
 
@@ -132,7 +189,13 @@ def play_bag(args: Any) -> int:
     _setup_ros(args)
     from readtheroom.engine.ros2.play import play_bag as play
 
-    counts = play(args.bag, rate=args.rate, topics=args.topic, domain_id=args.domain_id)
+    counts = play(
+        args.bag,
+        rate=args.rate,
+        topics=args.topic,
+        domain_id=args.domain_id,
+        ros_args=_ros_args(args),
+    )
     for topic, n in sorted(counts.items()):
         print(f"{topic}: {n} messages")
     if not counts:

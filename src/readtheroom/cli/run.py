@@ -20,18 +20,19 @@ def add_detector_argument(
     parser: argparse.ArgumentParser,
     *,
     default: str | None = None,
+    required: bool | None = None,
     help: str = "gaze-shift detector: a file from `readtheroom train` (.skops), or a "
     "registered name (geometric: training-free)",
 ) -> None:
     """``--detector`` (``--model`` before it was renamed); required unless it has a
-    default."""
+    default (or ``required=False``: ``ros2 run`` can take it from a params file)."""
     from readtheroom.cli.flags import add_renamed
 
     add_renamed(
         parser,
         "--detector",
         "--model",
-        required=default is None,
+        required=default is None if required is None else required,
         default=default,
         type=Path,
         metavar="DETECTOR",
@@ -52,9 +53,11 @@ def add_pose_argument(parser: argparse.ArgumentParser | Any, *, default: str | N
     )
 
 
-def add_engine_arguments(parser: argparse.ArgumentParser) -> None:
+def add_engine_arguments(
+    parser: argparse.ArgumentParser, *, detector_required: bool = True
+) -> None:
     """Options shared by ``run`` and ``ros2 run``."""
-    add_detector_argument(parser)
+    add_detector_argument(parser, required=detector_required)
     pose = parser.add_mutually_exclusive_group()
     add_pose_argument(pose, default=None)
     pose.add_argument("--keypoints", type=Path, default=None, help="precomputed keypoints Parquet")

@@ -23,7 +23,7 @@ import statistics
 import threading
 import types
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
@@ -38,12 +38,23 @@ from readtheroom.engine.ros2.convert import (
     stamp_s,
 )
 from readtheroom.engine.ros2.env import import_rclpy
+from readtheroom.engine.ros2.parameters import declare
+from readtheroom.engine.ros2.settings import (  # NodeConfig: re-exported
+    NODE_PARAMS,
+    NodeConfig,
+    ParamSpec,
+    check_choices,
+    node_config_from,
+    node_values,
+    with_defaults,
+)
 from readtheroom.errors import ReadTheRoomError
 from readtheroom.records import Decision, FloatArray, Frame, Twist
 
 rclpy = import_rclpy()
 
-from geometry_msgs.msg import Twist as TwistMsg  # noqa: E402  (after the rclpy check)
+from geometry_msgs.msg import Twist as TwistMsg  # noqa: E402
+from rcl_interfaces.msg import SetParametersResult  # noqa: E402  (after the rclpy check)
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import (  # noqa: E402
@@ -62,16 +73,9 @@ from readtheroom.recordings.decode import (  # noqa: E402
     decode_image,
     decode_twist,
 )
-from readtheroom.recordings.writer import (  # noqa: E402
-    DEFAULT_DEPTH_TOPIC,
-    DEFAULT_RGB_TOPIC,
-    DEFAULT_TWIST_TOPIC,
-)
 
 logger = logging.getLogger(__name__)
 
-DEFAULT_DECISION_TOPIC = "/readtheroom/decision"
-DEFAULT_IMAGE_TOPIC = "/readtheroom/annotated"
 FALLBACK_FPS = 15.0  # the paper's robot streams at 15 fps
 
 
@@ -95,40 +99,6 @@ class StreamingEngine(Protocol):
 EngineFactory = Callable[[float], StreamingEngine]
 
 
-@dataclass(frozen=True)
-class NodeConfig:
-    """Topics and timing of the node. An empty topic name switches that stream off.
-
-    ``rgb_compressed=None`` takes CompressedImage when the topic ends in ``/compressed``
-    (the image_transport convention). ``fps=None`` measures the rate from the first
-    ``fps_probe_frames`` stamps; depth pairs with RGB within half a frame period, as in
-    the bag reader (:class:`~readtheroom.engine.ros2.convert.StampPairer`). ``reliable`` subscribes RELIABLE with ``queue_depth``
-    (replays that must not drop a frame); the default is the sensor-data profile (best
-    effort, shallow queue: under load the node drops frames instead of falling behind).
-    """
-
-    rgb_topic: str = DEFAULT_RGB_TOPIC + "/compressed"
-    rgb_compressed: bool | None = None
-    depth_topic: str = DEFAULT_DEPTH_TOPIC
-    twist_topic: str = DEFAULT_TWIST_TOPIC
-    decision_topic: str = DEFAULT_DECISION_TOPIC
-    image_topic: str = DEFAULT_IMAGE_TOPIC
-    fps: float | None = None
-    fps_probe_frames: int = 8
-    max_wait_s: float = 0.3
-    reliable: bool = False
-    queue_depth: int = 5
-    close_timeout_s: float = 120.0
-    poll_hz: float = 10.0
-    node_name: str = "readtheroom"
-
-    @property
-    def compressed(self) -> bool:
-        if self.rgb_compressed is not None:
-            return self.rgb_compressed
-        return self.rgb_topic.rstrip("/").endswith("/compressed")
-
-
 @dataclass
 class NodeStats:
     """Counters, for logs and tests."""
@@ -150,6 +120,7 @@ class NodeRun:
 
     stats: NodeStats
     decisions: tuple[Decision, ...]
+    parameters: dict[str, Any] = field(default_factory=dict)  # the values it ran with
 
 
 def init_context(domain_id: int | None = None, ros_args: Sequence[str] | None = None) -> Context:
@@ -189,11 +160,48 @@ class ReadTheRoomNode:
         *,
         context: Context | None = None,
     ) -> None:
-        self.config = config or NodeConfig()
-        self.stats = NodeStats()
-        self.decisions: list[Decision] = []
+        base = config or NodeConfig()
         self._factory = engine_factory
         self._engine: StreamingEngine | None = None
+        self.node = rclpy.create_node(base.node_name, context=context)
+        try:
+            self.config = self._read_parameters(engine_factory, base)
+            self._setup(engine_factory)
+        except BaseException:
+            self.node.destroy_node()
+            raise
+
+    def _read_parameters(self, factory: EngineFactory, base: NodeConfig) -> NodeConfig:
+        """Declare the node's parameters (``base`` gives their defaults) and the engine
+        factory's, if it has any; the values, overrides applied, configure both."""
+        specs = with_defaults(NODE_PARAMS, node_values(base))
+        engine_specs: tuple[ParamSpec, ...] = getattr(factory, "parameters", ())
+        self.parameters = declare(self.node, (*specs, *engine_specs))
+        check_choices((*specs, *engine_specs), self.parameters)
+        config = node_config_from(self.parameters, base)
+        configure = getattr(factory, "configure", None)
+        if configure is not None:
+            configure(self.parameters)
+        self._retunable = {s.name for s in (*specs, *engine_specs) if s.reconfigurable}
+        self.node.add_on_set_parameters_callback(self._on_set_parameters)
+        return config
+
+    def _on_set_parameters(self, params: list[Any]) -> SetParametersResult:
+        # rclpy has checked types, ranges and read-only already; what is left is whether
+        # the new values make a valid config together (near_m < far_m, ...).
+        changes = {p.name: p.value for p in params if p.name in self._retunable}
+        retune = getattr(self._factory, "retune", None)
+        if changes and retune is not None:
+            try:
+                retune(self._engine, changes)
+            except ReadTheRoomError as err:
+                return SetParametersResult(successful=False, reason=str(err))
+        self.parameters.update({p.name: p.value for p in params})
+        return SetParametersResult(successful=True)
+
+    def _setup(self, engine_factory: EngineFactory) -> None:
+        self.stats = NodeStats()
+        self.decisions: list[Decision] = []
         self._early: list[tuple[Frame, Any]] = []  # frames before the rate is known
         self._clock = FrameClock()
         self._twist: Twist | None = None
@@ -206,7 +214,6 @@ class ReadTheRoomNode:
             max_wait_s=cfg.max_wait_s,
         )
         self._depth_cache: tuple[Any, FloatArray] | None = None  # (message, decoded)
-        self.node = rclpy.create_node(cfg.node_name, context=context)
         qos = _message_qos(cfg)
         rgb_type = CompressedImage if cfg.compressed else Image
         self.node.create_subscription(rgb_type, cfg.rgb_topic, self._on_rgb, qos)
@@ -229,7 +236,7 @@ class ReadTheRoomNode:
             self.node.create_timer(1.0 / cfg.poll_hz, self._on_timer)
         logger.info(
             "listening on %s (%s)%s; decisions on %s",
-            cfg.rgb_topic,
+            self.node.resolve_topic_name(cfg.rgb_topic),
             "CompressedImage" if cfg.compressed else "Image",
             f", depth {cfg.depth_topic}" if cfg.depth_topic else "",
             cfg.decision_topic,
@@ -437,4 +444,4 @@ def run_node(
                 interrupts.restore()
     if node is None:
         return NodeRun(NodeStats(), ())
-    return NodeRun(node.stats, tuple(node.decisions))
+    return NodeRun(node.stats, tuple(node.decisions), dict(node.parameters))
