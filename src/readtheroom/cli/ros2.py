@@ -57,6 +57,11 @@ def register(sub: Any) -> None:
     )
     run.add_argument("--out", type=Path, default=None, help="folder for clips/ and decisions.jsonl")
     run.add_argument("--close-timeout", type=float, default=120.0, help="seconds to drain Stage II")
+    run.add_argument(
+        "--lifecycle",
+        action="store_true",
+        help="a managed node: waits unconfigured for configure / activate (docs/ros2.md)",
+    )
     _add_ros_arguments(run)
     run.set_defaults(func=run_node)
 
@@ -167,7 +172,13 @@ def run_node(args: Any) -> int:
         close_timeout_s=args.close_timeout,
     )
     factory = EngineFromParameters(parameter_defaults(args))
-    result = spin(factory, node_config, domain_id=args.domain_id, ros_args=_ros_args(args))
+    result = spin(
+        factory,
+        node_config,
+        domain_id=args.domain_id,
+        ros_args=_ros_args(args),
+        lifecycle=args.lifecycle,
+    )
     stats = result.stats
     topic = result.parameters.get("decision_topic", args.decision_topic)
     print(

@@ -21,6 +21,7 @@ import logging
 import signal
 import statistics
 import threading
+import time
 import types
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -38,6 +39,7 @@ from readtheroom.engine.ros2.convert import (
     stamp_s,
 )
 from readtheroom.engine.ros2.env import import_rclpy
+from readtheroom.engine.ros2.health import Health
 from readtheroom.engine.ros2.parameters import declare
 from readtheroom.engine.ros2.settings import (  # NodeConfig: re-exported
     NODE_PARAMS,
@@ -48,11 +50,14 @@ from readtheroom.engine.ros2.settings import (  # NodeConfig: re-exported
     node_values,
     with_defaults,
 )
-from readtheroom.errors import ReadTheRoomError
+from readtheroom.engine.ros2.typed import TypedOutputs, typed_messages
+from readtheroom.engine.ros2.zed_live import LiveZedPose
+from readtheroom.errors import ConfigError, ReadTheRoomError
 from readtheroom.records import Decision, FloatArray, Frame, Twist
 
 rclpy = import_rclpy()
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
 from geometry_msgs.msg import Twist as TwistMsg  # noqa: E402
 from rcl_interfaces.msg import SetParametersResult  # noqa: E402  (after the rclpy check)
 from rclpy.context import Context  # noqa: E402
@@ -159,17 +164,60 @@ class ReadTheRoomNode:
         config: NodeConfig | None = None,
         *,
         context: Context | None = None,
+        node: Any = None,
     ) -> None:
+        """``node``: an rclpy node to work on (a lifecycle node's) instead of a new one."""
         base = config or NodeConfig()
         self._factory = engine_factory
         self._engine: StreamingEngine | None = None
-        self.node = rclpy.create_node(base.node_name, context=context)
+        self._owns_node = node is None
+        self.node = rclpy.create_node(base.node_name, context=context) if node is None else node
+        self._entities: list[tuple[Callable[[Any], Any], Any]] = []  # (destroyer, entity)
         try:
             self.config = self._read_parameters(engine_factory, base)
             self._setup(engine_factory)
         except BaseException:
-            self.node.destroy_node()
+            self.release()
             raise
+
+    def _keep(self, destroy: Callable[[Any], Any], entity: Any) -> Any:
+        self._entities.append((destroy, entity))
+        return entity
+
+    def _subscribe(self, msg_type: Any, topic: str, callback: Any, qos: Any) -> Any:
+        sub = self.node.create_subscription(msg_type, topic, callback, qos)
+        return self._keep(self.node.destroy_subscription, sub)
+
+    def _publisher(self, msg_type: Any, topic: str, qos: Any) -> Any:
+        return self._keep(
+            self.node.destroy_publisher, self.node.create_publisher(msg_type, topic, qos)
+        )
+
+    def _drop(self, publisher: Any) -> None:
+        self._entities = [(d, e) for d, e in self._entities if e is not publisher]
+        self.node.destroy_publisher(publisher)
+
+    def _subscribe_zed(self, cfg: NodeConfig, qos: Any) -> LiveZedPose:
+        try:
+            from zed_msgs.msg import ObjectsStamped
+        except ImportError as err:
+            raise ConfigError(
+                f"zed_topic {cfg.zed_topic}: zed_msgs is not built ({err}); run `make msgs`"
+            ) from err
+        use_pose = getattr(self._factory, "use_pose", None)
+        if use_pose is None:
+            raise ConfigError("zed_topic: this engine factory cannot take a live pose source")
+        zed = LiveZedPose(max_dt_s=0.5 / (cfg.fps or FALLBACK_FPS))
+        use_pose(zed)
+        self._subscribe(ObjectsStamped, cfg.zed_topic, self._on_zed, qos)
+        return zed
+
+    def _on_zed(self, msg: Any) -> None:
+        if self._zed is not None and not self._finished and self.active:
+            self._zed.add(self._stamp(msg), msg)
+
+    def _timer(self, period_s: float, callback: Any) -> Any:
+        return self._keep(self.node.destroy_timer, self.node.create_timer(period_s, callback))
 
     def _read_parameters(self, factory: EngineFactory, base: NodeConfig) -> NodeConfig:
         """Declare the node's parameters (``base`` gives their defaults) and the engine
@@ -184,6 +232,7 @@ class ReadTheRoomNode:
             configure(self.parameters)
         self._retunable = {s.name for s in (*specs, *engine_specs) if s.reconfigurable}
         self.node.add_on_set_parameters_callback(self._on_set_parameters)
+        self._keep(self.node.remove_on_set_parameters_callback, self._on_set_parameters)
         return config
 
     def _on_set_parameters(self, params: list[Any]) -> SetParametersResult:
@@ -214,26 +263,47 @@ class ReadTheRoomNode:
             max_wait_s=cfg.max_wait_s,
         )
         self._depth_cache: tuple[Any, FloatArray] | None = None  # (message, decoded)
+        self.health = Health()
+        self.active = True  # a lifecycle node is inactive until activated: frames ignored
         qos = _message_qos(cfg)
         rgb_type = CompressedImage if cfg.compressed else Image
-        self.node.create_subscription(rgb_type, cfg.rgb_topic, self._on_rgb, qos)
+        self._subscribe(rgb_type, cfg.rgb_topic, self._on_rgb, qos)
         if cfg.depth_topic:
-            self.node.create_subscription(Image, cfg.depth_topic, self._on_depth, qos)
+            self._subscribe(Image, cfg.depth_topic, self._on_depth, qos)
         if cfg.twist_topic:
-            self.node.create_subscription(TwistMsg, cfg.twist_topic, self._on_twist, qos)
+            self._subscribe(TwistMsg, cfg.twist_topic, self._on_twist, qos)
         decision_qos = QoSProfile(
             history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE
         )
-        self._decision_pub = self.node.create_publisher(String, cfg.decision_topic, decision_qos)
+        self._decision_pub = self._publisher(String, cfg.decision_topic, decision_qos)
         self._image_pub = (
-            self.node.create_publisher(Image, cfg.image_topic, qos_profile_sensor_data)
+            self._publisher(Image, cfg.image_topic, qos_profile_sensor_data)
             if cfg.image_topic
             else None
         )
+        self._typed: TypedOutputs | None = None
+        if cfg.typed_decision_topic or cfg.call_status_topic or cfg.hri_topics:
+            types = typed_messages()
+            if types is not None:
+                self._typed = TypedOutputs(
+                    types,
+                    lambda t, topic, depth: self._publisher(t, topic, depth),
+                    self._drop,
+                    decision_topic=cfg.typed_decision_topic,
+                    call_status_topic=cfg.call_status_topic,
+                    hri=cfg.hri_topics,
+                )
+        self._zed: LiveZedPose | None = None
+        if cfg.zed_topic:
+            self._zed = self._subscribe_zed(cfg, qos)
         if cfg.fps is not None:
             self._start_engine(cfg.fps)
         if cfg.poll_hz > 0:
-            self.node.create_timer(1.0 / cfg.poll_hz, self._on_timer)
+            self._timer(1.0 / cfg.poll_hz, self._on_timer)
+        self._diagnostics_pub: Any = None
+        if cfg.diagnostics_hz > 0:
+            self._diagnostics_pub = self._publisher(DiagnosticArray, "/diagnostics", 10)
+            self._timer(1.0 / cfg.diagnostics_hz, self.publish_diagnostics)
         logger.info(
             "listening on %s (%s)%s; decisions on %s",
             self.node.resolve_topic_name(cfg.rgb_topic),
@@ -245,14 +315,14 @@ class ReadTheRoomNode:
     # -- callbacks ------------------------------------------------------------------
     def _on_rgb(self, msg: Any) -> None:
         self.stats.rgb_received += 1
-        if self._finished:  # the engine is closed; late messages have nowhere to go
+        if self._finished or not self.active:  # closed, or a lifecycle node not active
             return
         for pair in self._pairer.add_rgb(self._stamp(msg), msg):
             self._process(pair)
 
     def _on_depth(self, msg: Any) -> None:
         self.stats.depth_received += 1
-        if self._finished:
+        if self._finished or not self.active:
             return
         for pair in self._pairer.add_depth(self._stamp(msg), msg):
             self._process(pair)
@@ -291,6 +361,8 @@ class ReadTheRoomNode:
             self.stats.frames_refused += 1
             self._warn(f"{cfg.rgb_topic}: stamp {pair.stamp_s:.3f} is not after the last frame's")
             return
+        if self._zed is not None:
+            self._zed.t0_s = self._clock.t0_s
         frame = make_frame(tick[0], tick[1], rgb, depth, self._twist)
         header = pair.rgb.header
         if self._engine is None:
@@ -310,6 +382,11 @@ class ReadTheRoomNode:
         assert self._engine is not None
         self._publish(self._engine.process_frame(frame))
         self.stats.frames_processed += 1
+        people = getattr(self._engine, "latest_people", None)
+        if self._typed is not None and people is not None:
+            tracks = [p.track_id for p in people.people]
+            self._typed.publish_tracked(tracks, frame.t_s, self._clock.t0_s or 0.0)
+        self.health.on_frame(time.monotonic(), frame.t_s, self.stats.fps)
         if self._image_pub is not None and self._image_pub.get_subscription_count() > 0:
             msg = Image(**image_fields(np.asarray(self._engine.annotate(frame), dtype=np.uint8)))
             msg.header = header
@@ -327,6 +404,8 @@ class ReadTheRoomNode:
     def _start_engine(self, fps: float) -> None:
         self.stats.fps = fps
         self._pairer.half_period_s = 0.5 / fps
+        if self._zed is not None:
+            self._zed.max_dt_s = 0.5 / fps
         logger.info("starting the engine at %.1f fps", fps)
         early, self._early = self._early, []  # taken first: a failing factory is not retried
         self._engine = self._factory(fps)
@@ -337,6 +416,9 @@ class ReadTheRoomNode:
         for decision in decisions:
             self._decision_pub.publish(String(data=decision_json(decision, self._clock.t0_s)))
             self.decisions.append(decision)
+            self.health.on_decision(decision)
+            if self._typed is not None:
+                self._typed.publish_decision(decision, self._clock.t0_s or 0.0)
             self.stats.decisions_published += 1
             logger.info(
                 "t=%.2f s person %d: %s (%s)",
@@ -345,6 +427,28 @@ class ReadTheRoomNode:
                 decision.action.value,
                 decision.why,
             )
+
+    def publish_diagnostics(self) -> None:
+        """One diagnostic_msgs/DiagnosticArray on /diagnostics (health.HealthReport)."""
+        if self._diagnostics_pub is None:
+            return
+        report = self.health.report(
+            time.monotonic(),
+            fps=self.stats.fps,
+            queue_depth=int(getattr(self._engine, "busy", 0)),
+            refused=self.stats.frames_refused,
+            bad=self.stats.bad_messages,
+        )
+        status = DiagnosticStatus(
+            level=bytes([report.level]),
+            name=f"{self.node.get_name()}: engine",
+            message=report.message,
+            hardware_id=self.node.get_fully_qualified_name(),
+            values=[KeyValue(key=k, value=v) for k, v in report.key_values()],
+        )
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        self._diagnostics_pub.publish(msg)
 
     def _warn(self, text: str) -> None:
         # First few, then every 100th: a broken stream must not flood the log.
@@ -370,8 +474,16 @@ class ReadTheRoomNode:
             self._publish(self._engine.close(timeout_s=self.config.close_timeout_s))
         return self.decisions[before:]
 
+    def release(self) -> None:
+        """Destroy what this object created on the node (the node too, if it made it)."""
+        for destroy, entity in reversed(self._entities):
+            destroy(entity)
+        self._entities.clear()
+        if self._owns_node:
+            self.node.destroy_node()
+
     def destroy(self) -> None:
-        self.node.destroy_node()
+        self.release()
 
 
 class _Interrupts:
@@ -407,10 +519,13 @@ def run_node(
     domain_id: int | None = None,
     ros_args: Sequence[str] | None = None,
     stop: threading.Event | None = None,
+    lifecycle: bool = False,
 ) -> NodeRun:
     """Spin the node until Ctrl-C, SIGTERM, ``stop`` or the context's shutdown; then drain.
 
-    A second Ctrl-C while Stage II drains abandons the drain.
+    A second Ctrl-C while Stage II drains abandons the drain. ``lifecycle`` runs the
+    managed variant (:mod:`readtheroom.engine.ros2.lifecycle`): it waits, unconfigured,
+    for the launch system's ``configure`` and ``activate``.
     """
     context = init_context(domain_id, ros_args)
     interrupts = _Interrupts()
@@ -419,9 +534,16 @@ def run_node(
         interrupts.install()
     executor = SingleThreadedExecutor(context=context)
     node: ReadTheRoomNode | None = None
+    managed: Any = None
     try:
-        node = ReadTheRoomNode(engine_factory, config, context=context)
-        executor.add_node(node.node)
+        if lifecycle:
+            from readtheroom.engine.ros2.lifecycle import ManagedReadTheRoom
+
+            managed = ManagedReadTheRoom(engine_factory, config, context=context)
+            executor.add_node(managed.node)
+        else:
+            node = ReadTheRoomNode(engine_factory, config, context=context)
+            executor.add_node(node.node)
         while (
             context.ok() and not interrupts.requested and not (stop is not None and stop.is_set())
         ):
@@ -438,6 +560,10 @@ def run_node(
             if node is not None:
                 executor.remove_node(node.node)
                 node.destroy()
+            if managed is not None:
+                executor.remove_node(managed.node)
+                managed.destroy()  # drains a configured node first
+                node = managed.last
             executor.shutdown(timeout_sec=5.0)
             context.try_shutdown()
             if in_main:

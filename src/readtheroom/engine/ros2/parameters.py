@@ -74,7 +74,8 @@ def declare(node: Any, specs: Iterable[ParamSpec]) -> dict[str, Any]:
         if spec.kind is float and isinstance(default, int) and not isinstance(default, bool):
             default = float(default)
         try:
-            node.declare_parameter(spec.name, default, descriptor(spec))
+            if not node.has_parameter(spec.name):  # declared already: a reconfigured node
+                node.declare_parameter(spec.name, default, descriptor(spec))
         except (InvalidParameterTypeException, InvalidParameterValueException) as err:
             raise ConfigError(f"parameter {spec.name}: {err}; it takes {_kind(spec)}") from err
         try:

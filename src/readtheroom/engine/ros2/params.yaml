@@ -10,6 +10,10 @@
     twist_topic: "/cmd_vel"  # geometry_msgs/Twist velocity commands; '' for none
     decision_topic: "/readtheroom/decision"  # decisions as std_msgs/String JSON
     image_topic: "/readtheroom/annotated"  # annotated rgb8 Image; '' for none
+    typed_decision_topic: "/readtheroom/decisions"  # decisions as readtheroom_msgs/Decision; '' for none
+    call_status_topic: "/readtheroom/call_status"  # Stage II outcomes as readtheroom_msgs/CallStatus; '' for none
+    hri_topics: true  # publish ROS4HRI /humans/persons/... (hri_msgs)
+    zed_topic: ""  # zed_msgs/ObjectsStamped skeletons to use instead of pose on the images (the ZED wrapper's: /zed/zed_node/body_trk/skeletons); '' for none
     fps: 0.0  # camera rate; 0 measures it from the first 8 stamps
     reliable: false  # subscribe RELIABLE, queue 100, instead of best effort, 5
     max_wait_s: 0.3  # how long an RGB waits for its depth

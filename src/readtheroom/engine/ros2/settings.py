@@ -32,6 +32,10 @@ from readtheroom.recordings.writer import (
 
 DEFAULT_DECISION_TOPIC = "/readtheroom/decision"
 DEFAULT_IMAGE_TOPIC = "/readtheroom/annotated"
+DEFAULT_TYPED_DECISION_TOPIC = "/readtheroom/decisions"
+DEFAULT_CALL_STATUS_TOPIC = "/readtheroom/call_status"
+#: The ZED wrapper's body tracking topic (zed_msgs/ObjectsStamped), for zed_topic.
+ZED_SKELETONS_TOPIC = "/zed/zed_node/body_trk/skeletons"
 NODE_NAME = "readtheroom"
 
 Scalar = bool | int | float | str
@@ -56,6 +60,10 @@ class NodeConfig:
     twist_topic: str = DEFAULT_TWIST_TOPIC
     decision_topic: str = DEFAULT_DECISION_TOPIC
     image_topic: str = DEFAULT_IMAGE_TOPIC
+    typed_decision_topic: str = DEFAULT_TYPED_DECISION_TOPIC
+    call_status_topic: str = DEFAULT_CALL_STATUS_TOPIC
+    hri_topics: bool = True
+    zed_topic: str = ""
     fps: float | None = None
     fps_probe_frames: int = 8
     max_wait_s: float = 0.3
@@ -121,6 +129,23 @@ NODE_PARAMS: tuple[ParamSpec, ...] = (
     _spec("twist_topic", _NODE.twist_topic, "geometry_msgs/Twist velocity commands; '' for none"),
     _spec("decision_topic", _NODE.decision_topic, "decisions as std_msgs/String JSON"),
     _spec("image_topic", _NODE.image_topic, "annotated rgb8 Image; '' for none"),
+    _spec(
+        "typed_decision_topic",
+        _NODE.typed_decision_topic,
+        "decisions as readtheroom_msgs/Decision; '' for none",
+    ),
+    _spec(
+        "call_status_topic",
+        _NODE.call_status_topic,
+        "Stage II outcomes as readtheroom_msgs/CallStatus; '' for none",
+    ),
+    _spec("hri_topics", True, "publish ROS4HRI /humans/persons/... (hri_msgs)"),
+    _spec(
+        "zed_topic",
+        "",
+        f"zed_msgs/ObjectsStamped skeletons to use instead of pose on the images "
+        f"(the ZED wrapper's: {ZED_SKELETONS_TOPIC}); '' for none",
+    ),
     _spec("fps", 0.0, "camera rate; 0 measures it from the first 8 stamps", min=0.0, max=240.0),
     _spec("reliable", False, "subscribe RELIABLE, queue 100, instead of best effort, 5"),
     _spec("max_wait_s", _NODE.max_wait_s, "how long an RGB waits for its depth", min=0.0, max=5.0),
@@ -153,6 +178,10 @@ def node_config_from(values: Mapping[str, Any], base: NodeConfig | None = None) 
         twist_topic=values["twist_topic"],
         decision_topic=values["decision_topic"],
         image_topic=values["image_topic"],
+        typed_decision_topic=values["typed_decision_topic"],
+        call_status_topic=values["call_status_topic"],
+        hri_topics=bool(values["hri_topics"]),
+        zed_topic=values["zed_topic"],
         fps=values["fps"] or None,
         reliable=reliable,
         queue_depth=depth,
@@ -179,6 +208,10 @@ def node_values(config: NodeConfig) -> dict[str, Scalar]:
         "twist_topic": config.twist_topic,
         "decision_topic": config.decision_topic,
         "image_topic": config.image_topic,
+        "typed_decision_topic": config.typed_decision_topic,
+        "call_status_topic": config.call_status_topic,
+        "hri_topics": config.hri_topics,
+        "zed_topic": config.zed_topic,
         "fps": config.fps or 0.0,
         "reliable": config.reliable,
         "max_wait_s": config.max_wait_s,

@@ -92,6 +92,12 @@ class EngineFromParameters:
         self.config: EngineConfig | None = None
         self._history = history
         self._build = build
+        self._pose: Any = None
+
+    def use_pose(self, pose: Any) -> None:
+        """Give the engine this pose backend (the node's live ZED skeletons) instead of
+        the one its ``pose`` parameter names."""
+        self._pose = pose
 
     def configure(self, values: Mapping[str, Any]) -> None:
         """Read the parameter values; a bad one is a ConfigError naming it."""
@@ -108,11 +114,12 @@ class EngineFromParameters:
     def __call__(self, fps: float) -> Any:
         if self.config is None:
             raise ConfigError("the engine's parameters were not read: call configure() first")
+        extra = {} if self._pose is None else {"pose": self._pose}
         if self._build is not None:
-            return self._build(self.config, fps)
+            return self._build(self.config, fps, **extra)
         from readtheroom.engine.engine import Engine
 
-        return Engine(self.config, fps)
+        return Engine(self.config, fps, **extra)
 
     def retune(self, engine: Any, changes: Mapping[str, Any]) -> None:
         """Apply run-time parameter changes to the config (and the engine, once it runs)."""

@@ -1,0 +1,18 @@
+cmake_minimum_required(VERSION 3.8)
+project(readtheroom_msgs)
+
+find_package(ament_cmake REQUIRED)
+find_package(rosidl_default_generators REQUIRED)
+find_package(builtin_interfaces REQUIRED)
+find_package(std_msgs REQUIRED)
+include(${CMAKE_CURRENT_SOURCE_DIR}/../cmake/pypi_wheels.cmake)
+
+rosidl_generate_interfaces(${PROJECT_NAME}
+  "msg/Trigger.msg"
+  "msg/Decision.msg"
+  "msg/CallStatus.msg"
+  DEPENDENCIES builtin_interfaces std_msgs
+)
+
+ament_export_dependencies(rosidl_default_runtime)
+ament_package()

@@ -1,0 +1,19 @@
+<?xml version="1.0"?>
+<package format="3">
+  <name>readtheroom_msgs</name>
+  <version>0.1.0</version>
+  <description>readtheroom's typed topics: Stage I triggers, decisions, Stage II call status.</description>
+  <maintainer email="readtheroom@example.org">readtheroom</maintainer>
+  <license>BSD-3-Clause</license>
+
+  <buildtool_depend>ament_cmake</buildtool_depend>
+  <buildtool_depend>rosidl_default_generators</buildtool_depend>
+  <depend>builtin_interfaces</depend>
+  <depend>std_msgs</depend>
+  <exec_depend>rosidl_default_runtime</exec_depend>
+  <member_of_group>rosidl_interface_packages</member_of_group>
+
+  <export>
+    <build_type>ament_cmake</build_type>
+  </export>
+</package>

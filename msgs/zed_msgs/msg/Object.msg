@@ -1,0 +1,22 @@
+# Stereolabs zed-ros2-interfaces layout (readtheroom.recordings.typestore).
+string label
+int16 label_id
+string sublabel
+float32 confidence
+float32[3] position
+float32[6] position_covariance
+float32[3] velocity
+bool tracking_available
+int8 tracking_state
+int8 action_state
+BoundingBox2Di bounding_box_2d
+BoundingBox3D bounding_box_3d
+float32[3] dimensions_3d
+bool skeleton_available
+int8 body_format
+BoundingBox2Df head_bounding_box_2d
+BoundingBox3D head_bounding_box_3d
+float32[3] head_position
+Skeleton2D skeleton_2d
+Skeleton3D skeleton_3d
+float32[70] skeleton_keypoint_confidence
