@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint typecheck unit bench test-browser browser-deps clean
+.PHONY: demo test lint typecheck unit bench test-browser browser-deps msgs build-deps clean
 
 $(STAMP): pyproject.toml Makefile
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -24,16 +24,16 @@ typecheck: $(STAMP)
 unit: $(STAMP)
 	$(VENV)/bin/pytest -q
 
-test: lint typecheck browser-deps unit
+test: lint typecheck browser-deps msgs unit
 
-demo: $(STAMP)
+demo: $(STAMP) msgs
 	$(VENV)/bin/readtheroom demo --out demo_out
 
 bench: $(STAMP)
 	$(PY) -m bench
 
 clean:
-	rm -rf $(VENV) demo_out .mypy_cache .ruff_cache .pytest_cache
+	rm -rf $(VENV) demo_out build .mypy_cache .ruff_cache .pytest_cache
 
 # The review page is tested in a real browser: Debian's chromium driven by Playwright's
 # Python package (never `playwright install`: its browser download fails here). apt runs
@@ -47,3 +47,23 @@ browser-deps:
 
 test-browser: $(STAMP) browser-deps
 	$(VENV)/bin/pytest -q -m browser
+
+# The ROS interface packages in msgs/ (readtheroom_msgs, the ROS4HRI hri_msgs subset,
+# zed_msgs), generated with the rosidl generators from PyPI and installed into the venv
+# (docs/ros2.md). No ROS installation; needs cmake and a C/C++ compiler, installed with
+# apt when missing (like browser-deps). Rebuilt when a definition changes.
+MSGS_STAMP := $(VENV)/.msgs-built
+
+msgs: $(MSGS_STAMP)
+
+$(MSGS_STAMP): $(STAMP) msgs/build.sh msgs/requirements-build.txt msgs/cmake/pypi_wheels.cmake $(wildcard msgs/*/msg/*.msg msgs/*/CMakeLists.txt msgs/*/package.xml)
+	@$(MAKE) --no-print-directory build-deps
+	$(PY) -m pip install --quiet -r msgs/requirements-build.txt
+	msgs/build.sh $(VENV) build/msgs
+	touch $@
+
+build-deps:
+	@command -v cmake >/dev/null && command -v c++ >/dev/null || { \
+	  if [ "$$(id -u)" = 0 ]; then SUDO=; elif command -v sudo >/dev/null; then SUDO=sudo; else \
+	    echo "make: cmake and a C++ compiler are needed to build msgs/ (no root or sudo to install them)"; exit 1; fi; \
+	  $$SUDO apt-get update -qq && $$SUDO apt-get install -y -qq cmake g++ >/dev/null; }

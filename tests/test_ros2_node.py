@@ -132,8 +132,18 @@ def spin_until(executor: Any, done: Callable[[], bool], what: str, timeout_s: fl
         executor.spin_once(timeout_sec=0.01)
 
 
-def replay_into_node(bag: Path, domain_id: int, engine_factory: Any, **node_options: Any) -> dict:
-    """Replay ``bag`` in lockstep into a ReadTheRoomNode; collect what it publishes."""
+def replay_into_node(
+    bag: Path,
+    domain_id: int,
+    engine_factory: Any,
+    extra_topics: tuple[str, ...] = (),
+    listen: Callable[[Any], None] | None = None,
+    wait_for: Callable[[], bool] | None = None,
+    **node_options: Any,
+) -> dict:
+    """Replay ``bag`` in lockstep into a ReadTheRoomNode; collect what it publishes.
+    ``extra_topics`` are played too (the node's ``zed_topic``); ``listen(listener)`` adds
+    subscriptions to the listener node, and the replay ends once ``wait_for()`` holds."""
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import qos_profile_sensor_data
 
@@ -147,6 +157,7 @@ def replay_into_node(bag: Path, domain_id: int, engine_factory: Any, **node_opti
         topics = list(source.topics)
     if node_options.get("depth_topic") == "":  # the node will not listen: do not play it
         topics = [t for t in topics if "depth" not in t]
+    topics += extra_topics
     rgb_topic = next(t for t in topics if "rgb" in t)
     try:
         with BagSource(bag, topics) as source:
@@ -161,19 +172,25 @@ def replay_into_node(bag: Path, domain_id: int, engine_factory: Any, **node_opti
                 listener.create_subscription(
                     Image, config.image_topic, got["images"].append, qos_profile_sensor_data
                 )
+            if listen is not None:
+                listen(listener)
             for n in (node.node, player_node, listener):
                 executor.add_node(n)
             player = BagPlayer(player_node, source.topics)
-            spin_until(
-                executor,
-                lambda: player.matched() and node._decision_pub.get_subscription_count() > 0,
-                "discovery",
-            )
+            listened = {sub.topic_name for sub in listener.subscriptions}
+
+            def discovered() -> bool:  # every topic the listener wants is matched
+                pubs = [p for p in node.node.publishers if p.topic_name in listened]
+                return player.matched() and all(p.get_subscription_count() > 0 for p in pubs)
+
+            spin_until(executor, discovered, "discovery")
             stats = node.stats
             for message in source:
                 role = (
                     "rgb"
                     if message.topic == rgb_topic
+                    else "zed"
+                    if message.topic in extra_topics
                     else "depth"
                     if "depth" in message.topic
                     else "twist"
@@ -192,6 +209,8 @@ def replay_into_node(bag: Path, domain_id: int, engine_factory: Any, **node_opti
             node.finish()
             n_expected = len(node.decisions)
             spin_until(executor, lambda: len(got["decisions"]) >= n_expected, "the decisions")
+            if wait_for is not None:
+                spin_until(executor, wait_for, "what the test listens for")
             got["node"] = node
             got["t0_s"] = node._clock.t0_s
             for n in (node.node, player_node, listener):

@@ -13,7 +13,7 @@ import itertools
 import logging
 import statistics
 from collections import deque
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -305,6 +305,24 @@ class BagRecording(Recording):
             except Exception as err:
                 raise _fail(self.path, err, f"deserialize {topic}", self.kind) from err
             yield ((stamp_ns(msg) or log_ns) - self._t0_ns) / _NS, msg
+
+    @property
+    def topic_types(self) -> dict[str, str]:
+        """Every topic of the bag and its message type."""
+        return dict(self._topics)
+
+    def raw_messages(self, topics: Iterable[str]) -> Iterator[tuple[str, str, int, bytes]]:
+        """The recorded CDR bytes of ``topics``, merged in log-time order, as
+        (topic, msgtype, log time ns, bytes): a replay sends them on as they are."""
+        wanted = list(topics)
+        missing = [t for t in wanted if t not in self._conns]
+        if missing:
+            raise RecordingError(
+                f"{self.path}: no topic {missing[0]!r}; topics: {sorted(self._topics)}"
+            )
+        conns = [c for t in wanted for c in self._conns[t]]
+        for conn, log_ns, raw in self._iter(conns, None, None):
+            yield conn.topic, conn.msgtype, log_ns, bytes(raw)
 
     def _raw(
         self, topic: str, start_s: float | None, end_s: float | None

@@ -111,6 +111,7 @@ class NodeStats:
     rgb_received: int = 0
     depth_received: int = 0
     twist_received: int = 0
+    zed_received: int = 0
     frames_processed: int = 0
     frames_refused: int = 0  # stamp not after the previous frame's
     bad_messages: int = 0
@@ -213,6 +214,7 @@ class ReadTheRoomNode:
         return zed
 
     def _on_zed(self, msg: Any) -> None:
+        self.stats.zed_received += 1
         if self._zed is not None and not self._finished and self.active:
             self._zed.add(self._stamp(msg), msg)
 

@@ -26,11 +26,10 @@ rclpy = import_rclpy()
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
-from rosbags.highlevel import AnyReader  # noqa: E402
 
 from readtheroom.engine.ros2.node import init_context  # noqa: E402
-from readtheroom.recordings.topics import select_streams  # noqa: E402
-from readtheroom.recordings.typestore import default_typestore  # noqa: E402
+from readtheroom.recordings import open_recording  # noqa: E402
+from readtheroom.recordings.bag import BagRecording  # noqa: E402
 
 logger = logging.getLogger(__name__)
 
@@ -51,34 +50,32 @@ class BagSource:
     """A bag's camera, depth and velocity topics (or ``topics``), read in log-time order.
 
     ``topics`` maps each chosen topic to its message type before anything is read, so
-    publishers can exist (and be discovered) before the first message goes out.
+    publishers can exist (and be discovered) before the first message goes out. The bag
+    is read by :class:`readtheroom.recordings.bag.BagRecording` (the streams it picks
+    are the ones an offline run reads); this only merges the chosen topics' raw bytes.
     """
 
     def __init__(self, path: str | Path, topics: Sequence[str] | None = None) -> None:
         self.path = Path(path)
-        try:
-            self._reader = AnyReader([self.path], default_typestore=default_typestore())
-            self._reader.open()
-        except Exception as err:
-            raise RecordingError(
-                f"{self.path}: cannot open the bag ({err}); pass a ROS 2 bag folder"
-            ) from err
-        try:
-            self.topics = self._choose(topics)
-        except BaseException:
-            self._reader.close()
-            raise
-
-    def _choose(self, topics: Sequence[str] | None) -> dict[str, str]:
-        reader = self._reader
-        if not reader.is2:
+        if Path(path).suffix.lower() == ".bag":
             raise RecordingError(
                 f"{self.path}: a ROS 1 bag; convert it with `rosbags-convert` before replaying it"
             )
-        types = {name: info.msgtype or "?" for name, info in reader.topics.items()}
+        recording = open_recording(self.path)
+        if not isinstance(recording, BagRecording):
+            recording.close()
+            raise RecordingError(f"{self.path}: not a ROS 2 bag; pass a bag folder to replay")
+        self._rec = recording
+        try:
+            self.topics = self._choose(topics)
+        except BaseException:
+            recording.close()
+            raise
+
+    def _choose(self, topics: Sequence[str] | None) -> dict[str, str]:
+        types = self._rec.topic_types
         if topics is None:
-            counts = {name: info.msgcount for name, info in reader.topics.items()}
-            streams = select_streams(str(self.path), types, counts)
+            streams = self._rec.streams
             topics = [t for t in (streams.rgb, streams.depth, streams.twist) if t is not None]
         missing = [t for t in topics if t not in types]
         if missing:
@@ -86,15 +83,14 @@ class BagSource:
         return {t: types[t] for t in topics}
 
     def __iter__(self) -> Iterator[BagMessage]:
-        conns = [c for c in self._reader.connections if c.topic in self.topics]
         start_ns: int | None = None
-        for conn, log_ns, raw in self._reader.messages(connections=conns):
+        for topic, msgtype, log_ns, raw in self._rec.raw_messages(self.topics):
             if start_ns is None:
                 start_ns = log_ns
-            yield BagMessage(conn.topic, conn.msgtype, (log_ns - start_ns) / _NS, bytes(raw))
+            yield BagMessage(topic, msgtype, (log_ns - start_ns) / _NS, raw)
 
     def close(self) -> None:
-        self._reader.close()
+        self._rec.close()
 
     def __enter__(self) -> BagSource:
         return self

@@ -1,9 +1,9 @@
 """The parameter reference, generated from the declarations: docs/ros2.md's table and the
 sample params file shipped with the package (``params.yaml`` beside this module).
 
-``python -m readtheroom.engine.ros2.reference table`` prints the Markdown table,
-``... yaml`` the params file; tests/test_ros2_reference.py fails when either copy is
-stale. No rclpy here.
+``python -m readtheroom.engine.ros2.reference docs docs/ros2.md`` rewrites the table,
+``... yaml src/readtheroom/engine/ros2/params.yaml`` the params file;
+tests/test_ros2_reference.py fails when either copy is stale. No rclpy here.
 """
 
 from __future__ import annotations
@@ -92,9 +92,26 @@ def sample_yaml(specs: Sequence[ParamSpec] | None = None) -> str:
     return "\n".join(lines) + "\n"
 
 
+def with_table(doc: str, table: str | None = None) -> str:
+    """``doc`` with the text between TABLE_START and TABLE_END replaced by the table."""
+    head, sep, rest = doc.partition(TABLE_START)
+    _old, sep2, tail = rest.partition(TABLE_END)
+    if not (sep and sep2):
+        raise ValueError(f"no {TABLE_START} ... {TABLE_END} block")
+    return f"{head}{TABLE_START}\n{table or parameter_table()}{TABLE_END}{tail}"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """``table`` | ``yaml`` print; ``docs FILE`` rewrites FILE's table, ``yaml FILE``
+    writes the params file."""
     what = (list(sys.argv[1:]) if argv is None else list(argv)) or ["table"]
-    print(sample_yaml() if what[0] == "yaml" else parameter_table(), end="")
+    if what[0] == "docs" and len(what) == 2:
+        doc = Path(what[1])
+        doc.write_text(with_table(doc.read_text()))
+    elif what[0] == "yaml" and len(what) == 2:
+        Path(what[1]).write_text(sample_yaml())
+    else:
+        print(sample_yaml() if what[0] == "yaml" else parameter_table(), end="")
     return 0
 
 

@@ -105,11 +105,10 @@ def call_status_message(types: TypedMessages, decision: Decision, t0_s: float) -
     return msg
 
 
-def engagement_message(types: TypedMessages, decision: Decision, t0_s: float) -> Any:
-    """hri_msgs/EngagementLevel for the person the decision is about."""
-    level = getattr(types.EngagementLevel, _ENGAGEMENT[decision.action])
-    msg = types.EngagementLevel(level=level)
-    msg.header.stamp = ros_time(t0_s + decision.t_s)
+def engagement_message(types: TypedMessages, action: Action, stamp_s: float) -> Any:
+    """hri_msgs/EngagementLevel for a person whose latest decision is ``action``."""
+    msg = types.EngagementLevel(level=getattr(types.EngagementLevel, _ENGAGEMENT[action]))
+    msg.header.stamp = ros_time(stamp_s)
     return msg
 
 
@@ -151,6 +150,7 @@ class TypedOutputs:
         self._hri = hri
         self._tracked = create(types.IdsList, "/humans/persons/tracked", 10) if hri else None
         self._engagement: dict[int, tuple[Any, float]] = {}  # track -> (publisher, last t_s)
+        self._action: dict[int, Action] = {}  # track -> its latest decision
 
     def publish_decision(self, decision: Decision, t0_s: float) -> None:
         types = self.types
@@ -160,20 +160,24 @@ class TypedOutputs:
         if status is not None and self._status is not None:
             self._status.publish(status)
         if self._hri:
+            self._action[decision.track_id] = decision.action
             pub = self._person(decision.track_id, decision.t_s)
-            pub.publish(engagement_message(types, decision, t0_s))
+            pub.publish(engagement_message(types, decision.action, t0_s + decision.t_s))
 
     def publish_tracked(self, track_ids: list[int], t_s: float, t0_s: float) -> None:
+        """The frame's persons on /humans/persons/tracked, and each one's engagement
+        again (a ROS4HRI status topic: a late subscriber learns it within a frame)."""
         if self._tracked is None:
             return
         self._tracked.publish(tracked_message(self.types, track_ids, t0_s + t_s))
         for k in track_ids:
-            if k in self._engagement:
-                self._engagement[k] = (self._engagement[k][0], t_s)
+            action = self._action.get(k, Action.PROBE)
+            self._person(k, t_s).publish(engagement_message(self.types, action, t0_s + t_s))
         for k, (pub, last_s) in list(self._engagement.items()):
             if t_s - last_s > FORGET_PERSON_S:
                 self._destroy(pub)
                 del self._engagement[k]
+                self._action.pop(k, None)
 
     def _person(self, track_id: int, t_s: float) -> Any:
         if track_id not in self._engagement:
