@@ -13,11 +13,11 @@ from typing import Any
 
 from readtheroom.cli.reason import VLM_OPTIONS
 from readtheroom.cli.run import add_engine_arguments
-from readtheroom.engine.ros2.settings import NodeConfig
 from readtheroom.errors import ConfigError
 
-_NODE = NodeConfig()  # its defaults are the flags' (rclpy-free: settings imports no ROS)
-DEFAULT_RGB_TOPIC = _NODE.rgb_topic
+# readtheroom.engine.ros2.settings.NodeConfig's, spelled out: `readtheroom --help` imports
+# no stage, and settings imports the recordings layer.
+DEFAULT_RGB_TOPIC = "/zed/zed_node/rgb/image_rect_color/compressed"
 
 
 HELP = "the ROS 2 node (needs the ros2 extra)"
@@ -43,12 +43,12 @@ def register(sub: Any) -> None:
     fmt = run.add_mutually_exclusive_group()
     fmt.add_argument("--compressed", dest="rgb_compressed", action="store_const", const=True)
     fmt.add_argument("--raw", dest="rgb_compressed", action="store_const", const=False)
-    run.add_argument("--depth-topic", default=_NODE.depth_topic, help="'' for none")
     run.add_argument(
-        "--twist-topic", default=_NODE.twist_topic, help="velocity commands; '' for none"
+        "--depth-topic", default="/zed/zed_node/depth/depth_registered", help="'' for none"
     )
-    run.add_argument("--decision-topic", default=_NODE.decision_topic)
-    run.add_argument("--image-topic", default=_NODE.image_topic, help="'' for none")
+    run.add_argument("--twist-topic", default="/cmd_vel", help="velocity commands; '' for none")
+    run.add_argument("--decision-topic", default="/readtheroom/decision")
+    run.add_argument("--image-topic", default="/readtheroom/annotated", help="'' for none")
     run.add_argument("--fps", type=float, default=None, help="camera rate (default: measured)")
     run.add_argument(
         "--reliable",
@@ -157,6 +157,7 @@ def run_node(args: Any) -> int:
     _setup_ros(args)
     _check_flags(args)
     from readtheroom.engine.ros2.node import run_node as spin
+    from readtheroom.engine.ros2.settings import NodeConfig
     from readtheroom.engine.ros2.tuning import EngineFromParameters
 
     node_config = NodeConfig(
