@@ -94,7 +94,8 @@ def test_typed_decisions_and_ros4hri_engagement_reach_a_subscriber(
 
     replay = replay_into_node(
         bag, ros_isolated, PeopleEngine, depth_topic="", image_topic="", fps=FPS,
-        listen=listen, wait_for=lambda: len(got["status"]) >= 3 and len(got["decisions"]) >= 3,
+        listen=listen, wait_for=lambda: len(got["status"]) >= 3 and len(got["decisions"]) >= 3
+        and bool(got["p1"]) and got["p1"][-1].level == EngagementLevel.DISENGAGED,
     )  # fmt: skip
     t0_s = replay["t0_s"]
     decisions = got["decisions"]
