@@ -125,6 +125,10 @@ def test_bad_parameter_values_are_one_line_errors(make_node: Any) -> None:
         make_node("-p", "eta:=1.5")
     with pytest.raises(ConfigError, match=r"detector nowhere.skops: no such file"):
         make_node("-p", "detector:=nowhere.skops")
+    with pytest.raises(ConfigError, match=r"-p detector:=: .*Couldn't parse parameter override"):
+        make_node("-p", "detector:=")  # not even YAML: rcl refuses it at init
+    with pytest.raises(ConfigError, match=r"^no detector: pass --detector FILE or -p detector"):
+        make_node("-p", "detector:=''")
 
 
 def test_safe_parameters_change_while_the_node_runs(make_node: Any) -> None:

@@ -60,6 +60,7 @@ rclpy = import_rclpy()
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
 from geometry_msgs.msg import Twist as TwistMsg  # noqa: E402
 from rcl_interfaces.msg import SetParametersResult  # noqa: E402  (after the rclpy check)
+from rclpy._rclpy_pybind11 import RCLError  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import (  # noqa: E402
@@ -142,7 +143,14 @@ def init_context(domain_id: int | None = None, ros_args: Sequence[str] | None = 
     if options is not None:
         kwargs["signal_handler_options"] = options.NO
     args = None if ros_args is None else ["readtheroom", *ros_args]
-    rclpy.init(args=args, context=context, domain_id=domain_id, **kwargs)
+    try:
+        rclpy.init(args=args, context=context, domain_id=domain_id, **kwargs)
+    except RCLError as err:  # a malformed -p / -r / --params-file: rcl's parser says why
+        why = str(err).split(", at ")[0]
+        raise ConfigError(
+            f"{' '.join(ros_args or ())}: {why}; use -p name:=value, -r from:=to, "
+            "--params-file FILE"
+        ) from err
     return context
 
 

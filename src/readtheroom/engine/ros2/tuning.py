@@ -39,6 +39,8 @@ RETUNABLE = frozenset({"temperature", "eta", *(f"trigger.{n}" for n in TRIGGER_R
 def _check_detector(text: str) -> None:
     from readtheroom.stage1 import DETECTORS
 
+    if not text:
+        raise ConfigError("no detector: pass --detector FILE or -p detector:=FILE (or a name)")
     if Path(text).is_file() or text in DETECTORS.names():
         return
     raise ConfigError(
