@@ -17,7 +17,16 @@ from tests.test_ros2_node import (  # noqa: F401  (ros_isolated: the fixture)
     spin_until,
 )
 
-from readtheroom.records import Action, Decision, Frame, FramePeople, Intent, PersonObservation
+from readtheroom.records import (
+    Action,
+    Decision,
+    Frame,
+    FramePeople,
+    Intent,
+    PersonObservation,
+    PreambleEvent,
+    TriggerKind,
+)
 
 try:
     import hri_msgs.msg  # noqa: F401
@@ -48,11 +57,17 @@ class PeopleEngine:
     def __init__(self, fps: float) -> None:
         self.n = 0
         self.latest_people: FramePeople | None = None
+        self.events: list[PreambleEvent] = []  # the Engine's record of Stage I events
 
     def process_frame(self, frame: Frame) -> list[Decision]:
         self.n += 1
         self.latest_people = FramePeople(frame.index, frame.t_s, people=(_person(1), _person(2)))
         if self.n == 2:
+            self.events.append(
+                PreambleEvent(
+                    "e1", 1, TriggerKind.GAZE, frame.t_s - 2.0, frame.t_s, frame.t_s, 0.9, 1.1
+                )
+            )
             return [
                 Decision(frame.t_s, 1, Action.APPROACH, "waved", "e1", Intent.INTERACT, 0.2, 1.5)
             ]
@@ -74,7 +89,7 @@ def test_typed_decisions_and_ros4hri_engagement_reach_a_subscriber(
     ros_isolated: int,  # noqa: F811
 ) -> None:
     from hri_msgs.msg import EngagementLevel, IdsList
-    from readtheroom_msgs.msg import CallStatus
+    from readtheroom_msgs.msg import CallStatus, Trigger
     from readtheroom_msgs.msg import Decision as DecisionMsg
     from tests.test_ros2_node import make_bag
 
@@ -85,6 +100,7 @@ def test_typed_decisions_and_ros4hri_engagement_reach_a_subscriber(
         for key, msg_type, topic in (
             ("decisions", DecisionMsg, "/readtheroom/decisions"),
             ("status", CallStatus, "/readtheroom/call_status"),
+            ("triggers", Trigger, "/readtheroom/triggers"),
             ("p1", EngagementLevel, "/humans/persons/p1/engagement_status"),
             ("p2", EngagementLevel, "/humans/persons/p2/engagement_status"),
             ("tracked", IdsList, "/humans/persons/tracked"),
@@ -95,7 +111,8 @@ def test_typed_decisions_and_ros4hri_engagement_reach_a_subscriber(
     replay = replay_into_node(
         bag, ros_isolated, PeopleEngine, depth_topic="", image_topic="", fps=FPS,
         listen=listen, wait_for=lambda: len(got["status"]) >= 3 and len(got["decisions"]) >= 3
-        and bool(got["p1"]) and got["p1"][-1].level == EngagementLevel.DISENGAGED,
+        and bool(got["p1"]) and got["p1"][-1].level == EngagementLevel.DISENGAGED
+        and bool(got["triggers"]),
     )  # fmt: skip
     t0_s = replay["t0_s"]
     decisions = got["decisions"]
@@ -116,6 +133,11 @@ def test_typed_decisions_and_ros4hri_engagement_reach_a_subscriber(
         CallStatus.ANSWERED,
     ]
     assert got["status"][1].error.startswith("fallback: Stage II failed")
+    (trigger,) = got["triggers"]  # sent once, though the engine keeps it
+    assert (trigger.event_id, trigger.track_id, trigger.kind) == ("e1", 1, Trigger.KIND_GAZE)
+    assert trigger.score == pytest.approx(0.9) and trigger.distance_m == pytest.approx(1.1)
+    end = trigger.window_end.sec + trigger.window_end.nanosec * 1e-9
+    assert end == pytest.approx(stamp, abs=1e-6)  # the window ends at the decision's frame
 
     # Approach -> ENGAGING, Leave -> DISENGAGED, Probe -> UNKNOWN (docs/ros2.md), sent on
     # each decision and again with every frame (the first ones may precede discovery).

@@ -292,7 +292,7 @@ class ReadTheRoomNode:
             else None
         )
         self._typed: TypedOutputs | None = None
-        if cfg.typed_decision_topic or cfg.call_status_topic or cfg.hri_topics:
+        if cfg.typed_decision_topic or cfg.call_status_topic or cfg.trigger_topic or cfg.hri_topics:
             types = typed_messages()
             if types is not None:
                 self._typed = TypedOutputs(
@@ -301,6 +301,7 @@ class ReadTheRoomNode:
                     self._drop,
                     decision_topic=cfg.typed_decision_topic,
                     call_status_topic=cfg.call_status_topic,
+                    trigger_topic=cfg.trigger_topic,
                     hri=cfg.hri_topics,
                 )
         self._zed: LiveZedPose | None = None
@@ -392,6 +393,10 @@ class ReadTheRoomNode:
         assert self._engine is not None
         self._publish(self._engine.process_frame(frame))
         self.stats.frames_processed += 1
+        if self._typed is not None:
+            self._typed.publish_triggers(
+                getattr(self._engine, "events", None), self._clock.t0_s or 0.0
+            )
         people = getattr(self._engine, "latest_people", None)
         if self._typed is not None and people is not None:
             tracks = [p.track_id for p in people.people]

@@ -12,6 +12,7 @@
     image_topic: "/readtheroom/annotated"  # annotated rgb8 Image; '' for none
     typed_decision_topic: "/readtheroom/decisions"  # decisions as readtheroom_msgs/Decision; '' for none
     call_status_topic: "/readtheroom/call_status"  # Stage II outcomes as readtheroom_msgs/CallStatus; '' for none
+    trigger_topic: "/readtheroom/triggers"  # Stage I events as readtheroom_msgs/Trigger; '' for none
     hri_topics: true  # publish ROS4HRI /humans/persons/... (hri_msgs)
     zed_topic: ""  # zed_msgs/ObjectsStamped skeletons to use instead of pose on the images (the ZED wrapper's: /zed/zed_node/body_trk/skeletons); '' for none
     fps: 0.0  # camera rate; 0 measures it from the first 8 stamps

@@ -34,6 +34,7 @@ DEFAULT_DECISION_TOPIC = "/readtheroom/decision"
 DEFAULT_IMAGE_TOPIC = "/readtheroom/annotated"
 DEFAULT_TYPED_DECISION_TOPIC = "/readtheroom/decisions"
 DEFAULT_CALL_STATUS_TOPIC = "/readtheroom/call_status"
+DEFAULT_TRIGGER_TOPIC = "/readtheroom/triggers"
 #: The ZED wrapper's body tracking topic (zed_msgs/ObjectsStamped), for zed_topic.
 ZED_SKELETONS_TOPIC = "/zed/zed_node/body_trk/skeletons"
 NODE_NAME = "readtheroom"
@@ -62,6 +63,7 @@ class NodeConfig:
     image_topic: str = DEFAULT_IMAGE_TOPIC
     typed_decision_topic: str = DEFAULT_TYPED_DECISION_TOPIC
     call_status_topic: str = DEFAULT_CALL_STATUS_TOPIC
+    trigger_topic: str = DEFAULT_TRIGGER_TOPIC
     hri_topics: bool = True
     zed_topic: str = ""
     fps: float | None = None
@@ -139,6 +141,11 @@ NODE_PARAMS: tuple[ParamSpec, ...] = (
         _NODE.call_status_topic,
         "Stage II outcomes as readtheroom_msgs/CallStatus; '' for none",
     ),
+    _spec(
+        "trigger_topic",
+        _NODE.trigger_topic,
+        "Stage I events as readtheroom_msgs/Trigger; '' for none",
+    ),
     _spec("hri_topics", True, "publish ROS4HRI /humans/persons/... (hri_msgs)"),
     _spec(
         "zed_topic",
@@ -180,6 +187,7 @@ def node_config_from(values: Mapping[str, Any], base: NodeConfig | None = None) 
         image_topic=values["image_topic"],
         typed_decision_topic=values["typed_decision_topic"],
         call_status_topic=values["call_status_topic"],
+        trigger_topic=values["trigger_topic"],
         hri_topics=bool(values["hri_topics"]),
         zed_topic=values["zed_topic"],
         fps=values["fps"] or None,
@@ -210,6 +218,7 @@ def node_values(config: NodeConfig) -> dict[str, Scalar]:
         "image_topic": config.image_topic,
         "typed_decision_topic": config.typed_decision_topic,
         "call_status_topic": config.call_status_topic,
+        "trigger_topic": config.trigger_topic,
         "hri_topics": config.hri_topics,
         "zed_topic": config.zed_topic,
         "fps": config.fps or 0.0,

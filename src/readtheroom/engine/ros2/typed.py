@@ -19,7 +19,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from readtheroom.records import Action, Decision, Intent
+from readtheroom.records import Action, Decision, Intent, PreambleEvent
 
 logger = logging.getLogger(__name__)
 
@@ -32,6 +32,7 @@ class TypedMessages:
 
     Decision: Any
     CallStatus: Any
+    Trigger: Any
     EngagementLevel: Any
     IdsList: Any
 
@@ -40,7 +41,7 @@ def typed_messages() -> TypedMessages | None:
     """The generated classes, or None (with the reason logged) when msgs/ is not built."""
     try:
         from hri_msgs.msg import EngagementLevel, IdsList
-        from readtheroom_msgs.msg import CallStatus
+        from readtheroom_msgs.msg import CallStatus, Trigger
         from readtheroom_msgs.msg import Decision as DecisionMsg
     except ImportError as err:
         logger.warning(
@@ -48,7 +49,7 @@ def typed_messages() -> TypedMessages | None:
             err,
         )
         return None
-    return TypedMessages(DecisionMsg, CallStatus, EngagementLevel, IdsList)
+    return TypedMessages(DecisionMsg, CallStatus, Trigger, EngagementLevel, IdsList)
 
 
 def ros_time(t_s: float) -> Any:
@@ -105,6 +106,21 @@ def call_status_message(types: TypedMessages, decision: Decision, t0_s: float) -
     return msg
 
 
+def trigger_message(types: TypedMessages, event: PreambleEvent, t0_s: float) -> Any:
+    """readtheroom_msgs/Trigger; its stamp is the trigger time on the camera's clock."""
+    msg = types.Trigger(
+        event_id=event.event_id,
+        track_id=event.track_id,
+        kind=event.kind.value,
+        window_start=ros_time(t0_s + event.t_start_s),
+        window_end=ros_time(t0_s + event.t_end_s),
+        score=float(event.score),
+        distance_m=float(event.distance_m),
+    )
+    msg.header.stamp = ros_time(t0_s + event.t_trigger_s)
+    return msg
+
+
 def engagement_message(types: TypedMessages, action: Action, stamp_s: float) -> Any:
     """hri_msgs/EngagementLevel for a person whose latest decision is ``action``."""
     msg = types.EngagementLevel(level=getattr(types.EngagementLevel, _ENGAGEMENT[action]))
@@ -137,6 +153,7 @@ class TypedOutputs:
         *,
         decision_topic: str,
         call_status_topic: str,
+        trigger_topic: str = "",
         hri: bool,
         frame_id: str = "",
     ) -> None:
@@ -147,6 +164,8 @@ class TypedOutputs:
         self._status = (
             create(types.CallStatus, call_status_topic, 100) if call_status_topic else None
         )
+        self._trigger = create(types.Trigger, trigger_topic, 100) if trigger_topic else None
+        self._last_event: str | None = None
         self._hri = hri
         self._tracked = create(types.IdsList, "/humans/persons/tracked", 10) if hri else None
         self._engagement: dict[int, tuple[Any, float]] = {}  # track -> (publisher, last t_s)
@@ -163,6 +182,20 @@ class TypedOutputs:
             self._action[decision.track_id] = decision.action
             pub = self._person(decision.track_id, decision.t_s)
             pub.publish(engagement_message(types, decision.action, t0_s + decision.t_s))
+
+    def publish_triggers(self, events: Any, t0_s: float) -> None:
+        """The Stage I events not sent yet: ``events`` is the engine's (bounded, oldest
+        first) record of them; the ones after the last sent go out."""
+        if self._trigger is None or not events:
+            return
+        new: list[PreambleEvent] = []
+        for event in reversed(events):
+            if event.event_id == self._last_event:
+                break
+            new.append(event)
+        for event in reversed(new):
+            self._trigger.publish(trigger_message(self.types, event, t0_s))
+        self._last_event = events[-1].event_id
 
     def publish_tracked(self, track_ids: list[int], t_s: float, t0_s: float) -> None:
         """The frame's persons on /humans/persons/tracked, and each one's engagement
