@@ -107,13 +107,6 @@ def test_left_girl_head_turn_moves_yaw_proxy(girls: pd.DataFrame) -> None:
     assert shift > 3 * np.nanstd(frontal)
 
 
-@pytest.mark.xfail(
-    reason="known, not fixed: with the packages a fresh install takes today (numpy 2.4, "
-    "scikit-learn 1.9, opencv 5.1; mediapipe 0.10.14 pinned) this fails at a2549f4 too: "
-    "mediapipe gives the woman a second, overlapping skeleton in frames 20-36, which "
-    "_drop_duplicates keeps, so a 14-frame second track is born (session 4 closing note)",
-    strict=False,
-)
 def test_woman_one_track_no_large_yaw_change(woman: pd.DataFrame) -> None:
     tracks = _tracks(woman, min_frames=10)
     assert len(tracks) == 1, f"expected 1 track, got {sorted(tracks)}"

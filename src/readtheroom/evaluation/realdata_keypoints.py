@@ -77,8 +77,15 @@ class ResizedVideo:
 
 
 def cache_path(video: Path, size: str, backend: str, cache_dir: Path) -> Path:
+    """The cache file of ``video`` at ``size``: its name carries the clip's byte length
+    and modification time and the backend's ``revision`` (a fixed backend re-runs)."""
+    from readtheroom.perception.base import POSE_BACKENDS
+
     st = video.stat()
-    return cache_dir / f"{video.stem}.{size}.{backend}.{st.st_size}-{int(st.st_mtime)}.parquet"
+    rev = getattr(POSE_BACKENDS.factory(backend), "revision", 1)
+    return (
+        cache_dir / f"{video.stem}.{size}.{backend}-r{rev}.{st.st_size}-{int(st.st_mtime)}.parquet"
+    )
 
 
 def clip_keypoints(

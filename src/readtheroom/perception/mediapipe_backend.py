@@ -53,6 +53,8 @@ _MAX_STEP = 0.08  # largest window move per frame, as a fraction of its side
 _HYSTERESIS = 0.12  # the window moves only once it is this far (fraction of side) off
 _MIN_IOU_STEP = 0.3  # a follower's skeleton overlapping its last one less than this is lost
 _COOLDOWN = 30  # frames a face with no body found is not tried again
+_SAME_EXTENT_IOU = 0.6  # two skeletons overlapping this much are one person...
+_SAME_HEAD_IOU = 0.5  # ...and so are two heads overlapping this much
 
 
 @dataclass
@@ -97,6 +99,9 @@ class MediaPipeBackend:
     """
 
     name = "mediapipe"
+    # Bumped whenever the same frames would give other keypoints (caches of real-clip
+    # keypoints key on it: evaluation.realdata_keypoints). 2: one follower per head.
+    revision = 2
 
     def __init__(self, options: MediaPipeOptions | None = None) -> None:
         o = options or MediaPipeOptions()
@@ -169,11 +174,12 @@ class MediaPipeBackend:
             for job in [self._pool.submit(self._follow, f, rgb, t_ms) for f in new]:
                 job.result()
             for f in new:
-                if f.xy_px is not None:
+                # A face BlazePose finds no body for (a poster, a head at the image
+                # edge), or a spurious face whose large window finds a person already
+                # followed: do not pay for a new landmarker on it at every detection.
+                if f.xy_px is not None and not any(_same_person(f, k) for k in self._followers):
                     self._followers.append(f)
                 else:
-                    # A face BlazePose finds no body for (a poster, a head at the image
-                    # edge): do not pay for a new landmarker on it at every detection.
                     f.landmarker.close()
                     self._cooldown.append((_face_box(f.face), self._frames_seen + _COOLDOWN))
         self._drop_duplicates()
@@ -280,11 +286,7 @@ class MediaPipeBackend:
         """Two followers that have locked on the same person: keep the older one."""
         keep: list[_Follower] = []
         for f in self._followers:
-            if f.xy_px is not None and any(
-                k.xy_px is not None
-                and float(iou_matrix(_extent(f.xy_px), _extent(k.xy_px))[0, 0]) > 0.6
-                for k in keep
-            ):
+            if any(_same_person(f, k) for k in keep):
                 f.landmarker.close()
                 continue
             keep.append(f)
@@ -365,6 +367,21 @@ def _face_box(face: tuple[float, float, float]) -> npt.NDArray[np.float64]:
 def _extent(xy: FloatArray | None) -> npt.NDArray[np.float64]:
     assert xy is not None
     return np.array([*xy.min(axis=0), *xy.max(axis=0)], dtype=np.float64)
+
+
+def _same_person(a: _Follower, b: _Follower) -> bool:
+    """Whether two followers' skeletons on this frame are one person.
+
+    The whole-skeleton extent alone misses it: BlazePose extrapolates the legs of a
+    person cut by the frame's edge, and two followers extrapolate them differently (on
+    woman_frontal.mp4 at 640x360 a second follower's skeleton has the same head, IoU
+    0.94, and a whole-body IoU of 0.57), so the head boxes are compared too.
+    """
+    if a.xy_px is None or b.xy_px is None:
+        return False
+    if float(iou_matrix(_extent(a.xy_px), _extent(b.xy_px))[0, 0]) > _SAME_EXTENT_IOU:
+        return True
+    return float(iou_matrix(_head_box(a), _head_box(b))[0, 0]) > _SAME_HEAD_IOU
 
 
 def _head_box(f: _Follower) -> npt.NDArray[np.float64]:
