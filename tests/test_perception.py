@@ -321,3 +321,34 @@ def test_crop_window_pads_outside_the_image() -> None:
     centre = moved[:2] + moved[2] / 2
     np.testing.assert_allclose(centre, [58.0, 50.0])  # 8% of the side per frame, x only
     assert moved[2] == pytest.approx(100.0 * np.exp(-0.08))
+
+
+def _skeleton(head_x: float, feet: tuple[float, float]) -> np.ndarray:
+    """33 BlazePose landmarks: the 11 face points around ``head_x``, the rest spread
+    from the shoulders down to the extrapolated ``feet`` (x of the two lowest points)."""
+    xy = np.zeros((33, 2), np.float32)
+    xy[:11] = np.column_stack((head_x + np.linspace(-20, 20, 11), np.linspace(90, 110, 11)))
+    xy[11:31] = np.column_stack(
+        (np.linspace(head_x - 60, head_x + 60, 20), np.linspace(150, 600, 20))
+    )
+    xy[31:] = [[feet[0], 760], [feet[1], 770]]
+    return xy
+
+
+def test_two_followers_on_one_head_are_one_person() -> None:
+    """woman_frontal.mp4 at 640x360: a spurious face's window found the woman already
+    followed; the two skeletons shared the head (IoU 0.94) but extrapolated the legs
+    below the frame differently (whole-body IoU 0.57), and a second track was born."""
+    pytest.importorskip("mediapipe")
+    from readtheroom.perception.mediapipe_backend import _extent, _Follower, _same_person
+    from readtheroom.perception.tracking import iou_matrix
+
+    window = np.zeros(3)
+    old = _Follower(landmarker=None, window=window, xy_px=_skeleton(220.0, (110.0, 300.0)))
+    dup = _Follower(landmarker=None, window=window, xy_px=_skeleton(222.0, (360.0, 380.0)))
+    assert float(iou_matrix(_extent(old.xy_px), _extent(dup.xy_px))[0, 0]) < 0.6
+    assert _same_person(old, dup) and _same_person(dup, old)
+    # a second person beside her (heads a head-width apart) is not merged
+    other = _Follower(landmarker=None, window=window, xy_px=_skeleton(300.0, (200.0, 380.0)))
+    assert not _same_person(old, other)
+    assert not _same_person(old, _Follower(landmarker=None, window=window))  # no skeleton

@@ -18,7 +18,9 @@ import pandas as pd
 import pytest
 
 from readtheroom.evaluation.realdata import ClipResult, labels_by_clip, read_labels, score_clip
-from readtheroom.evaluation.realdata_keypoints import clip_keypoints
+from readtheroom.evaluation.realdata_keypoints import ResizedVideo, cache_path, clip_keypoints
+from readtheroom.formats import read_keypoints, write_keypoints
+from readtheroom.perception import extract_keypoints
 from readtheroom.stage1 import GateConfig, GazeShiftDetector, load_detector, train_detector
 
 pytestmark = [pytest.mark.realdata, pytest.mark.slow]
@@ -40,6 +42,29 @@ def real_keypoints(
 ) -> dict[tuple[str, str], pd.DataFrame]:
     cache = Path(request.config.cache.mkdir("stage1_realdata"))
     return {(c, s): clip_keypoints(realdata / c, s, cache) for c, s in sorted(CLIPS)}
+
+
+# webcam_man_turns.avi at its native 640x480, only from 12 s to 19.7 s: its two yaw turns
+# toward the camera and the turns away around them (the whole 28 s clip costs minutes of
+# pose estimation; this part about a quarter of that).
+WEBCAM = "webcam_man_turns.avi"
+WEBCAM_S = (12.0, 19.7)
+
+
+@pytest.fixture(scope="session")
+def webcam_turns(realdata: Path, request: pytest.FixtureRequest) -> pd.DataFrame:
+    cache = Path(request.config.cache.mkdir("stage1_realdata"))
+    part = f"native_{WEBCAM_S[0]:g}-{WEBCAM_S[1]:g}s"
+    cached = cache_path(realdata / WEBCAM, part, "mediapipe", cache)
+    if not cached.is_file():
+        df = extract_keypoints(
+            ResizedVideo(realdata / WEBCAM, None),
+            "mediapipe",
+            start_s=WEBCAM_S[0],
+            end_s=WEBCAM_S[1],
+        )
+        write_keypoints(cached, df)
+    return read_keypoints(cached)
 
 
 @pytest.fixture(scope="session")
@@ -71,6 +96,39 @@ def test_geometric_hits_the_left_girls_turn_and_nothing_else(
     assert res.false_alarms == 0, [e.event.t_trigger_s for e in res.events]
     # the right girl's slow return from about 16 deg (10 deg/s) is missed: docs/stage1.md
     assert [lab.person for lab in res.missed] == ["right girl"]
+
+
+def test_geometric_hits_both_webcam_yaw_turns_at_native_size(
+    realdata: Path, webcam_turns: pd.DataFrame
+) -> None:
+    labels = [
+        lab
+        for lab in labels_by_clip(read_labels(realdata / "labels.csv"))[WEBCAM]
+        if lab.t_start_s < WEBCAM_S[1]
+    ]
+    res = score_clip(
+        webcam_turns,
+        labels,
+        load_detector("geometric"),
+        GateConfig(),
+        clip=WEBCAM,
+        size="native",
+        detector_name="geometric",
+    )
+    assert (res.width_px, res.height_px) == (640, 480)
+    # 15.2-15.7 s and 17.2-17.7 s; the turns away (13.7-14.1 s, 16.2-16.4 s) and the
+    # look down (from 18.4 s) between and after them fire nothing
+    assert (res.turns, res.hits) == (2, 2), [(e.event.t_trigger_s, e.outcome) for e in res.events]
+    assert res.false_alarms == 0 and res.other_events == 0
+
+
+def test_woman_frontal_is_one_person_at_native_size(
+    real_keypoints: dict[tuple[str, str], pd.DataFrame],
+) -> None:
+    # a spurious face once gave her a second follower and a second track (the
+    # mediapipe backend's _same_person); every track would be scored on its own
+    kp = real_keypoints[("woman_frontal.mp4", "native")]
+    assert kp["track_id"].nunique() == 1
 
 
 @pytest.mark.parametrize("clip", ["woman_frontal.mp4", "couple_head_tilts.gif"])
