@@ -138,3 +138,17 @@ def test_cli_bad_input_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture
         ]
     )
     assert code == 2 and "use 'native' or WIDTHxHEIGHT" in capsys.readouterr().err
+
+
+def test_keypoint_cache_names_carry_the_backend_revision(tmp_path: Path) -> None:
+    """Keypoints cached before a backend fix are not reused after it."""
+    from readtheroom.evaluation.realdata_keypoints import cache_path
+    from readtheroom.perception.mediapipe_backend import MediaPipeBackend
+
+    clip = tmp_path / "clip.mp4"
+    clip.write_bytes(b"x" * 10)
+    name = cache_path(clip, "native", "mediapipe", tmp_path).name
+    assert name.startswith(f"clip.native.mediapipe-r{MediaPipeBackend.revision}.10-")
+    assert MediaPipeBackend.revision >= 2  # 2: one follower per head
+    # a backend without a revision counts as revision 1
+    assert ".precomputed-r1." in cache_path(clip, "640x360", "precomputed", tmp_path).name
