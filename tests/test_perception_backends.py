@@ -8,7 +8,6 @@ recordings typestore and round-tripped through CDR, as they come out of a bag.
 
 from __future__ import annotations
 
-import dataclasses
 import importlib.util
 import sys
 from types import SimpleNamespace
@@ -18,12 +17,15 @@ import numpy as np
 import pytest
 
 from readtheroom.errors import ConfigError, MissingExtraError, PerceptionError
-from readtheroom.options import OptionSpec, PluginOptions, option_specs
 from readtheroom.perception import POSE_BACKENDS, ByteTracker, PoseBackend, create_backend
 from readtheroom.perception.rtmlib_backend import people_from_rtmlib
 from readtheroom.perception.ultralytics_backend import people_from_ultralytics
 from readtheroom.perception.zed_backend import ZED_TO_COCO, people_from_zed
 from readtheroom.records import KP, Frame, FramePeople
+from registry_contract import (
+    check_declares_its_name_and_options_once,
+    check_options_are_refused_in_one_line,
+)
 
 # -- rtmlib ----------------------------------------------------------------------------
 
@@ -285,43 +287,14 @@ def test_zed_backend_serves_the_message_nearest_in_time() -> None:
 REGISTERED = POSE_BACKENDS.names()
 
 
-def _bad_values(spec: OptionSpec) -> list[Any]:
-    bad: list[Any] = []
-    if spec.choices:
-        bad.append(f"not-{spec.choices[0]}")
-    if spec.min is not None:
-        bad.append(spec.min - 1)
-    if spec.max is not None:
-        bad.append(spec.max + 1)
-    if spec.kind in (int, float):
-        bad.append("three")
-    return bad
-
-
 @pytest.mark.parametrize("name", REGISTERED)
 def test_contract_declares_its_name_and_options_once(name: str) -> None:
-    plugin = POSE_BACKENDS.plugin(name)
-    assert plugin.factory.name == name  # type: ignore[attr-defined]
-    assert plugin.options is not None and issubclass(plugin.options, PluginOptions)
-    defaults = plugin.options()
-    with pytest.raises(dataclasses.FrozenInstanceError):
-        setattr(defaults, dataclasses.fields(defaults)[0].name, None)
-    assert all(spec.help for spec in option_specs(plugin.options)), "every option needs a help"
+    check_declares_its_name_and_options_once(POSE_BACKENDS, name)
 
 
 @pytest.mark.parametrize("name", REGISTERED)
 def test_contract_options_are_checked_with_one_line_naming_them(name: str) -> None:
-    with pytest.raises(
-        ConfigError, match=rf"{name}.*bad option.*'no_such_option'.*its options are"
-    ):
-        create_backend(name, no_such_option=1)
-    options = POSE_BACKENDS.plugin(name).options
-    assert options is not None
-    for spec in option_specs(options):
-        for value in _bad_values(spec):
-            with pytest.raises(ConfigError, match=rf"'{name}': option {spec.name}=") as err:
-                create_backend(name, **{spec.name: value})
-            assert "\n" not in str(err.value)
+    check_options_are_refused_in_one_line(POSE_BACKENDS, name, create_backend)
 
 
 @pytest.mark.parametrize("name", REGISTERED)

@@ -4,7 +4,6 @@ server (real HTTP on 127.0.0.1), through the Reasoner, the cache and the parsers
 from __future__ import annotations
 
 import base64
-import dataclasses
 import json
 import logging
 from collections.abc import Iterator
@@ -14,7 +13,7 @@ from typing import Any
 import pytest
 
 from readtheroom.errors import BackendError, ConfigError, StageTwoError
-from readtheroom.options import OptionSpec, PluginOptions, option_specs
+from readtheroom.options import option_specs
 from readtheroom.records import Action, Clip, Intent, ReasoningStatus
 from readtheroom.stage2 import (
     VLM_BACKENDS,
@@ -27,6 +26,10 @@ from readtheroom.stage2 import (
 )
 from readtheroom.stage2.testing.loopback import FakeVLMServer, Fault
 from readtheroom.stage2.testing.tracks import synthetic_event, synthetic_frames, synthetic_track
+from registry_contract import (
+    check_declares_its_name_and_options_once,
+    check_options_are_refused_in_one_line,
+)
 
 SECRET = "sk-test-SECRET-4f7c1e"
 FAST = {"retry_initial_delay_s": 0.01}
@@ -458,45 +461,14 @@ def _offline(name: str, server: FakeVLMServer, cache: ResponseCache) -> dict[str
     return {}
 
 
-def _bad_values(spec: OptionSpec) -> list[Any]:
-    """Values each option must refuse, from what it declares it accepts."""
-    bad: list[Any] = []
-    if spec.choices:
-        bad.append(f"not-{spec.choices[0]}")
-    if spec.min is not None:
-        bad.append(spec.min - 1)
-    if spec.max is not None:
-        bad.append(spec.max + 1)
-    if spec.kind in (int, float):
-        bad.append("three")
-    return bad
-
-
 @pytest.mark.parametrize("name", REGISTERED)
 def test_contract_declares_its_name_and_options_once(name: str) -> None:
-    plugin = VLM_BACKENDS.plugin(name)
-    assert plugin.factory.name == name  # type: ignore[attr-defined]
-    assert plugin.options is not None and issubclass(plugin.options, PluginOptions)
-    defaults = plugin.options()
-    assert dataclasses.is_dataclass(defaults)
-    with pytest.raises(dataclasses.FrozenInstanceError):
-        setattr(defaults, dataclasses.fields(defaults)[0].name, None)
-    assert all(spec.help for spec in option_specs(plugin.options)), "every option needs a help"
+    check_declares_its_name_and_options_once(VLM_BACKENDS, name)
 
 
 @pytest.mark.parametrize("name", REGISTERED)
 def test_contract_options_are_checked_with_one_line_naming_them(name: str) -> None:
-    with pytest.raises(
-        ConfigError, match=rf"{name}.*bad option.*'no_such_option'.*its options are"
-    ):
-        VLM_BACKENDS.options(name, no_such_option=1)
-    options = VLM_BACKENDS.plugin(name).options
-    assert options is not None
-    for spec in option_specs(options):
-        for value in _bad_values(spec):
-            with pytest.raises(ConfigError, match=rf"'{name}': option {spec.name}=") as err:
-                VLM_BACKENDS.options(name, **{spec.name: value})
-            assert "\n" not in str(err.value)
+    check_options_are_refused_in_one_line(VLM_BACKENDS, name, VLM_BACKENDS.options)
 
 
 @pytest.mark.parametrize("name", REGISTERED)

@@ -101,11 +101,10 @@ def select_streams(
     audio_topic: str | None = None,
 ) -> Streams:
     """Choose the topic for each stream from ``topics`` (name -> message type)."""
+    overrides = {"rgb": rgb_topic, "depth": depth_topic, "twist": twist_topic, "audio": audio_topic}
     rgb, depth, twist, audio, audio_info, skeletons, notes = _choose(
-        where, topics, counts,
-        rgb_topic=rgb_topic, depth_topic=depth_topic, twist_topic=twist_topic,
-        audio_topic=audio_topic,
-    )  # fmt: skip
+        where, topics, counts, overrides
+    )
     if rgb is None:
         found = ", ".join(f"{t} ({ty})" for t, ty in sorted(topics.items())) or "no topics"
         raise RecordingError(
@@ -135,12 +134,12 @@ def _choose(
     where: str,
     topics: Mapping[str, str],
     counts: Mapping[str, int],
-    *,
-    rgb_topic: str | None = None,
-    depth_topic: str | None = None,
-    twist_topic: str | None = None,
-    audio_topic: str | None = None,
+    overrides: Mapping[str, str | None] | None = None,
 ) -> _Choice:
+    """Each stream's topic; ``overrides`` maps a role (rgb, depth, twist, audio) to the
+    topic the caller named for it."""
+    given = overrides or {}
+    rgb_topic = given.get("rgb")
     notes: list[str] = []
 
     def compressed_last(t: str) -> int:
@@ -148,7 +147,7 @@ def _choose(
 
     depth = _pick(
         "depth", where, topics, counts,
-        override=depth_topic,
+        override=given.get("depth"),
         defaults=(DEFAULT_DEPTH_TOPIC,),
         types=IMAGE_TYPES,
         keep=lambda t: _is_depthlike(t) and t != rgb_topic,
@@ -169,7 +168,7 @@ def _choose(
     )  # fmt: skip
     twist = _pick(
         "twist", where, topics, counts,
-        override=twist_topic,
+        override=given.get("twist"),
         defaults=(DEFAULT_TWIST_TOPIC,),
         types=TWIST_TYPES,
         keep=lambda t: True,
@@ -178,7 +177,7 @@ def _choose(
     )  # fmt: skip
     audio = _pick(
         "audio", where, topics, counts,
-        override=audio_topic,
+        override=given.get("audio"),
         defaults=(DEFAULT_AUDIO_TOPIC,),
         types=AUDIO_TYPES,
         keep=lambda t: True,

@@ -20,7 +20,7 @@ import os
 import sqlite3
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import astuple, dataclass
 from pathlib import Path
 
 from readtheroom.errors import StageTwoError
@@ -77,6 +77,19 @@ def sample_key(backend: str, model: str, options_key: str, seed: int, content: s
     """The key of one sample: :func:`request_key` with the seed among the options (the
     heuristic samples locally from it). No strategy in it: strategies share samples."""
     return request_key(backend, model, f"{options_key};seed={seed}", content)
+
+
+@dataclass(frozen=True, slots=True)
+class SampleOrigin:
+    """Which sample a stored row answers: the first columns of both ``replies`` and
+    ``failures``, in their order (rows are written with ``astuple``)."""
+
+    key: str
+    content: str
+    backend: str
+    model: str
+    purpose: str
+    sample_index: int
 
 
 @dataclass(frozen=True, slots=True)
@@ -150,13 +163,8 @@ class ResponseCache:
 
     def put(
         self,
-        key: str,
+        origin: SampleOrigin,
         *,
-        content: str,
-        backend: str,
-        model: str,
-        purpose: str,
-        sample_index: int,
         temperature: float,
         media_sha256: str,
         prompt: str,
@@ -173,12 +181,7 @@ class ResponseCache:
                 self._db.execute(
                     "INSERT OR REPLACE INTO replies VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)",
                     (
-                        key,
-                        content,
-                        backend,
-                        model,
-                        purpose,
-                        sample_index,
+                        *astuple(origin),
                         temperature,
                         media_sha256,
                         prompt,
@@ -196,22 +199,12 @@ class ResponseCache:
                 self._db.execute("ROLLBACK")
                 raise
 
-    def put_failure(
-        self,
-        key: str,
-        *,
-        content: str,
-        backend: str,
-        model: str,
-        purpose: str,
-        sample_index: int,
-        text: str,
-    ) -> None:
+    def put_failure(self, origin: SampleOrigin, *, text: str) -> None:
         """Record a reply that is no answer (empty, unreadable); :meth:`get` never serves it."""
         with self._lock:
             self._db.execute(
                 "INSERT INTO failures VALUES (?,?,?,?,?,?,?,?)",
-                (key, content, backend, model, purpose, sample_index, text, time.time()),
+                (*astuple(origin), text, time.time()),
             )
 
     def failures(self) -> int:

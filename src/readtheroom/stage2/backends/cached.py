@@ -16,7 +16,7 @@ from __future__ import annotations
 import dataclasses
 
 from readtheroom.stage2.backends.base import VLMBackend, VLMReply, VLMRequest
-from readtheroom.stage2.cache import ResponseCache, sample_key
+from readtheroom.stage2.cache import CachedReply, ResponseCache, SampleOrigin, sample_key
 from readtheroom.stage2.parsing import readable
 
 
@@ -52,22 +52,7 @@ class CachedBackend:
         if len(request.content_keys) != len(request.sample_indices):
             return await self.inner.generate(request)  # nothing to key on: pass through
         keys = [self.key(request, c) for c in request.content_keys]
-        replies: list[VLMReply | None] = []
-        for key in keys:
-            hit = self.cache.get(key)
-            replies.append(
-                None
-                if hit is None
-                else VLMReply(
-                    hit.text,
-                    hit.latency_s,
-                    hit.tokens_in,
-                    hit.tokens_out,
-                    hit.cost_usd,
-                    cached=True,
-                    structured=hit.structured,
-                )
-            )
+        replies = [served(self.cache.get(key)) for key in keys]
         missing = [j for j, r in enumerate(replies) if r is None]
         if missing:
             ask = dataclasses.replace(
@@ -78,34 +63,49 @@ class CachedBackend:
             fresh = await self.inner.generate(ask)
             for j, reply in zip(missing, fresh, strict=True):
                 replies[j] = reply
-                if reply.cached:
-                    continue
-                if not readable(request.purpose, reply.text):
-                    self.cache.put_failure(
-                        keys[j],
-                        content=request.content_keys[j],
-                        backend=self.name,
-                        model=self.model,
-                        purpose=request.purpose,
-                        sample_index=request.sample_indices[j],
-                        text=reply.text,
-                    )
-                else:
-                    self.cache.put(
-                        keys[j],
-                        content=request.content_keys[j],
-                        backend=self.name,
-                        model=self.model,
-                        purpose=request.purpose,
-                        sample_index=request.sample_indices[j],
-                        temperature=request.temperature,
-                        media_sha256=request.clip.media_sha256 if request.clip else "",
-                        prompt=request.prompt,
-                        text=reply.text,
-                        latency_s=reply.latency_s,
-                        tokens_in=reply.tokens_in,
-                        tokens_out=reply.tokens_out,
-                        cost_usd=reply.cost_usd,
-                        structured=reply.structured,
-                    )
+                if not reply.cached:
+                    self._store(request, keys[j], j, reply)
         return [r for r in replies if r is not None]
+
+    def _store(self, request: VLMRequest, key: str, j: int, reply: VLMReply) -> None:
+        """Keep sample ``j``'s fresh reply: as an answer if its parser reads it, else as a
+        failure that is asked again next time."""
+        origin = SampleOrigin(
+            key,
+            content=request.content_keys[j],
+            backend=self.name,
+            model=self.model,
+            purpose=request.purpose,
+            sample_index=request.sample_indices[j],
+        )
+        if not readable(request.purpose, reply.text):
+            self.cache.put_failure(origin, text=reply.text)
+            return
+        self.cache.put(
+            origin,
+            temperature=request.temperature,
+            media_sha256=request.clip.media_sha256 if request.clip else "",
+            prompt=request.prompt,
+            text=reply.text,
+            latency_s=reply.latency_s,
+            tokens_in=reply.tokens_in,
+            tokens_out=reply.tokens_out,
+            cost_usd=reply.cost_usd,
+            structured=reply.structured,
+        )
+
+
+def served(hit: CachedReply | None) -> VLMReply | None:
+    """A stored answer as the reply a backend gives, marked ``cached`` (None for a miss);
+    the one lookup result both this wrapper and ``replay`` serve."""
+    if hit is None:
+        return None
+    return VLMReply(
+        hit.text,
+        hit.latency_s,
+        hit.tokens_in,
+        hit.tokens_out,
+        hit.cost_usd,
+        cached=True,
+        structured=hit.structured,
+    )

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from readtheroom.errors import ConfigError, StageTwoError
 from readtheroom.options import PluginOptions, option
 from readtheroom.stage2.backends.base import VLM_BACKENDS, VLMReply, VLMRequest
+from readtheroom.stage2.backends.cached import served
 from readtheroom.stage2.cache import ResponseCache
 
 
@@ -47,22 +48,12 @@ class ReplayBackend:
     async def generate(self, request: VLMRequest) -> list[VLMReply]:
         out = []
         for index, key in zip(request.sample_indices, request.content_keys, strict=True):
-            hit = self.cache.find(key, self.source_model)
-            if hit is None:
+            reply = served(self.cache.find(key, self.source_model))
+            if reply is None:
                 raise StageTwoError(
                     f"replay: no cached reply for event {request.event_id} "
                     f"({request.purpose}, sample {index}) in {self.cache.path}; "
                     "run once with a real backend (--vlm gemini|openai|heuristic) first"
                 )
-            out.append(
-                VLMReply(
-                    hit.text,
-                    hit.latency_s,
-                    hit.tokens_in,
-                    hit.tokens_out,
-                    hit.cost_usd,
-                    cached=True,
-                    structured=hit.structured,
-                )
-            )
+            out.append(reply)
         return out
