@@ -59,13 +59,15 @@ def _pick(
     topics: Mapping[str, str],
     counts: Mapping[str, int],
     *,
-    override: str | None,
-    defaults: tuple[str, ...],
     types: tuple[str, ...],
-    keep: Callable[[str], bool],
-    rank: Callable[[str], tuple[int, ...]],
     notes: list[str],
+    override: str | None = None,
+    defaults: tuple[str, ...] = (),
+    keep: Callable[[str], bool] = lambda t: True,
+    rank: Callable[[str], tuple[int, ...]] = lambda t: (),
 ) -> str | None:
+    """The topic for ``role``: ``override``, else the first default present, else the
+    best-ranked topic of a fitting type that ``keep`` accepts (ambiguity goes to ``notes``)."""
     if override is not None:
         if topics.get(override) in types:
             return override
@@ -171,17 +173,12 @@ def _choose(
         override=given.get("twist"),
         defaults=(DEFAULT_TWIST_TOPIC,),
         types=TWIST_TYPES,
-        keep=lambda t: True,
         rank=lambda t: (int("cmd_vel" not in t),),
         notes=notes,
     )  # fmt: skip
     audio = _pick(
         "audio", where, topics, counts,
-        override=given.get("audio"),
-        defaults=(DEFAULT_AUDIO_TOPIC,),
-        types=AUDIO_TYPES,
-        keep=lambda t: True,
-        rank=lambda t: (0,),
+        override=given.get("audio"), defaults=(DEFAULT_AUDIO_TOPIC,), types=AUDIO_TYPES,
         notes=notes,
     )  # fmt: skip
     info_topics = sorted(t for t, ty in topics.items() if ty == AUDIO_INFO)
@@ -190,10 +187,7 @@ def _choose(
         audio_info = audio + "_info" if audio + "_info" in info_topics else info_topics[0]
     skeletons = _pick(
         "skeletons", where, topics, counts,
-        override=None,
-        defaults=(),
         types=(ZED_OBJECTS,),
-        keep=lambda t: True,
         rank=lambda t: (int("body_trk" not in t),),
         notes=notes,
     )  # fmt: skip
