@@ -14,6 +14,7 @@ import time
 import zlib
 from collections import Counter
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -28,6 +29,9 @@ from readtheroom.stage2.parsing import (
     parse_evidence,
     parse_intent,
 )
+
+if TYPE_CHECKING:
+    from readtheroom.stage2.context import ClipContext
 
 
 def _mmss(t_s: float) -> str:
@@ -78,6 +82,10 @@ class HeuristicBackend:
         self.noise = o.noise
         self.margin = o.margin
         self.offset = o.offset
+        # the cues of the clip last read: its K analyses (and critique) read the same
+        # track, and reading it is most of this backend's time. Held by identity (the
+        # context is frozen, and holding it keeps its id from being reused).
+        self._last_read: tuple[ClipContext, CueSummary] | None = None
 
     @property
     def options_key(self) -> str:
@@ -93,7 +101,12 @@ class HeuristicBackend:
                 f"event {request.event_id}: the heuristic backend needs the ClipContext "
                 "(keypoint track); pass it to Reasoner.reason"
             )
-        return read_cues(ctx.focal_track, ctx.t_start_s, ctx.fps)
+        last = self._last_read
+        if last is not None and last[0] is ctx:
+            return last[1]
+        summary = read_cues(ctx.focal_track, ctx.t_start_s, ctx.fps)
+        self._last_read = (ctx, summary)
+        return summary
 
     async def generate(self, request: VLMRequest) -> list[VLMReply]:
         out = []
