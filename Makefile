@@ -21,8 +21,10 @@ lint: $(STAMP)
 typecheck: $(STAMP)
 	$(VENV)/bin/mypy
 
+# Two workers, one test file each at a time (module fixtures built once; see
+# tests/conftest.py for the session ones): bench/RESULTS.md, "Session 5".
 unit: $(STAMP)
-	$(VENV)/bin/pytest -q
+	$(VENV)/bin/pytest -q -n 2 --dist loadfile
 
 test: lint typecheck browser-deps unit
 

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import fcntl
+import os
+import shutil
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -17,14 +21,35 @@ def realdata() -> Path:
     return REALDATA
 
 
+def built_once(factory: pytest.TempPathFactory, name: str, build: Callable[[Path], None]) -> Path:
+    """A folder ``build(folder)`` fills once per test run. Under pytest-xdist (``-n 2``)
+    every worker would build its own session fixtures; here the first worker to ask
+    builds the folder in the run's shared temp directory while the others wait on a
+    lock, then all read the same files (as the tests of one process always have)."""
+    if os.environ.get("PYTEST_XDIST_WORKER") is None:
+        out = factory.mktemp(name)
+        build(out)
+        return out
+    shared = factory.getbasetemp().parent  # this run's folder, above each worker's own
+    out = shared / name
+    with (shared / f"{name}.lock").open("w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (shared / f"{name}.done").exists():
+            shutil.rmtree(out, ignore_errors=True)  # a worker that failed half-way
+            out.mkdir()
+            build(out)
+            (shared / f"{name}.done").touch()
+    return out
+
+
 @pytest.fixture(scope="session")
 def sim_bags(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A tiny simulated deployment with real bags (shared by the end-to-end tests)."""
     from readtheroom.sim import simulate
 
-    out = tmp_path_factory.mktemp("sim_bags")
-    simulate(out, days=5, episodes=6, seed=11, jobs=2)
-    return out
+    return built_once(
+        tmp_path_factory, "sim_bags", lambda out: simulate(out, days=5, episodes=6, seed=11, jobs=2)
+    )
 
 
 @pytest.fixture(scope="session")
@@ -33,9 +58,8 @@ def sim_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from readtheroom.sim import simulate
     from readtheroom.stage1 import train_detector
 
-    out = tmp_path_factory.mktemp("sim_model")
-    simulate(out / "kp", days=5, episodes=40, seed=5, keypoints_only=True, jobs=2)
-    result = train_detector(out / "kp", grid="tiny", folds=3)
-    path = out / "model.skops"
-    result.detector.save(path)
-    return path
+    def build(out: Path) -> None:
+        simulate(out / "kp", days=5, episodes=40, seed=5, keypoints_only=True, jobs=2)
+        train_detector(out / "kp", grid="tiny", folds=3).detector.save(out / "model.skops")
+
+    return built_once(tmp_path_factory, "sim_model", build) / "model.skops"
