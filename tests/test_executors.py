@@ -20,7 +20,7 @@ from readtheroom.executors import EXECUTORS, TokenBudget, create_executor, insta
 from readtheroom.executors.base import run_task
 from readtheroom.executors.budget import LocalGate
 from readtheroom.stage2.backends.base import RetryPolicy, TransientError, with_retries
-from readtheroom.stage2.cache import ResponseCache, open_cache
+from readtheroom.stage2.cache import ResponseCache, SampleOrigin, open_cache
 from readtheroom.stage2.filecache import FileResponseCache
 
 
@@ -108,12 +108,7 @@ async def test_a_local_gate_makes_requests_wait_their_turn() -> None:
 
 def _put(cache: FileResponseCache | ResponseCache, key: str, text: str, model: str = "m") -> None:
     cache.put(
-        key,
-        content="c" + key[-1],
-        backend="b",
-        model=model,
-        purpose="analysis",
-        sample_index=0,
+        SampleOrigin(key, "c" + key[-1], "b", model, "analysis", 0),
         temperature=0.7,
         media_sha256="",
         prompt="p",
@@ -140,9 +135,7 @@ def test_the_file_cache_behaves_as_the_sqlite_cache(tmp_path: Path) -> None:
         found = cache.find("c1")
         assert found is not None and found.text == "again"
         assert cache.find("c2", model="m") is None
-        cache.put_failure(
-            "k3", content="c3", backend="b", model="m", purpose="analysis", sample_index=0, text=""
-        )
+        cache.put_failure(SampleOrigin("k3", "c3", "b", "m", "analysis", 0), text="")
         assert cache.failures() == 1 and cache.get("k3") is None
     assert open_cache(tmp_path / "responses", reuse=False).get("k1") is None
     # a reply being written (its temp) is neither served nor counted

@@ -30,7 +30,7 @@ from typing import Any
 
 from readtheroom.atomic import write_json, write_text
 from readtheroom.errors import StageTwoError
-from readtheroom.stage2.cache import CachedReply
+from readtheroom.stage2.cache import CachedReply, SampleOrigin
 
 
 class FileResponseCache:
@@ -107,13 +107,8 @@ class FileResponseCache:
 
     def put(
         self,
-        key: str,
+        origin: SampleOrigin,
         *,
-        content: str,
-        backend: str,
-        model: str,
-        purpose: str,
-        sample_index: int,
         temperature: float,
         media_sha256: str,
         prompt: str,
@@ -125,12 +120,7 @@ class FileResponseCache:
         structured: bool = False,
     ) -> None:
         row = {
-            "key": key,
-            "content_key": content,
-            "backend": backend,
-            "model": model,
-            "purpose": purpose,
-            "sample_index": sample_index,
+            **_origin_row(origin),
             "temperature": temperature,
             "media_sha256": media_sha256,
             "prompt": prompt,
@@ -142,32 +132,14 @@ class FileResponseCache:
             "created_unix_s": time.time(),
             "structured": structured,
         }
+        key, content = origin.key, origin.content
         write_json(self._reply_file(key), row)  # the reply first: a marker never dangles
         write_text(self.path / "by_content" / content[:2] / content / key, "")
 
-    def put_failure(
-        self,
-        key: str,
-        *,
-        content: str,
-        backend: str,
-        model: str,
-        purpose: str,
-        sample_index: int,
-        text: str,
-    ) -> None:
+    def put_failure(self, origin: SampleOrigin, *, text: str) -> None:
         """Record a reply that is no answer (empty, unreadable); :meth:`get` never serves it."""
-        row = {
-            "key": key,
-            "content_key": content,
-            "backend": backend,
-            "model": model,
-            "purpose": purpose,
-            "sample_index": sample_index,
-            "text": text,
-            "created_unix_s": time.time(),
-        }
-        write_json(self.path / "failures" / f"{key}.{uuid.uuid4().hex}.json", row)
+        row = {**_origin_row(origin), "text": text, "created_unix_s": time.time()}
+        write_json(self.path / "failures" / f"{origin.key}.{uuid.uuid4().hex}.json", row)
 
     def failures(self) -> int:
         return sum(1 for p in (self.path / "failures").glob("*.json"))
@@ -183,3 +155,15 @@ class FileResponseCache:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _origin_row(origin: SampleOrigin) -> dict[str, Any]:
+    """A stored row's first fields, named as the SQLite cache names its columns."""
+    return {
+        "key": origin.key,
+        "content_key": origin.content,
+        "backend": origin.backend,
+        "model": origin.model,
+        "purpose": origin.purpose,
+        "sample_index": origin.sample_index,
+    }
