@@ -12,7 +12,11 @@ HELP = "run the Stage I gate over a recording: gaze-shift and proxemic events"
 
 
 def register(sub: Any) -> None:
-    from readtheroom.cli.run import add_detector_argument, add_pose_argument
+    from readtheroom.cli.run import (
+        add_detector_argument,
+        add_pose_argument,
+        add_pose_width_argument,
+    )
 
     parser: argparse.ArgumentParser = sub.add_parser(
         "detect",
@@ -29,6 +33,7 @@ def register(sub: Any) -> None:
     pose = parser.add_mutually_exclusive_group()
     add_pose_argument(pose, default=None)
     pose.add_argument("--keypoints", help="keypoints Parquet of the recording (skips perception)")
+    add_pose_width_argument(parser)
     parser.add_argument("--out", required=True, help="events JSONL to write")
     parser.add_argument("--threshold", type=float, default=0.5, help="gaze probability threshold")
     parser.add_argument("--near-m", type=float, default=1.2, help="proxemic entry distance")
@@ -70,9 +75,15 @@ def run(args: argparse.Namespace) -> int:
     )
     print(line, file=sys.stderr)
     if keypoints is None:
+        from readtheroom.cli.run import pose_width
         from readtheroom.perception import extract_keypoints
 
-        keypoints = extract_keypoints(args.recording, pose, progress=not args.no_progress)
+        keypoints = extract_keypoints(
+            args.recording,
+            pose,
+            progress=not args.no_progress,
+            width_px=pose_width(args.pose_width),
+        )
     config = GateConfig(
         fps=detector.fps,
         window_s=detector.window_s,
@@ -82,7 +93,9 @@ def run(args: argparse.Namespace) -> int:
         merge_s=args.merge_s,
         min_conf=args.min_conf,
     )
-    events = detect_events(keypoints, detector, config, recording=Path(args.recording).stem)
+    from readtheroom.recordings import recording_name
+
+    events = detect_events(keypoints, detector, config, recording=recording_name(args.recording))
     write_jsonl(args.out, (e.to_dict() for e in events))
     kinds = Counter(e.kind.value for e in events)
     print(

@@ -24,7 +24,7 @@ def _options_epilog() -> str:
 
 def register(sub: Any) -> None:
     from readtheroom.cli.flags import add_deprecated_alias
-    from readtheroom.cli.run import add_pose_argument
+    from readtheroom.cli.run import add_pose_argument, add_pose_width_argument
     from readtheroom.perception import DEFAULT_BACKEND
 
     parser: argparse.ArgumentParser = sub.add_parser(
@@ -38,6 +38,7 @@ def register(sub: Any) -> None:
     parser.add_argument("recording", help="ROS bag (folder, .db3, .mcap, .bag) or video file")
     add_pose_argument(parser, default=DEFAULT_BACKEND)
     add_deprecated_alias(parser, "--backend", "--pose", "pose")
+    add_pose_width_argument(parser)
     parser.add_argument("--out", required=True, help="output .parquet path")
     parser.add_argument("--start", type=float, default=None, metavar="S", help="start time, s")
     parser.add_argument("--end", type=float, default=None, metavar="S", help="end time, s")
@@ -55,6 +56,7 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from readtheroom.cli.flags import parse_key_values
+    from readtheroom.cli.run import pose_width
     from readtheroom.formats import write_keypoints
     from readtheroom.perception import POSE_BACKENDS, extract_keypoints
 
@@ -65,6 +67,7 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         start_s=args.start,
         end_s=args.end,
+        width_px=pose_width(args.pose_width),
         **options,
     )
     meta = {
@@ -72,6 +75,7 @@ def run(args: argparse.Namespace) -> int:
         "width_px": df.attrs.get("width_px"),
         "height_px": df.attrs.get("height_px"),
         "source": args.pose,
+        "pose_width_px": df.attrs.get("pose_width_px"),
     }
     write_keypoints(args.out, df, metadata=meta)
     tracks = df["track_id"].nunique() if len(df) else 0

@@ -18,6 +18,9 @@ import sys
 from collections.abc import Sequence
 
 from readtheroom import __version__
+from readtheroom.cli.config_file import FLAG as CONFIG_FLAG
+from readtheroom.cli.config_file import HELP as CONFIG_HELP
+from readtheroom.cli.config_file import apply_config_file, split_config_flag
 from readtheroom.errors import ReadTheRoomError
 
 # One module per subcommand, in the order of the pipeline.
@@ -52,6 +55,9 @@ def build_parser(command: str | None = None, *, full: bool = True) -> argparse.A
         default=0,
         help="more logging (-vv: debug, and what MediaPipe / TFLite print natively)",
     )
+    # Read (and taken out of the arguments) by main() before parsing: it may follow the
+    # command, and it sets the command's defaults. Here for --help.
+    parser.add_argument(CONFIG_FLAG, metavar="FILE", help=CONFIG_HELP)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in COMMAND_MODULES:
         module = importlib.import_module(f"readtheroom.cli.{name}")
@@ -74,7 +80,14 @@ def _command_in(argv: Sequence[str]) -> str | None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    parser = build_parser(_command_in(argv), full=False)
+    try:
+        argv, config_file = split_config_flag(argv)
+        parser = build_parser(_command_in(argv), full=False)
+        if config_file is not None:
+            apply_config_file(parser, argv, config_file)
+    except ReadTheRoomError as err:
+        print(f"readtheroom: error: {err}", file=sys.stderr)
+        return 2
     args = parser.parse_args(argv)
     level = logging.WARNING - 10 * min(args.verbose, 2)
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")

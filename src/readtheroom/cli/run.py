@@ -52,12 +52,26 @@ def add_pose_argument(parser: argparse.ArgumentParser | Any, *, default: str | N
     )
 
 
+def add_pose_width_argument(parser: argparse.ArgumentParser | Any) -> None:
+    from readtheroom.perception import DEFAULT_POSE_WIDTH_PX
+
+    parser.add_argument(
+        "--pose-width",
+        type=int,
+        default=DEFAULT_POSE_WIDTH_PX,
+        metavar="PX",
+        help="width pose runs at, aspect kept, never enlarged; keypoints stay in the frame's "
+        "pixels (default: %(default)s px, the detector's 640x360; 0: the frame's own size)",
+    )
+
+
 def add_engine_arguments(parser: argparse.ArgumentParser) -> None:
     """Options shared by ``run`` and ``ros2 run``."""
     add_detector_argument(parser)
     pose = parser.add_mutually_exclusive_group()
     add_pose_argument(pose, default=None)
     pose.add_argument("--keypoints", type=Path, default=None, help="precomputed keypoints Parquet")
+    add_pose_width_argument(parser)
     add_vlm_arguments(parser)
     parser.add_argument(
         "--cache",
@@ -102,6 +116,7 @@ def config_from_args(args: Any) -> EngineConfig:
     return EngineConfig(
         model_path=args.detector,
         pose=args.pose or DEFAULT_BACKEND,
+        pose_width_px=pose_width(args.pose_width),
         keypoints_path=args.keypoints,
         vlm=args.vlm,
         vlm_options=chosen_options(args, VLM_BACKENDS, args.vlm, VLM_OPTIONS),
@@ -118,6 +133,15 @@ def config_from_args(args: Any) -> EngineConfig:
         gate=args.gate_kind,
         decision_model_path=args.decision_model,
     )
+
+
+def pose_width(value: int) -> int | None:
+    """``--pose-width``: 0 is the frame's own size; a width below 16 px is refused."""
+    if value and value < 16:
+        from readtheroom.errors import ConfigError
+
+        raise ConfigError(f"--pose-width {value}: use at least 16 px, or 0 for the frame's size")
+    return value or None
 
 
 def register(sub: Any) -> None:
@@ -170,9 +194,12 @@ def run(args: Any) -> int:
         from readtheroom.cli.startup import startup_line
 
         name, path, cfg = items[0]
-        detector = Path(cfg.model_path).name
-        pose, kp = cfg.pose, cfg.keypoints_path
-        line = startup_line("run", path, pose=pose, detector=detector, keypoints=kp)
+
+        def announce() -> None:  # only once the run really starts: it opens the recording
+            detector, kp = Path(cfg.model_path).name, cfg.keypoints_path
+            line = startup_line("run", path, pose=cfg.pose, detector=detector, keypoints=kp)
+            print(line, file=sys.stderr)
+
         result, resumed = resume_or_run(
             path,
             cfg,
@@ -180,16 +207,17 @@ def run(args: Any) -> int:
             force=args.force,
             realtime=args.realtime,
             progress=not args.no_progress,
-            on_start=lambda: print(line, file=sys.stderr),
+            on_start=announce,
         )
         write_report(args.out)
+        how = " (resumed)" if resumed else " (keypoints reused)" if result.pose_reused else ""
         print(
-            f"{name}{' (resumed)' if resumed else ''}: {result.frames} frames, {result.events} events "
+            f"{name}{how}: {result.frames} frames, {result.events} events "
             f"(gaze {result.calls['gaze']}, proxemic {result.calls['proxemic']}), "
-            f"decisions {format_counts(result.decisions)}, {result.speed_x:.1f}x real time"
+            f"decisions {format_counts(result.decisions)}, {result.speed_x:.2f}x real time"
         )
         print(f"report: {args.out / 'report.html'}")
-        return 0
+        return every_call_failed([result], args.out)
     meta = {
         "strategy": config.strategy,
         "vlm": config.vlm,
@@ -229,7 +257,22 @@ def run(args: Any) -> int:
             f"see {args.out / 'failures.json'}",
             file=sys.stderr,
         )
-    return 2 if batch.failures else 0
+    return 2 if batch.failures else every_call_failed(batch.results, args.out)
+
+
+def every_call_failed(results: Any, out: Path) -> int:
+    """1 (and one line) when Stage II was called and every call failed: the decisions are
+    all fallback Probes, which must not pass for a run that worked."""
+    total = sum(r.calls.get("total", 0) for r in results)
+    failed = sum(r.failed_calls for r in results)
+    if not total or failed < total:
+        return 0
+    print(
+        f"readtheroom run: every one of the {total} VLM call(s) failed (Probe by fallback); "
+        f"see the errors in {out / 'calls.jsonl'} or below it",
+        file=sys.stderr,
+    )
+    return 1
 
 
 def format_counts(counts: Any) -> str:

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from readtheroom.errors import ConfigError
+from readtheroom.perception.working_size import DEFAULT_POSE_WIDTH_PX
 from readtheroom.stage1 import TriggerConfig
 
 # The response cache's modes (EngineConfig.cache_mode).
@@ -24,6 +25,8 @@ class EngineConfig:
     model_path: Path
     pose: str = "mediapipe"
     pose_options: dict[str, Any] = field(default_factory=dict)
+    # the width pose runs at, keypoints back in frame pixels (None: the frame's own size)
+    pose_width_px: int | None = DEFAULT_POSE_WIDTH_PX
     keypoints_path: Path | None = None
     vlm: str = "heuristic"
     vlm_options: dict[str, Any] = field(default_factory=dict)

@@ -14,10 +14,11 @@ import functools
 import logging
 import time
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import cv2
 import numpy as np
 import pandas as pd
 
@@ -36,6 +37,7 @@ from readtheroom.records import (
     PreambleEvent,
     ReasoningResult,
 )
+from readtheroom.stage2.clips import CLIP_MAX_SIDE_PX
 from readtheroom.stage2.job import ClipJob, ClipReasoner, JobResult, reason_job
 
 if TYPE_CHECKING:  # the protocols only: perception's package pulls in its backends
@@ -134,6 +136,7 @@ class Engine:
         self.latest_people: FramePeople | None = None
         self.latest_action: dict[int, Action] = {}
         self.frame_times_s: deque[float] = deque(maxlen=keep)
+        self._clip_scale = 1.0  # ring frame pixels per frame pixel (_clip_frame)
         # Offline (not paced to real time): wait, at the start of each frame, for the
         # answers launched so far and apply them in launch order, as if every answer came
         # when its clip ended; otherwise which calls a gate makes and what the belief is
@@ -146,7 +149,8 @@ class Engine:
     # -- the frame loop -------------------------------------------------------------
     def process_frame(self, frame: Frame, people: FramePeople | None = None) -> list[Decision]:
         t0 = time.perf_counter()
-        self.ring.push(frame)
+        kept = self._clip_frame(frame)
+        self.ring.push(kept)
         if people is None:
             people = self.pose.process(frame)
         self.latest_people = people
@@ -168,7 +172,7 @@ class Engine:
         events = self.trigger.update(people)
         self._scores.append((frame.t_s, dict(self.trigger.scores)))
         for live in self._live.values():  # clips already being encoded get this frame
-            live.feed(frame, people, self.trigger.scores.get(live.event.track_id, 0.0))
+            live.feed(kept, people, self.trigger.scores.get(live.event.track_id, 0.0))
         for event in events:
             self.events.append(event)
             if self.decider.admit(event):
@@ -242,11 +246,26 @@ class Engine:
             threshold=self.config.trigger.threshold,
             blur_bystanders=self.config.blur_bystanders,
             preset=self.config.clip_preset,
+            rows_scale=self._clip_scale,
         )
         self._live[event.event_id] = live
         # ring, people and scores are appended together every frame: aligned by position
         for frame, people, (_t, scores) in zip(self.ring, self._people, self._scores, strict=True):
             live.feed(frame, people, scores.get(event.track_id, 0.0))
+
+    def _clip_frame(self, frame: Frame) -> Frame:
+        """The frame as the ring keeps it: at the clips' size (at most CLIP_MAX_SIDE_PX
+        on its long side) and without depth, which no clip shows. A 1280x720 stream's
+        ring then holds 56% of the bytes, with nothing the clips lose."""
+        h, w = frame.rgb.shape[:2]
+        scale = min(1.0, CLIP_MAX_SIDE_PX / max(h, w))
+        if scale == 1.0:
+            self._clip_scale = 1.0
+            return frame if frame.depth_m is None else replace(frame, depth_m=None)
+        size = (round(w * scale), round(h * scale))
+        self._clip_scale = size[0] / w
+        small = cv2.resize(frame.rgb, size, interpolation=cv2.INTER_AREA)
+        return replace(frame, rgb=np.asarray(small, np.uint8), depth_m=None)
 
     def _launch_due(self, now_s: float) -> None:
         # the clip [start, end) is complete once the frame just before ``end`` is in
@@ -356,12 +375,12 @@ def load_detector(path: Path) -> Any:
 
 
 def _build_pose(config: EngineConfig) -> PoseBackend:
-    from readtheroom.perception import create_backend
+    from readtheroom.perception import at_working_size, create_backend
 
     options = dict(config.pose_options)
     if config.keypoints_path is not None:
         options.setdefault("path", config.keypoints_path)
-    return create_backend(config.pose_backend, **options)
+    return at_working_size(create_backend(config.pose_backend, **options), config.pose_width_px)
 
 
 def build_reasoner(config: EngineConfig) -> ClipReasoner:

@@ -14,7 +14,7 @@ import threading
 from pathlib import Path
 
 from readtheroom.formats.keypoints import row_of
-from readtheroom.records import Clip, Frame, FramePeople, PreambleEvent
+from readtheroom.records import Clip, Frame, FramePeople, PersonObservation, PreambleEvent
 from readtheroom.stage2.clips import ClipEncoder
 from readtheroom.stage2.context import in_clip
 
@@ -35,8 +35,11 @@ class LiveClip:
         threshold: float,
         blur_bystanders: bool = False,
         preset: str = "ultrafast",
+        rows_scale: float = 1.0,
     ) -> None:
         self.event, self.start_s, self.end_s, self.fps = event, start_s, end_s, fps
+        # the frames come scaled down by this against the people's pixels (Engine's ring)
+        self.rows_scale = rows_scale
         self.threshold = threshold
         self.blur_bystanders = blur_bystanders
         self.future: concurrent.futures.Future[Clip] = concurrent.futures.Future()
@@ -64,12 +67,23 @@ class LiveClip:
                 frame, people, flagged = item
                 focal = next((p for p in people.people if p.track_id == self.event.track_id), None)
                 others = (
-                    [row_of(p) for p in people.people if p.track_id != self.event.track_id]
+                    [self._row(p) for p in people.people if p.track_id != self.event.track_id]
                     if self.blur_bystanders
                     else []
                 )
-                self._encoder.add(frame, None if focal is None else row_of(focal), others, flagged)
+                row = None if focal is None else self._row(focal)
+                self._encoder.add(frame, row, others, flagged)
             self.future.set_result(self._encoder.close())
         except BaseException as err:  # handed to whoever awaits the clip
             self._encoder.abort()
             self.future.set_exception(err)
+
+    def _row(self, person: PersonObservation) -> dict[str, float]:
+        row = row_of(person)
+        if self.rows_scale == 1.0:
+            return row
+        return {k: v * self.rows_scale if _is_pixel(k) else v for k, v in row.items()}
+
+
+def _is_pixel(column: str) -> bool:
+    return column.startswith("bbox_") or column.endswith(("_x", "_y"))

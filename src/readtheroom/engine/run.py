@@ -1,7 +1,9 @@
 """``readtheroom run``: the engine over recorded bags or videos, writing a run directory.
 
-RUN_DIR/events.jsonl, calls.jsonl, decisions.jsonl, clips/, summary.json (the CLI adds
-report.html: presentation is not the engine's business).
+RUN_DIR/events.jsonl, calls.jsonl, decisions.jsonl, clips/, keypoints.parquet (what pose
+found; the next run on the same recording with the same pose settings replays it,
+``engine.kept_keypoints``), summary.json (the CLI adds report.html: presentation is not
+the engine's business).
 A dataset folder (with dataset.json) or a folder of recordings runs one recording after
 the other into RUN_DIR/<name>/; a failed recording is reported and skipped (and listed
 in RUN_DIR/failures.json); a finished one (its summary.json exists, its run.json records
@@ -25,6 +27,7 @@ from typing import Any
 from readtheroom.atomic import write_json, write_jsonl
 from readtheroom.engine.config import EngineConfig
 from readtheroom.engine.engine import CallRecord, Engine
+from readtheroom.engine.kept_keypoints import keep_keypoints, pose_made_by, reusable_keypoints
 from readtheroom.engine.outdir import (
     clean_leftovers,
     config_hash,
@@ -34,7 +37,7 @@ from readtheroom.engine.outdir import (
     write_record,
 )
 from readtheroom.errors import ConfigError, ReadTheRoomError
-from readtheroom.records import Decision
+from readtheroom.records import Decision, FramePeople
 
 log = logging.getLogger(__name__)
 
@@ -56,6 +59,8 @@ class RunResult:
     frame_loop_ms: dict[str, float]
     realtime: bool = False
     action_after_padding_s: dict[str, float] = field(default_factory=dict)
+    pose_reused: bool = False  # keypoints.parquet of an earlier run replayed, pose not run
+    failed_calls: int = 0  # Stage II calls that ended in an error or a failed status
 
     @property
     def speed_x(self) -> float:
@@ -117,11 +122,11 @@ def _run_recording(
     progress: bool,
     engine_factory: Callable[[EngineConfig, float], Engine] | None,
 ) -> RunResult:
-    from readtheroom.recordings import open_recording
+    from readtheroom.recordings import open_recording, recording_name
 
     made_by = fingerprint(config, Path(recording))
     out.mkdir(parents=True, exist_ok=True)
-    name = config.recording or Path(recording).name
+    name = config.recording or recording_name(recording)
     cfg = dataclasses.replace(
         config,
         recording=name,
@@ -129,9 +134,17 @@ def _run_recording(
         cache_path=config.cache_path if config.cache_path is not None else out / "cache.sqlite",
     )
     after_padding: list[float] = []
+    # pose is kept in the folder and replayed when recording and pose settings match
+    pose_by = pose_made_by(made_by)
+    own_pose = engine_factory is None and config.keypoints_path is None
+    kept = reusable_keypoints(out, pose_by) if own_pose else None
+    seen: list[FramePeople] | None = [] if own_pose and kept is None else None
     with open_recording(recording) as rec:
         fps = rec.fps
-        engine = (engine_factory or (lambda c, f: Engine(c, f)))(cfg, fps)
+        if engine_factory is not None:
+            engine = engine_factory(cfg, fps)
+        else:
+            engine = Engine(cfg, fps, pose=None if kept is None else _replay(kept))
         engine.wait_for_answers = not realtime  # offline: decisions independent of speed
         frames = _progress(rec.frames(), rec.frame_count, progress, name)
         wall0 = time.perf_counter()
@@ -141,6 +154,8 @@ def _run_recording(
             if realtime:
                 _pace(wall0, frame.t_s)
             ready = engine.process_frame(frame)
+            if seen is not None and engine.latest_people is not None:
+                seen.append(engine.latest_people)
             if realtime:
                 after_padding.extend(_delays(ready, wall0))
             n += 1
@@ -151,8 +166,19 @@ def _run_recording(
         wall = time.perf_counter() - wall0
     duration = last_t + 1.0 / fps if n else 0.0
     result = _summarise(engine, name, out, duration, n, wall, realtime, after_padding)
+    result.pose_reused = kept is not None
+    if seen is not None:
+        size = (int(rec.width_px), int(rec.height_px))
+        keep_keypoints(out, seen, pose_by, fps=fps, width_px=size[0], height_px=size[1])
     _write_outputs(engine, result, out, made_by)
     return result
+
+
+def _replay(keypoints: Path) -> Any:
+    from readtheroom.perception import create_backend
+
+    log.info("pose: replaying %s (same recording and pose settings)", keypoints)
+    return create_backend("precomputed", path=keypoints)
 
 
 def _pace(wall0: float, t_s: float) -> None:
@@ -222,7 +248,14 @@ def _summarise(
         frame_loop_ms=_stats(engine.frame_times_s, 1000.0),
         realtime=realtime,
         action_after_padding_s=_stats(after_padding),
+        failed_calls=sum(1 for o in engine.outcomes if _failed(o)),
     )
+
+
+def _failed(outcome: CallRecord) -> bool:
+    from readtheroom.records import ReasoningStatus
+
+    return outcome.result is None or outcome.result.status is ReasoningStatus.FAILED
 
 
 def outcome_row(outcome: CallRecord, out: Path) -> dict[str, Any]:

@@ -8,7 +8,7 @@ from pathlib import Path
 from readtheroom.engine.config import EngineConfig
 from readtheroom.errors import RecordingError
 from readtheroom.formats.manifest import MANIFEST, read_dataset
-from readtheroom.recordings import is_recording
+from readtheroom.recordings import is_recording, recording_name
 
 
 def plan_items(
@@ -30,11 +30,11 @@ def plan_items(
             items.append((ep.episode_id, ds.path(ep, "bag"), cfg))
         return items
     if is_recording(target):
-        return [(target.stem if target.is_file() else target.name, target, config)]
+        return [(recording_name(target), target, config)]
     if target.is_dir():
         found = sorted(p for p in target.iterdir() if is_recording(p))
         if found:
-            return [(p.stem if p.is_file() else p.name, p, config) for p in found]
+            return [(recording_name(p), p, config) for p in found]
     raise RecordingError(
         f"{target}: not a recording, a folder of recordings or a dataset (no {MANIFEST}); "
         "point `run` at a bag folder, a video file, or a folder holding them"

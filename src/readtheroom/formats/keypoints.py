@@ -195,6 +195,17 @@ def read_keypoints(path: str | os.PathLike[str]) -> pd.DataFrame:
     return df
 
 
+def read_keypoints_metadata(path: str | os.PathLike[str]) -> dict[str, object]:
+    """The key/value metadata of a keypoints file without reading its rows ({} when the
+    file is missing, unreadable or has none)."""
+    try:
+        raw = (pq.read_schema(Path(path)).metadata or {}).get(b"readtheroom")
+        meta = json.loads(raw) if raw else {}
+    except (pa.ArrowInvalid, OSError, ValueError):
+        return {}
+    return meta if isinstance(meta, dict) else {}
+
+
 def write_keypoints(
     path: str | os.PathLike[str], df: pd.DataFrame, metadata: Mapping[str, object] | None = None
 ) -> None:

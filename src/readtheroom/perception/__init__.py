@@ -14,12 +14,20 @@ from readtheroom.perception.base import (
 from readtheroom.perception.distance import shoulder_distance_m
 from readtheroom.perception.extract import extract_keypoints, keypoints_for
 from readtheroom.perception.tracking import ByteTracker
+from readtheroom.perception.working_size import (
+    DEFAULT_POSE_WIDTH_PX,
+    WorkingSizePose,
+    at_working_size,
+)
 
 __all__ = [
     "DEFAULT_BACKEND",
+    "DEFAULT_POSE_WIDTH_PX",
     "POSE_BACKENDS",
     "ByteTracker",
     "PoseBackend",
+    "WorkingSizePose",
+    "at_working_size",
     "create_backend",
     "extract_keypoints",
     "keypoints_for",

@@ -18,6 +18,7 @@ from readtheroom.formats import table_from_observations
 from readtheroom.records import Frame, FramePeople
 
 from .base import POSE_BACKENDS, PoseBackend, create_backend
+from .working_size import at_working_size
 
 log = logging.getLogger(__name__)
 
@@ -39,6 +40,7 @@ def extract_keypoints(
     progress: bool = False,
     start_s: float | None = None,
     end_s: float | None = None,
+    width_px: int | None = None,
     **options: Any,
 ) -> pd.DataFrame:
     """Keypoints of everyone in every frame of ``recording`` (``start_s..end_s``).
@@ -46,8 +48,10 @@ def extract_keypoints(
     ``recording`` is a path (bag or video, opened with
     :func:`readtheroom.recordings.open_recording`) or an open recording; ``backend`` a
     registered name (built with ``options`` and closed afterwards) or a backend instance
-    (reset first, left open). Returns the table of :mod:`readtheroom.formats.keypoints`
-    with ``attrs`` fps, width_px, height_px and source (the backend's name).
+    (reset first, left open). ``width_px`` is the working width pose runs at
+    (:mod:`.working_size`; None: the frames' own size); the keypoints are in the frames'
+    pixels either way. Returns the table of :mod:`readtheroom.formats.keypoints` with
+    ``attrs`` fps, width_px, height_px, source (the backend's name) and pose_width_px.
     """
     if isinstance(backend, str):
         POSE_BACKENDS.factory(backend)  # an unknown name fails before the recording opens
@@ -72,6 +76,7 @@ def extract_keypoints(
                 )
             pose = backend
             pose.reset()
+        pose = at_working_size(pose, width_px)
         total = _frame_total(rec, start_s, end_s)
         results: list[FramePeople] = []
         width = height = 0
@@ -95,6 +100,7 @@ def extract_keypoints(
             height_px=int(getattr(rec, "height_px", 0) or height),
             source=pose.name,
             frames=len(results),
+            pose_width_px=int(width_px or 0),
         )
         log.info("%d frames, %d person rows with %s", len(results), len(df), pose.name)
         return df

@@ -30,6 +30,7 @@ class PrecomputedBackend:
     """Replays ``path`` (a keypoints Parquet file, see docs/formats.md)."""
 
     name = "precomputed"
+    reads_pixels = False  # no working size applies (perception.working_size)
 
     def __init__(self, options: PrecomputedOptions | None = None) -> None:
         o = options or PrecomputedOptions()

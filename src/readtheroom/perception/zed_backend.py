@@ -136,6 +136,7 @@ class ZedBackend:
 
     name = "zed"
     needs_recording = True  # extract_keypoints passes the open recording
+    reads_pixels = False  # the skeletons are in the bag (no working size applies)
 
     def __init__(self, options: ZedOptions | None = None) -> None:
         o = options or ZedOptions()

@@ -21,6 +21,7 @@ from readtheroom.recordings.reader import (
     TopicSummary,
     is_recording,
     open_recording,
+    recording_name,
 )
 from readtheroom.recordings.typestore import default_typestore, deserialize_zed_objects
 from readtheroom.recordings.writer import (
@@ -52,4 +53,5 @@ __all__ = [
     "deserialize_zed_objects",
     "is_recording",
     "open_recording",
+    "recording_name",
 ]

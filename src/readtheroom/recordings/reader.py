@@ -159,6 +159,15 @@ def is_recording(path: Path) -> bool:
     return path.suffix.lower() in (*VIDEO_SUFFIXES, *BAG_FILE_SUFFIXES)
 
 
+def recording_name(path: str | Path) -> str:
+    """The name a recording's events and outputs carry, the same in every command
+    (``detect``, ``run``, ``reason``, ``eval``): a file's stem (``clip.mp4`` -> ``clip``,
+    ``ep.mcap`` -> ``ep``), a bag folder's name. Event ids start with it, so the outputs
+    of two commands on one recording join on ``event_id``."""
+    p = Path(path)
+    return p.stem if p.suffix.lower() in (*VIDEO_SUFFIXES, *BAG_FILE_SUFFIXES) else p.name
+
+
 def open_recording(
     path: str | Path,
     *,

@@ -37,6 +37,11 @@ BOX_RGB = {TriggerKind.GAZE: BLUE, TriggerKind.PROXEMIC: ORANGE}
 _HEAD = [KP[n] for n in ("nose", "left_eye", "right_eye", "left_ear", "right_ear")]
 
 
+#: Clips are scaled down to this long side: VLMs see about that much anyway (Gemini's
+#: default media resolution), and a smaller clip encodes faster.
+CLIP_MAX_SIDE_PX = 960
+
+
 def _rows_by_time(rows: pd.DataFrame | None) -> tuple[np.ndarray, list[pd.DataFrame]]:
     """Rows grouped by frame time, for nearest-time lookup (index offsets do not matter)."""
     if rows is None or len(rows) == 0:
@@ -124,7 +129,7 @@ class ClipEncoder:
         *,
         fps: float,
         blur_bystanders: bool = False,
-        max_side_px: int | None = 960,
+        max_side_px: int | None = CLIP_MAX_SIDE_PX,
         crf: int = 23,
         preset: str = "veryfast",
     ) -> None:
@@ -238,7 +243,7 @@ def cut_clip(
     green_t_s: Sequence[float] = (),
     others: pd.DataFrame | None = None,
     blur_bystanders: bool = False,
-    max_side_px: int | None = 960,
+    max_side_px: int | None = CLIP_MAX_SIDE_PX,
     crf: int = 23,
     preset: str = "veryfast",
 ) -> Clip:
