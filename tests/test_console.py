@@ -136,9 +136,9 @@ def test_a_rerun_with_another_detector_replays_the_kept_keypoints(
     built: list[str] = []
     build = engine_module._build_pose
 
-    def counting(config: EngineConfig):  # type: ignore[no-untyped-def]
+    def counting(config: EngineConfig, fps: float):  # type: ignore[no-untyped-def]
         built.append(config.pose)
-        return build(config)
+        return build(config, fps)
 
     monkeypatch.setattr(engine_module, "_build_pose", counting)
     # the precomputed backend stands in for a slow one: what matters is whether pose runs
@@ -310,3 +310,17 @@ def test_a_live_clip_scales_the_people_to_its_frames(tmp_path: Path) -> None:
     )
     assert row["nose_conf"] == 1.0 and row["track_id"] == 1.0
     clip.finish()
+
+
+def test_pose_runs_at_the_detectors_rate_and_holds_the_people_between() -> None:
+    from readtheroom.perception import at_rate, frames_per_pose
+
+    assert [frames_per_pose(fps, 15.0) for fps in (15.0, 25.0, 30.0, 60.0)] == [1, 1, 2, 4]
+    assert frames_per_pose(30.0, 0.0) == 1 and frames_per_pose(30.0, None) == 1
+    spy = _SizeSpy()
+    pose = at_rate(spy, 30.0, 15.0)
+    out = [pose.process(Frame(i, i / 30, np.zeros((8, 8, 3), np.uint8))) for i in range(5)]
+    assert len(spy.sizes) == 3  # frames 0, 2, 4
+    assert [(fp.frame_index, fp.t_s) for fp in out] == [(i, i / 30) for i in range(5)]
+    assert all(len(fp.people) == 1 for fp in out)
+    assert at_rate(spy, 15.0, 15.0) is spy

@@ -65,6 +65,17 @@ def add_pose_width_argument(parser: argparse.ArgumentParser | Any) -> None:
     )
 
 
+def add_pose_fps_argument(parser: argparse.ArgumentParser | Any) -> None:
+    parser.add_argument(
+        "--pose-fps",
+        type=float,
+        default=None,
+        metavar="HZ",
+        help="run pose at about this rate, never below it (default: the detector's grid, "
+        "15 fps: every other frame of a 30 fps camera; 0: every frame)",
+    )
+
+
 def add_engine_arguments(parser: argparse.ArgumentParser) -> None:
     """Options shared by ``run`` and ``ros2 run``."""
     add_detector_argument(parser)
@@ -72,6 +83,7 @@ def add_engine_arguments(parser: argparse.ArgumentParser) -> None:
     add_pose_argument(pose, default=None)
     pose.add_argument("--keypoints", type=Path, default=None, help="precomputed keypoints Parquet")
     add_pose_width_argument(parser)
+    add_pose_fps_argument(parser)
     add_vlm_arguments(parser)
     parser.add_argument(
         "--cache",
@@ -117,6 +129,7 @@ def config_from_args(args: Any) -> EngineConfig:
         model_path=args.detector,
         pose=args.pose or DEFAULT_BACKEND,
         pose_width_px=pose_width(args.pose_width),
+        pose_fps=pose_fps(args.pose_fps),
         keypoints_path=args.keypoints,
         vlm=args.vlm,
         vlm_options=chosen_options(args, VLM_BACKENDS, args.vlm, VLM_OPTIONS),
@@ -142,6 +155,14 @@ def pose_width(value: int) -> int | None:
 
         raise ConfigError(f"--pose-width {value}: use at least 16 px, or 0 for the frame's size")
     return value or None
+
+
+def pose_fps(value: float | None) -> float | None:
+    if value is not None and value < 0:
+        from readtheroom.errors import ConfigError
+
+        raise ConfigError(f"--pose-fps {value:g}: use a rate in Hz, or 0 for every frame")
+    return value
 
 
 def register(sub: Any) -> None:

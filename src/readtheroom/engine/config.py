@@ -27,6 +27,8 @@ class EngineConfig:
     pose_options: dict[str, Any] = field(default_factory=dict)
     # the width pose runs at, keypoints back in frame pixels (None: the frame's own size)
     pose_width_px: int | None = DEFAULT_POSE_WIDTH_PX
+    # how often pose runs; None: the detector's grid (trigger.fps), 0: every frame
+    pose_fps: float | None = None
     keypoints_path: Path | None = None
     vlm: str = "heuristic"
     vlm_options: dict[str, Any] = field(default_factory=dict)
@@ -73,6 +75,11 @@ class EngineConfig:
     @property
     def pose_backend(self) -> str:
         return "precomputed" if self.keypoints_path is not None else self.pose
+
+    @property
+    def pose_rate_fps(self) -> float:
+        """The rate pose runs at, at most (0: every frame)."""
+        return self.trigger.fps if self.pose_fps is None else self.pose_fps
 
     @property
     def horizon_s(self) -> float:

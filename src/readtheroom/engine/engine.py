@@ -107,7 +107,7 @@ class Engine:
         self.fps = fps
         self.detector = detector if detector is not None else load_detector(config.model_path)
         self.trigger = PreambleTrigger(self.detector, config.trigger, recording=config.recording)
-        self.pose = pose if pose is not None else _build_pose(config)
+        self.pose = pose if pose is not None else _build_pose(config, fps)
         self.reasoner = reasoner if reasoner is not None else build_reasoner(config)
         self.decider = DecisionLayer(
             config.policy,
@@ -374,13 +374,14 @@ def load_detector(path: Path) -> Any:
     return _load_detector_cached(str(path), mtime)
 
 
-def _build_pose(config: EngineConfig) -> PoseBackend:
-    from readtheroom.perception import at_working_size, create_backend
+def _build_pose(config: EngineConfig, fps: float) -> PoseBackend:
+    from readtheroom.perception import at_rate, at_working_size, create_backend
 
     options = dict(config.pose_options)
     if config.keypoints_path is not None:
         options.setdefault("path", config.keypoints_path)
-    return at_working_size(create_backend(config.pose_backend, **options), config.pose_width_px)
+    pose = at_working_size(create_backend(config.pose_backend, **options), config.pose_width_px)
+    return at_rate(pose, fps, config.pose_rate_fps)
 
 
 def build_reasoner(config: EngineConfig) -> ClipReasoner:

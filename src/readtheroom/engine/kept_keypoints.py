@@ -26,7 +26,7 @@ log = logging.getLogger(__name__)
 
 KEYPOINTS = "keypoints.parquet"
 #: The fields of a run's fingerprint (``outdir.fingerprint``) that decide its keypoints.
-POSE_FIELDS = ("pose", "pose_options", "pose_width_px")
+POSE_FIELDS = ("pose", "pose_options", "pose_width_px", "pose_fps")
 
 
 def pose_made_by(fingerprint: dict[str, Any]) -> dict[str, Any]:
@@ -35,6 +35,7 @@ def pose_made_by(fingerprint: dict[str, Any]) -> dict[str, Any]:
     return {
         "recording": fingerprint.get("inputs", {}).get("recording"),
         **{name: config.get(name) for name in POSE_FIELDS},
+        "grid_fps": config.get("trigger", {}).get("fps"),  # pose_fps None follows it
     }
 
 

@@ -13,6 +13,7 @@ from readtheroom.perception.base import (
 )
 from readtheroom.perception.distance import shoulder_distance_m
 from readtheroom.perception.extract import extract_keypoints, keypoints_for
+from readtheroom.perception.pose_rate import PoseAtRate, at_rate, frames_per_pose
 from readtheroom.perception.tracking import ByteTracker
 from readtheroom.perception.working_size import (
     DEFAULT_POSE_WIDTH_PX,
@@ -25,11 +26,14 @@ __all__ = [
     "DEFAULT_POSE_WIDTH_PX",
     "POSE_BACKENDS",
     "ByteTracker",
+    "PoseAtRate",
     "PoseBackend",
     "WorkingSizePose",
+    "at_rate",
     "at_working_size",
     "create_backend",
     "extract_keypoints",
+    "frames_per_pose",
     "keypoints_for",
     "shoulder_distance_m",
 ]
