@@ -264,7 +264,8 @@ class Engine:
             return frame if frame.depth_m is None else replace(frame, depth_m=None)
         size = (round(w * scale), round(h * scale))
         self._clip_scale = size[0] / w
-        small = cv2.resize(frame.rgb, size, interpolation=cv2.INTER_AREA)
+        # bilinear: INTER_AREA at a 0.75 ratio costs ~10x more, on every frame
+        small = cv2.resize(frame.rgb, size, interpolation=cv2.INTER_LINEAR)
         return replace(frame, rgb=np.asarray(small, np.uint8), depth_m=None)
 
     def _launch_due(self, now_s: float) -> None:
