@@ -315,7 +315,8 @@ def test_a_live_clip_scales_the_people_to_its_frames(tmp_path: Path) -> None:
 def test_pose_runs_at_the_detectors_rate_and_holds_the_people_between() -> None:
     from readtheroom.perception import at_rate, frames_per_pose
 
-    assert [frames_per_pose(fps, 15.0) for fps in (15.0, 25.0, 30.0, 60.0)] == [1, 1, 2, 4]
+    rates = (15.0, 25.0, 29.97, 30.0, 44.0, 60.0)
+    assert [frames_per_pose(fps, 15.0) for fps in rates] == [1, 1, 2, 2, 2, 4]
     assert frames_per_pose(30.0, 0.0) == 1 and frames_per_pose(30.0, None) == 1
     spy = _SizeSpy()
     pose = at_rate(spy, 30.0, 15.0)

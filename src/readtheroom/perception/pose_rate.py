@@ -6,7 +6,8 @@ nothing it reads. :class:`PoseAtRate` runs the backend on every ``every``-th fra
 hands the frames between the people last seen (restamped), so a clip's boxes do not
 blink and the gate, sampling its grid at the pose frames, sees what pose saw there.
 ``every`` is the whole number of frames per grid step, rounded down: pose never runs
-slower than the grid (a 25 fps video keeps pose on every frame).
+slower than the grid, to within 1% (a 25 fps video keeps pose on every frame, a 29.97
+fps one gets it on every other).
 """
 
 from __future__ import annotations
@@ -24,7 +25,8 @@ def frames_per_pose(fps: float, pose_fps: float | None) -> int:
     """How many frames one pose result covers (1: every frame; ``pose_fps`` 0 or None)."""
     if not pose_fps or fps <= 0:
         return 1
-    return max(1, math.floor(fps / pose_fps + 1e-9))
+    # within 1% counts as whole: a 29.97 fps camera is a 30 fps one (pose at 14.99 fps)
+    return max(1, math.floor(fps / pose_fps + 0.01))
 
 
 class PoseAtRate:
