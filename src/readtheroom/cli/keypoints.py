@@ -28,7 +28,7 @@ def _options_epilog() -> str:
 
 def register(sub: Any) -> None:
     from readtheroom.cli.flags import add_deprecated_alias
-    from readtheroom.cli.run import add_pose_argument
+    from readtheroom.cli.run import add_pose_argument, add_pose_width_argument
     from readtheroom.perception import DEFAULT_BACKEND
 
     parser: argparse.ArgumentParser = sub.add_parser(
@@ -47,6 +47,7 @@ def register(sub: Any) -> None:
     )
     add_pose_argument(parser, default=DEFAULT_BACKEND)
     add_deprecated_alias(parser, "--backend", "--pose", "pose")
+    add_pose_width_argument(parser)
     parser.add_argument(
         "--out", help="output .parquet path (required for one recording); a folder for many"
     )
@@ -74,19 +75,23 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from readtheroom.cli.flags import parse_key_values
+    from readtheroom.cli.run import pose_width
     from readtheroom.errors import ConfigError
     from readtheroom.formats import write_keypoints
     from readtheroom.formats.manifest import MANIFEST
     from readtheroom.perception import POSE_BACKENDS, extract_keypoints
 
     options = parse_key_values(args.option, POSE_BACKENDS, args.pose, "--option")
+    # many recordings: the working width travels with the backend's options (and is part
+    # of what made each file, so a changed --pose-width remakes them)
+    each = {**options, "width_px": pose_width(args.pose_width)}
     if args.out is None and (Path(args.recording) / MANIFEST).is_file():
-        return _dataset(args, options)
+        return _dataset(args, each)
     many = _many(Path(args.recording))
     if many is not None:
         if args.out is None:
             raise ConfigError(f"keypoints {args.recording}: pass --out DIR for many recordings")
-        return _run_many(args, many, options)
+        return _run_many(args, many, each)
     if args.out is None:
         raise ConfigError(f"keypoints {args.recording}: pass --out KP.parquet")
     df = extract_keypoints(
@@ -95,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         start_s=args.start,
         end_s=args.end,
+        width_px=pose_width(args.pose_width),
         **options,
     )
     meta = {
@@ -102,6 +108,7 @@ def run(args: argparse.Namespace) -> int:
         "width_px": df.attrs.get("width_px"),
         "height_px": df.attrs.get("height_px"),
         "source": args.pose,
+        "pose_width_px": df.attrs.get("pose_width_px"),
     }
     write_keypoints(args.out, df, metadata=meta)
     tracks = df["track_id"].nunique() if len(df) else 0

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from readtheroom.errors import ConfigError
+from readtheroom.perception.working_size import DEFAULT_POSE_WIDTH_PX
 from readtheroom.stage1 import TriggerConfig
 
 # The response cache's modes (EngineConfig.cache_mode).
@@ -24,6 +25,10 @@ class EngineConfig:
     model_path: Path
     pose: str = "mediapipe"
     pose_options: dict[str, Any] = field(default_factory=dict)
+    # the width pose runs at, keypoints back in frame pixels (None: the frame's own size)
+    pose_width_px: int | None = DEFAULT_POSE_WIDTH_PX
+    # how often pose runs; None: the detector's grid (trigger.fps), 0: every frame
+    pose_fps: float | None = None
     keypoints_path: Path | None = None
     vlm: str = "heuristic"
     vlm_options: dict[str, Any] = field(default_factory=dict)
@@ -70,6 +75,11 @@ class EngineConfig:
     @property
     def pose_backend(self) -> str:
         return "precomputed" if self.keypoints_path is not None else self.pose
+
+    @property
+    def pose_rate_fps(self) -> float:
+        """The rate pose runs at, at most (0: every frame)."""
+        return self.trigger.fps if self.pose_fps is None else self.pose_fps
 
     @property
     def horizon_s(self) -> float:
