@@ -189,7 +189,7 @@ def run(args: Any) -> int:
             f"decisions {format_counts(result.decisions)}, {result.speed_x:.1f}x real time"
         )
         print(f"report: {args.out / 'report.html'}")
-        return 0
+        return 1 if all_failed(result.calls["total"], result.failed_calls, args.out) else 0
     meta = {
         "strategy": config.strategy,
         "vlm": config.vlm,
@@ -229,7 +229,25 @@ def run(args: Any) -> int:
             f"see {args.out / 'failures.json'}",
             file=sys.stderr,
         )
-    return 2 if batch.failures else 0
+    if batch.failures:
+        return 2
+    return (
+        1 if all_failed(summary["calls"].get("total", 0), summary["failed_calls"], args.out) else 0
+    )
+
+
+def all_failed(calls: int, failed: int, out: Path) -> bool:
+    """Whether every Stage II call failed (a server down all run long); says so if it did:
+    Probe everywhere is then no result, and the exit code must not be 0."""
+    if not calls or failed < calls:
+        return False
+    print(
+        f"readtheroom run: every one of the {calls} Stage II call(s) failed in the VLM backend "
+        f"or its replies were unreadable (status 'failed' in {out}/.../calls.jsonl); "
+        "check the server and rerun (answers already cached are reused)",
+        file=sys.stderr,
+    )
+    return True
 
 
 def format_counts(counts: Any) -> str:

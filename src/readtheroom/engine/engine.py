@@ -4,6 +4,9 @@ Per frame: perception, the Stage I gate, and bookkeeping; Stage II (clip encodin
 VLM) runs on a background loop, so the frame loop never waits on a VLM. Every person
 starts at Probe (the default); a Stage II answer replaces it; a failed answer falls back
 to Probe with the reason. Buffers are bounded by the clip horizon, not the recording.
+A ``ConfigError`` from Stage II (a key refused mid-run, a model gone) is not one event's
+failure: the engine cancels the work in flight and raises it from the next
+``process_frame``, ``poll`` or ``close``, so the run stops at the first one.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ from readtheroom.engine.config import EngineConfig
 from readtheroom.engine.live_clip import LiveClip
 from readtheroom.engine.ring import FrameRing
 from readtheroom.engine.worker import BackgroundLoop
+from readtheroom.errors import ConfigError
 from readtheroom.formats.keypoints import table_from_observations
 from readtheroom.records import (
     Action,
@@ -296,6 +300,9 @@ class Engine:
                 continue
             try:
                 answer = fut.result()
+            except ConfigError:
+                self._stop()
+                raise
             except Exception as err:  # a bug in a backend must not kill the robot's loop
                 log.exception("event %s: Stage II crashed", p.event.event_id)
                 answer = JobResult(None, None, f"crashed: {type(err).__name__}: {err}", 0.0)
@@ -303,6 +310,16 @@ class Engine:
             self.outcomes.append(outcome)
             self._emit(outcome.decision)
         self._futures = still
+
+    def _stop(self) -> None:
+        """Give up on the Stage II work still waiting or in flight (a fatal error)."""
+        for live in self._live.values():
+            live.finish()
+        self._live.clear()
+        self._pending.clear()
+        self._futures.clear()
+        self._loop.cancel_all()
+        self._loop.close()
 
     def _outcome(self, p: _Pending, answer: JobResult) -> CallRecord:
         # on the frame loop's thread: the decision layer keeps per-person state

@@ -112,7 +112,9 @@ def _difference(old: dict[str, Any], new: dict[str, Any]) -> tuple[str, Any, Any
 
 
 def is_done(folder: Path, print_: dict[str, Any], *, force: bool = False) -> bool:
-    """True when ``folder`` holds finished outputs made by this very config; refuses
+    """True when ``folder`` holds finished outputs made by this very config, none of its
+    Stage II calls failed (those are asked again, as ``reason`` does: the cache holds
+    only answers, so only the failed calls reach the server); refuses
     (:class:`ConfigError`) finished outputs made otherwise. ``force`` removes them."""
     if not (folder / "summary.json").is_file():
         return False
@@ -126,7 +128,7 @@ def is_done(folder: Path, print_: dict[str, Any], *, force: bool = False) -> boo
     except (OSError, ValueError):
         old = {}
     if isinstance(old, dict) and old.get("config_hash") == config_hash(print_):
-        return True
+        return _failed_calls(folder) == 0
     if not isinstance(old, dict) or "config_hash" not in old:
         raise ConfigError(
             f"{folder} holds outputs with no record of what made them ({RUN_META}); "
@@ -137,6 +139,15 @@ def is_done(folder: Path, print_: dict[str, Any], *, force: bool = False) -> boo
         f"{folder} was made with {key}={_short(was)}; this run asks {key}={_short(now)}: "
         "use another --out or --force"
     )
+
+
+def _failed_calls(folder: Path) -> int:
+    try:
+        summary = json.loads((folder / "summary.json").read_text())
+    except (OSError, ValueError):
+        return 1  # unreadable: not finished after all
+    failed = summary.get("failed_calls", 0) if isinstance(summary, dict) else 1
+    return failed if isinstance(failed, int) else 1
 
 
 def _short(value: Any) -> str:

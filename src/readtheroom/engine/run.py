@@ -34,7 +34,7 @@ from readtheroom.engine.outdir import (
     write_record,
 )
 from readtheroom.errors import ConfigError, ReadTheRoomError
-from readtheroom.records import Decision
+from readtheroom.records import Decision, ReasoningStatus
 
 log = logging.getLogger(__name__)
 
@@ -56,6 +56,7 @@ class RunResult:
     frame_loop_ms: dict[str, float]
     realtime: bool = False
     action_after_padding_s: dict[str, float] = field(default_factory=dict)
+    failed_calls: int = 0  # Stage II calls whose status is failed (backend down, unreadable)
 
     @property
     def speed_x(self) -> float:
@@ -203,6 +204,9 @@ def _summarise(
     requests = sum(
         sum(1 for c in o.result.calls if not c.cached) for o in engine.outcomes if o.result
     )
+    failed = sum(
+        o.result is None or o.result.status is ReasoningStatus.FAILED for o in engine.outcomes
+    )
     return RunResult(
         recording=name,
         out_dir=out,
@@ -222,6 +226,7 @@ def _summarise(
         frame_loop_ms=_stats(engine.frame_times_s, 1000.0),
         realtime=realtime,
         action_after_padding_s=_stats(after_padding),
+        failed_calls=failed,
     )
 
 
@@ -275,6 +280,7 @@ class MultiRunResult:
             "resumed": self.skipped,
             "calls": dict(total),
             "decisions": dict(decisions),
+            "failed_calls": sum(r.failed_calls for r in self.results),
             "duration_s": duration,
             "wall_s": wall,
             "speed_x_realtime": duration / wall if wall > 0 else None,
@@ -337,7 +343,9 @@ def run_many(
                     )
                 )
             except ConfigError:
-                raise  # a bad key or option fails every recording alike: stop at the first
+                # a bad key or option fails every recording alike: stop at the first (the
+                # recordings finished so far stay, and a rerun resumes after them)
+                raise
             except Exception as err:  # one bad recording (even a bug) must not end the batch
                 message = str(err) if isinstance(err, ReadTheRoomError) else _describe(err)
                 log.debug("recording %s failed", name, exc_info=True)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import concurrent.futures
+import contextlib
 import threading
 from collections.abc import Coroutine
 from typing import Any, TypeVar
@@ -30,6 +31,23 @@ class BackgroundLoop:
 
     def submit(self, coro: Coroutine[Any, Any, T]) -> concurrent.futures.Future[T]:
         return asyncio.run_coroutine_threadsafe(coro, self._loop)
+
+    def cancel_all(self, timeout_s: float = 5.0) -> None:
+        """Cancel every task on the loop and wait (up to ``timeout_s``) until they have
+        unwound, so that stopping a run leaves no request in flight and no task that
+        asyncio would report as destroyed while pending."""
+        if self._loop.is_closed():
+            return
+
+        async def cancel() -> None:
+            me = asyncio.current_task()
+            tasks = [t for t in asyncio.all_tasks() if t is not me]
+            for t in tasks:
+                t.cancel()
+            await asyncio.gather(*tasks, return_exceptions=True)
+
+        with contextlib.suppress(concurrent.futures.TimeoutError):
+            self.submit(cancel()).result(timeout=timeout_s)
 
     def close(self) -> None:
         if self._loop.is_closed():

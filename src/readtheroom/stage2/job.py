@@ -19,7 +19,7 @@ from typing import Protocol, runtime_checkable
 
 import pandas as pd
 
-from readtheroom.errors import ReadTheRoomError
+from readtheroom.errors import ConfigError, ReadTheRoomError
 from readtheroom.records import Clip, Frame, PreambleEvent, ReasoningResult, TriggerKind
 from readtheroom.stage2.clips import cut_clip
 from readtheroom.stage2.context import ClipContext, clip_window, in_clip
@@ -143,13 +143,16 @@ async def reason_job(
     reasoner: ClipReasoner, clip: Clip | Awaitable[Clip], ctx: ClipContext
 ) -> JobResult:
     """Stage II on one clip (or on the clip once it is encoded); a ``ReadTheRoomError``
-    from either is the job's error, not an exception."""
+    from either is the job's error, not an exception, except a ``ConfigError`` (a key
+    refused, a model unknown): that fails every job alike, so it stops the run."""
     t0 = time.perf_counter()
     got: Clip | None = clip if isinstance(clip, Clip) else None
     try:
         if got is None:
             got = await clip  # type: ignore[misc]
         result = await reasoner.reason(got, ctx)
+    except ConfigError:
+        raise
     except ReadTheRoomError as err:
         return JobResult(got, None, str(err), time.perf_counter() - t0)
     return JobResult(got, result, None, time.perf_counter() - t0)

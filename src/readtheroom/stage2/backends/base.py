@@ -98,9 +98,7 @@ class RemoteOptions(PluginOptions):
     base_url: str | None = option(None, "server URL (else the backend's environment variable)")
     timeout_s: float = option(120.0, "per-request timeout", unit="s", min=0.0)
     retries: int = option(4, "retries after 429 / 5xx / timeout", min=0)
-    retry_initial_delay_s: float = option(
-        1.0, "first retry delay, doubling", unit="s", min=0.0, cli=False
-    )
+    retry_initial_delay_s: float = option(1.0, "first retry delay, doubling", unit="s", min=0.0)
     retry_after_max_s: float = option(
         60.0, "longest wait a 429 / 503 Retry-After header may ask for", unit="s", min=0.0
     )
@@ -228,10 +226,18 @@ class SchemaRefusedError(Exception):
     """The server refused a response schema (HTTP 400 / 422 with one attached)."""
 
 
+#: What a 429 says when the quota is used up rather than a rate exceeded: OpenAI's
+#: ``insufficient_quota`` code, Gemini's per-day quota ids (``...PerDay...``). Waiting
+#: seconds does not bring those back, so they stop the run like a refused key.
+QUOTA_EXHAUSTED = ("insufficient_quota", "PerDay")
+
+
 def configuration_error(status: int, what: str, detail: str) -> ConfigError | None:
     """The error that stops a run at its first request: credentials refused (401, 403,
-    or Gemini's 400 ``API key not valid``) or an unknown model / endpoint (404). Other
-    statuses are left to the caller (retries, or a per-event failure)."""
+    or Gemini's 400 ``API key not valid``), an unknown model / endpoint (404), or a 429
+    whose body says the quota is used up (``QUOTA_EXHAUSTED``). ``detail`` is the
+    (scrubbed) error text in full: the quota marker may sit deep in it. Other statuses
+    are left to the caller (retries, or a per-event failure)."""
     if status in (401, 403) or (status == 400 and "api key" in detail.lower()):
         return ConfigError(
             f"{what}: the server refused the credentials (HTTP {status}); "
@@ -241,6 +247,11 @@ def configuration_error(status: int, what: str, detail: str) -> ConfigError | No
         return ConfigError(
             f"{what}: HTTP 404, no such model or endpoint ({detail[:120]}); "
             "check --model (the server's model name) and --base-url"
+        )
+    if status == 429 and any(marker in detail for marker in QUOTA_EXHAUSTED):
+        return ConfigError(
+            f"{what}: HTTP 429, the quota of this key is used up (it will not recover "
+            "during the run); check the plan and billing, or pass another --api-key-file"
         )
     return None
 

@@ -131,8 +131,10 @@ class GeminiBackend:
             config.thinking_config = types.ThinkingConfig(thinking_budget=self.thinking_budget)
         return config
 
-    def _scrub(self, err: BaseException) -> str:
-        return str(err).replace(self._secret, "***")[:300]
+    def _scrub(self, err: BaseException, limit: int | None = 300) -> str:
+        """The error's text without the key; ``limit=None`` in full (the quota id of a
+        429 sits deep in its details)."""
+        return str(err).replace(self._secret, "***")[:limit]
 
     def _what(self, request: VLMRequest) -> str:
         return f"gemini {self.model} ({request.purpose}, event {request.event_id})"
@@ -158,13 +160,15 @@ class GeminiBackend:
                         config=self._config(request, n, structured),
                     )
                 except errors.APIError as err:
+                    fatal = configuration_error(
+                        err.code, f"gemini {self.model}", self._scrub(err, None)
+                    )
+                    if fatal is not None:
+                        raise fatal from err
                     if err.code in _RETRY_STATUS:
                         raise TransientError(
                             f"HTTP {err.code}", header_retry_after_s(err.response)
                         ) from err
-                    fatal = configuration_error(err.code, f"gemini {self.model}", self._scrub(err))
-                    if fatal is not None:
-                        raise fatal from err
                     if structured and err.code in (400, 422):
                         raise SchemaRefusedError(self._scrub(err)) from err
                     raise BackendError(f"{what}: HTTP {err.code}: {self._scrub(err)}") from err
@@ -230,7 +234,7 @@ class GeminiBackend:
                         raise
                     self.schema.decide(False, self._scrub(err))
         except errors.APIError as err:
-            fatal = configuration_error(err.code, who, self._scrub(err))
+            fatal = configuration_error(err.code, who, self._scrub(err, None))
             if fatal is not None:
                 raise fatal from err
             if err.code == 400:

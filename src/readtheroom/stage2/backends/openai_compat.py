@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import asyncio
 import base64
+import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -159,6 +160,13 @@ class OpenAIBackend:
     def _scrub(self, err: BaseException) -> str:
         return str(err).replace(self._secret, "***")[:300]
 
+    def _detail(self, err: Any) -> str:
+        """The whole error, body included, for telling fatal from transient: the SDK's
+        message leaves out the body's ``code`` (``insufficient_quota``)."""
+        body = getattr(err, "body", None)
+        text = f"{err} {json.dumps(body, default=str)}" if body is not None else str(err)
+        return text.replace(self._secret, "***")
+
     def _what(self, request: VLMRequest) -> str:
         return f"openai {self.model} ({request.purpose}, event {request.event_id})"
 
@@ -184,22 +192,22 @@ class OpenAIBackend:
         async def call() -> Any:
             async with self._limit:
                 try:
-                    return await self._client.chat.completions.create(
+                    reply = await self._client.chat.completions.create(
                         model=self.model,
                         messages=self._messages(request),  # type: ignore[arg-type]
                         temperature=request.temperature,
                         **extra,
                     )
                 except openai.APIStatusError as err:
+                    fatal = configuration_error(
+                        err.status_code, f"openai {self.model}", self._detail(err)
+                    )
+                    if fatal is not None:
+                        raise fatal from err
                     if err.status_code in _RETRY_STATUS:
                         raise TransientError(
                             f"HTTP {err.status_code}", header_retry_after_s(err.response)
                         ) from err
-                    fatal = configuration_error(
-                        err.status_code, f"openai {self.model}", self._scrub(err)
-                    )
-                    if fatal is not None:
-                        raise fatal from err
                     if structured and err.status_code in (400, 422):
                         raise SchemaRefusedError(self._scrub(err)) from err
                     raise BackendError(
@@ -209,15 +217,18 @@ class OpenAIBackend:
                     raise TransientError(type(err).__name__) from err
                 except Exception as err:
                     raise MalformedReplyError(f"{type(err).__name__}: {self._scrub(err)}") from err
+                if not isinstance(getattr(reply, "choices", None), list):
+                    # a 200 that is not JSON (an HTML page) comes back as text
+                    raise MalformedReplyError(
+                        "the reply is not a chat completion; is --base-url an "
+                        "OpenAI-compatible server?"
+                    )
+                return reply
 
         t0 = time.perf_counter()
         response = await with_retries(call, self.policy, what)
         latency = time.perf_counter() - t0
-        choices = getattr(response, "choices", None)
-        if not isinstance(choices, list):
-            raise BackendError(
-                f"{what}: reply has no choices; is this an OpenAI-compatible server?"
-            )
+        choices = response.choices
         texts = [(c.message.content or "") for c in choices[:n]]
         usage = getattr(response, "usage", None)
         tin = getattr(usage, "prompt_tokens", None)
@@ -236,7 +247,7 @@ class OpenAIBackend:
         try:
             served = [m.id async for m in quick.models.list()]
         except openai.APIStatusError as err:
-            fatal = configuration_error(err.status_code, who, self._scrub(err))
+            fatal = configuration_error(err.status_code, who, self._detail(err))
             if fatal is not None and err.status_code != 404:
                 raise fatal from err
             served = []  # a server without /models: the chat request below still checks
@@ -279,7 +290,7 @@ class OpenAIBackend:
                         raise
                     self.schema.decide(False, self._scrub(err)[:120])
         except openai.APIStatusError as err:
-            fatal = configuration_error(err.status_code, who, self._scrub(err))
+            fatal = configuration_error(err.status_code, who, self._detail(err))
             if fatal is not None:
                 raise fatal from err
             if err.status_code in (400, 415, 422, 500):

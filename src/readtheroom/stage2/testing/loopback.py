@@ -2,8 +2,10 @@
 Gemini REST ``generateContent`` protocol and the OpenAI ``chat/completions`` protocol.
 
 No model behind it: replies are canned texts in the paper's formats, chosen by what the
-prompt asks for. It is scriptable (a delay per request, queued faults: 429, 503, a
-stall past the client's timeout, a malformed body, a garbage text) and records every
+prompt asks for. It is scriptable (a delay per request, queued faults: any status with
+any body and content type, e.g. an HTML error page, a stall past the client's timeout,
+a dropped or reset connection, a malformed body, a garbage text; or one fault for every
+Stage II request from the n-th on, e.g. a key revoked mid-run) and records every
 request, so contract tests can run the real SDKs over real sockets. Like a real server
 it can refuse what it does not offer: a response schema (``structured=False``: HTTP 400),
 video input (``accept_video=False``), a wrong key (``api_key``: 401) or an unknown model
@@ -20,6 +22,8 @@ from __future__ import annotations
 
 import itertools
 import json
+import socket
+import struct
 import threading
 import time
 from collections.abc import Mapping, Sequence
@@ -78,10 +82,12 @@ class Fault:
 
     status: int = 200
     delay_s: float = 0.0
-    body: bytes | None = None  # raw body, e.g. b"{not json"
+    body: bytes | None = None  # raw body, e.g. b"{not json" (with any status)
     text: str | None = None  # a reply text, e.g. one the parser cannot read
     drop: bool = False  # close the connection without answering
+    reset: bool = False  # abort the connection (TCP RST) without answering
     retry_after: str | None = None  # a Retry-After header with the error status
+    content_type: str = "application/json"  # e.g. "text/html" for a proxy's error page
 
 
 @dataclass(frozen=True, slots=True)
@@ -157,10 +163,14 @@ class FakeVLMServer:
     def __post_init__(self) -> None:
         self._lock = threading.Lock()
         self._faults: list[Fault] = []
+        # (Stage II requests answered first, the last one faulted or None, the fault)
+        self._from: tuple[int, int | None, Fault] | None = None
+        self._answered = 0  # Stage II requests (not pre-flight probes) seen so far
         merged = {**FAKE_TEXTS, **{k: tuple(v) for k, v in self.texts.items()}}
         self._cycles = {k: itertools.cycle(v) for k, v in merged.items()}
         self._json_cycles = {k: itertools.cycle(tuple(v)) for k, v in self.structured_texts.items()}
         self._retry_after: dict[int, str] = {}  # per handler thread: the header to send
+        self._content_type: dict[int, str] = {}  # per handler thread, when not JSON
         self._httpd: ThreadingHTTPServer | None = None
         self._thread: threading.Thread | None = None
 
@@ -169,6 +179,15 @@ class FakeVLMServer:
         """Queue faults; each request takes the next one (then normal replies resume)."""
         with self._lock:
             self._faults.extend(faults)
+
+    def fail_from(self, fault: Fault, *, after: int = 0, times: int | None = None) -> None:
+        """Answer the next ``after`` Stage II requests normally, then give ``fault`` to
+        the ``times`` after them (``None``: every one; pre-flight probes are always
+        answered): a key revoked mid-run, a server that goes down and stays down.
+        ``times=0`` ends an earlier ``fail_from``."""
+        with self._lock:
+            start = self._answered + after
+            self._from = (start, None if times is None else start + times, fault)
 
     def count(self, purpose: str | None = None) -> int:
         with self._lock:
@@ -188,6 +207,12 @@ class FakeVLMServer:
     def _next(self, purpose: str, structured: bool = False) -> tuple[Fault | None, str]:
         with self._lock:
             fault = self._faults.pop(0) if self._faults else None
+            if purpose != "preflight":
+                self._answered += 1
+                if fault is None and self._from is not None:
+                    start, end, scripted = self._from
+                    if self._answered > start and (end is None or self._answered <= end):
+                        fault = scripted
             if structured and purpose in self._json_cycles:
                 return fault, next(self._json_cycles[purpose])
             return fault, next(self._cycles[purpose])
@@ -245,8 +270,11 @@ class FakeVLMServer:
             return refused[0], _error(*refused), self.delay_s
         fault, text = self._next(purpose, _asks_schema(protocol, body))
         delay = self.delay_s + (fault.delay_s if fault else 0.0)
-        if fault is not None and fault.drop:
-            return 0, b"", delay
+        if fault is not None and (fault.drop or fault.reset):
+            return (-1 if fault.reset else 0), b"", delay
+        if fault is not None and fault.content_type != "application/json":
+            with self._lock:
+                self._content_type[threading.get_ident()] = fault.content_type
         if fault is not None and fault.status != 200:
             if fault.retry_after is not None:
                 with self._lock:
@@ -254,7 +282,7 @@ class FakeVLMServer:
             msg = {
                 "error": {"code": fault.status, "message": "fake fault", "status": "UNAVAILABLE"}
             }
-            return fault.status, json.dumps(msg).encode(), delay
+            return fault.status, fault.body or json.dumps(msg).encode(), delay
         if fault is not None and fault.body is not None:
             return 200, fault.body, delay
         if fault is not None and fault.text is not None:
@@ -342,11 +370,20 @@ class FakeVLMServer:
                 if status == 0:
                     self.close_connection = True
                     return
+                if status == -1:  # SO_LINGER 0: close() sends RST, not FIN
+                    self.close_connection = True
+                    linger = struct.pack("ii", 1, 0)
+                    self.connection.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, linger)
+                    self.connection.close()
+                    return
                 with server._lock:
                     retry_after = server._retry_after.pop(threading.get_ident(), None)
+                    content_type = server._content_type.pop(
+                        threading.get_ident(), "application/json"
+                    )
                 try:
                     self.send_response(status)
-                    self.send_header("content-type", "application/json")
+                    self.send_header("content-type", content_type)
                     self.send_header("content-length", str(len(body)))
                     if retry_after is not None:
                         self.send_header("retry-after", retry_after)
