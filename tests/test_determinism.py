@@ -5,69 +5,24 @@ processes with different hash seeds, into the same path one after the other (so 
 written into the outputs agree), and every file they write is compared.
 
 Compared byte for byte: everything (clips, report, events) except JSON/JSONL records and
-the response cache, which are compared field by field with only these fields left out,
-because they measure the wall clock and cannot repeat:
-
-- durations: ``latency_s`` (per call, per decision, and a cache column), ``timings_s``,
-  ``wall_s``, ``stage2_latency_s``, ``frame_loop_ms``, ``speed_x_realtime``;
-- a time of day: the cache's ``created_unix_s``.
+the response cache, which are compared field by field without the fields that measure
+the wall clock (``bench.run_compare.CLOCK_FIELDS``: durations and the cache's time of
+day); the kill -9 trials (tests/test_kill9.py) compare with the same helper.
 """
 
 from __future__ import annotations
 
-import json
 import os
-import sqlite3
 import subprocess
 import sys
 from pathlib import Path
 from typing import Any
 
+from bench.run_compare import differing, snapshot
+
 from readtheroom.formats import read_dataset
 
-CLOCK_FIELDS = frozenset(
-    {
-        "latency_s",
-        "timings_s",
-        "wall_s",
-        "stage2_latency_s",
-        "frame_loop_ms",
-        "speed_x_realtime",
-        "created_unix_s",
-    }
-)
 SRC = Path(__file__).resolve().parents[1] / "src"
-
-
-def _without_clock(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {k: _without_clock(v) for k, v in obj.items() if k not in CLOCK_FIELDS}
-    if isinstance(obj, list):
-        return [_without_clock(v) for v in obj]
-    return obj
-
-
-def _content(path: Path) -> Any:
-    if path.suffix == ".json":
-        return _without_clock(json.loads(path.read_text()))
-    if path.suffix == ".jsonl":
-        return [_without_clock(json.loads(line)) for line in path.read_text().splitlines()]
-    if path.suffix == ".sqlite":
-        db = sqlite3.connect(path)
-        try:
-            out = {}
-            for (table,) in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'"):
-                cur = db.execute(f"SELECT * FROM {table}")
-                cols = [d[0] for d in cur.description]
-                rows = [
-                    {c: v for c, v in zip(cols, row, strict=True) if c not in CLOCK_FIELDS}
-                    for row in cur.fetchall()
-                ]
-                out[table] = sorted(rows, key=lambda r: json.dumps(r, sort_keys=True))
-            return out
-        finally:
-            db.close()
-    return path.read_bytes()
 
 
 def _run(args: list[str], hash_seed: str, out: Path) -> dict[str, Any]:
@@ -75,7 +30,7 @@ def _run(args: list[str], hash_seed: str, out: Path) -> dict[str, Any]:
     cmd = [sys.executable, "-m", "readtheroom.cli.main", *args, "--out", str(out)]
     done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
-    files = {p.relative_to(out).as_posix(): _content(p) for p in out.rglob("*") if p.is_file()}
+    files = snapshot(out)
     out.rename(out.with_name(f"{out.name}-{hash_seed}"))
     return files
 
@@ -98,5 +53,4 @@ def test_run_is_identical_whatever_the_hash_seed(
     second = _run(args, "2", tmp_path / "run")
     assert "calls.jsonl" in first and any(k.endswith(".mp4") for k in first)
     assert sorted(first) == sorted(second)
-    differing = [name for name in first if first[name] != second[name]]
-    assert differing == []
+    assert differing(first, second) == []

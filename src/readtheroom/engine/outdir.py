@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import fcntl
 import hashlib
 import json
 import os
@@ -155,46 +156,50 @@ def _short(value: Any) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-def _alive(pid: int) -> bool:
+def _holder(fd: int) -> str:
+    """Who holds the lock, from the pid its holder wrote into the file."""
     try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True  # someone else's live process
-    return True
+        text = os.pread(fd, 32, 0).decode(errors="replace").strip()
+    except OSError:
+        text = ""
+    return f"pid {text}" if text.isdigit() else "a run starting up"
 
 
 @contextlib.contextmanager
 def locked(folder: Path) -> Iterator[None]:
-    """Hold ``folder`` for this process (a lock file with its pid); a second writer is
-    refused in one line; a lock left by a dead process is taken over."""
+    """Hold ``folder`` for this process: an exclusive ``flock`` on its lock file, which
+    also holds the pid for the message. A second writer is refused in one line. The
+    kernel releases the lock when its process dies however it dies (kill -9), so a lock
+    file left behind is simply taken over; no pid is trusted to be alive or dead."""
     folder.mkdir(parents=True, exist_ok=True)
     lock = folder / LOCK
-    for _ in range(2):
+    while True:
+        fd = os.open(lock, os.O_CREAT | os.O_RDWR, 0o644)
         try:
-            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-        except FileExistsError:
-            try:
-                pid = int(lock.read_text().strip() or 0)
-            except (OSError, ValueError):
-                pid = 0
-            if pid and _alive(pid):
-                raise ConfigError(
-                    f"{folder} is being written by another run (pid {pid}, {lock}); "
-                    "wait for it to finish or use another --out"
-                ) from None
-            lock.unlink(missing_ok=True)  # stale: its process is gone
-            continue
-        with os.fdopen(fd, "w") as fh:
-            fh.write(f"{os.getpid()}\n")
-        break
-    else:
-        raise ConfigError(f"{lock}: could not take the lock; remove it if no run is writing")
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = _holder(fd)
+            os.close(fd)
+            raise ConfigError(
+                f"{folder} is being written by another run ({holder}, {lock}); "
+                "wait for it to finish or use another --out"
+            ) from None
+        # the holder we waited on may have removed the file as it let go: lock the one
+        # on disk, not the removed one, or two runs would each hold "the" lock
+        try:
+            current = lock.stat().st_ino == os.fstat(fd).st_ino
+        except FileNotFoundError:
+            current = False
+        if current:
+            break
+        os.close(fd)
+    os.ftruncate(fd, 0)
+    os.write(fd, f"{os.getpid()}\n".encode())
     try:
         yield
     finally:
-        lock.unlink(missing_ok=True)
+        lock.unlink(missing_ok=True)  # while still held: no one can lock this file after
+        os.close(fd)
 
 
 def is_leftover_temp(path: Path) -> bool:
