@@ -110,6 +110,7 @@ class Engine:
         self.detector = detector if detector is not None else load_detector(config.model_path)
         self.trigger = PreambleTrigger(self.detector, config.trigger, recording=config.recording)
         self.pose = pose if pose is not None else _build_pose(config)
+        self._owns_reasoner = reasoner is None  # built here: closed here
         self.reasoner = reasoner if reasoner is not None else build_reasoner(config)
         self.decider = DecisionLayer(
             config.policy,
@@ -207,6 +208,7 @@ class Engine:
                 self._start(tick)
             self._launch_due(float("inf"))
             self._drain(deadline)
+        self._release()
         self._loop.close()
         return self._take_ready()
 
@@ -319,7 +321,25 @@ class Engine:
         self._pending.clear()
         self._futures.clear()
         self._loop.cancel_all()
+        self._release()
         self._loop.close()
+
+    def _release(self) -> None:
+        """Close the backend this engine built (its HTTP client, on the loop it belongs
+        to) and its response cache now, not whenever they are garbage collected: the
+        cache's last close folds its WAL back into cache.sqlite, which must not happen
+        later, under another run's feet."""
+        if not self._owns_reasoner:
+            return
+        backend = getattr(self.reasoner, "backend", None)
+        if backend is not None:
+            try:
+                self._loop.submit(backend.aclose()).result(timeout=5.0)
+            except Exception:  # closing is best effort: the answers are written already
+                log.debug("closing the VLM backend failed", exc_info=True)
+        cache = getattr(self.reasoner, "cache", None)
+        if cache is not None:
+            cache.close()
 
     def _outcome(self, p: _Pending, answer: JobResult) -> CallRecord:
         # on the frame loop's thread: the decision layer keeps per-person state
