@@ -213,8 +213,28 @@ def is_leftover_temp(path: Path) -> bool:
 
 def clean_leftovers(folder: Path) -> list[Path]:
     """Remove the temps an interrupted run left in ``folder`` (call it holding the lock:
-    no live writer owns them then)."""
+    no live writer owns them then), and the locks it left in the recordings' folders
+    below (a recording killed just after it finished keeps its lock file, and a resumed
+    recording is not locked again to remove it); a lock some process still holds stays."""
     removed = [p for p in folder.rglob(".*") if p.is_file() and is_leftover_temp(p)]
     for p in removed:
         p.unlink(missing_ok=True)
+    removed += [lock for lock in folder.glob(f"*/{LOCK}") if _remove_if_unheld(lock)]
     return removed
+
+
+def _remove_if_unheld(lock: Path) -> bool:
+    """Remove a lock file no process holds (removed while held by us, as ``locked``
+    does: a run that opened it meanwhile finds it gone and locks a new one)."""
+    try:
+        fd = os.open(lock, os.O_RDWR)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        return False
+    lock.unlink(missing_ok=True)
+    os.close(fd)
+    return True
