@@ -1,14 +1,13 @@
 """kill -9 in the middle of `readtheroom run` (issue 16), the quick version of
-bench/bench_kill9.py: a batch of two small recordings is SIGKILLed (once as soon as the
-first recording is finished, once at a seeded random point of the second), rerun to
-completion, and compared with an uninterrupted run by ``bench.run_compare`` (the
+bench/bench_kill9.py (whose kills fall at random points): a batch of two small
+recordings is SIGKILLed as soon as the first recording is finished (its lock file still
+there: the case that left one behind before), rerun to completion, and compared with an uninterrupted run by ``bench.run_compare`` (the
 determinism test's comparison: bytes, or records without the wall-clock fields, and
 without what a resume changes about how answers were got: ``cached``, ``vlm_requests``)."""
 
 from __future__ import annotations
 
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -68,7 +67,7 @@ def _run(recordings: tuple[Path, Path], out: Path) -> subprocess.CompletedProces
     )
 
 
-def _wait_for(path: Path, proc: subprocess.Popen[str]) -> None:
+def _wait_for(path: Path, proc: subprocess.Popen[bytes]) -> None:
     deadline = time.monotonic() + 600
     while not path.exists():
         assert proc.poll() is None, f"the run ended before {path.name} appeared"
@@ -86,27 +85,17 @@ def test_kill9_then_rerun_equals_an_uninterrupted_run(
     assert {"a/calls.jsonl", "b/calls.jsonl", "summary.json", "report.html"} <= set(reference)
     out.rename(tmp_path / "reference")
 
-    rng = random.Random(0)
-    for trial, when in enumerate(("a finished", "random point of b")):
-        proc = subprocess.Popen(
-            _argv(recordings, out),
-            env=_env(),
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-            text=True,
-        )
-        try:
-            _wait_for(out / "a" / "summary.json", proc)
-            if when == "random point of b":
-                _wait_for(out / "b" / LOCK, proc)
-                time.sleep(rng.uniform(0.0, 0.3))
-        finally:
-            proc.send_signal(signal.SIGKILL)
-            proc.wait()
-        assert not (out / "b" / "summary.json").exists(), "killed too late to test a resume"
-        rerun = _run(recordings, out)
-        assert rerun.returncode == 0, rerun.stderr
-        assert "(1 resumed, 0 failed)" in rerun.stdout  # a was kept, b run again
-        assert not list(out.rglob(".*.tmp")) and not (out / LOCK).exists()
-        assert differing(reference, snapshot(out, IGNORE)) == [], when
-        out.rename(tmp_path / f"trial{trial}")
+    proc = subprocess.Popen(
+        _argv(recordings, out), env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    try:
+        _wait_for(out / "a" / "summary.json", proc)
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    assert not (out / "b" / "summary.json").exists(), "killed too late to test a resume"
+    rerun = _run(recordings, out)
+    assert rerun.returncode == 0, rerun.stderr
+    assert "(1 resumed, 0 failed)" in rerun.stdout  # a was kept, b run again
+    assert not list(out.rglob(".*.tmp")) and not list(out.rglob(LOCK))
+    assert differing(reference, snapshot(out, IGNORE)) == []
