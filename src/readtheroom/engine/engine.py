@@ -5,8 +5,9 @@ VLM) runs on a background loop, so the frame loop never waits on a VLM. Every pe
 starts at Probe (the default); a Stage II answer replaces it; a failed answer falls back
 to Probe with the reason. Buffers are bounded by the clip horizon, not the recording.
 A ``ConfigError`` from Stage II (a key refused mid-run, a model gone) is not one event's
-failure: the engine cancels the work in flight and raises it from the next
-``process_frame``, ``poll`` or ``close``, so the run stops at the first one.
+failure: the engine cancels the work in flight, closes its loop, backend and cache, and
+raises it from the next ``process_frame``, ``poll`` or ``close``, so the run stops at the
+first one (the engine is finished then: build a new one to go on).
 """
 
 from __future__ import annotations
