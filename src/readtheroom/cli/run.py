@@ -307,8 +307,9 @@ def every_call_failed(results: Any, out: Path) -> int:
     if not total or failed < total:
         return 0
     print(
-        f"readtheroom run: every one of the {total} VLM call(s) failed (Probe by fallback); "
-        f"see the errors in {out / 'calls.jsonl'} or below it",
+        f"readtheroom run: every one of the {total} Stage II call(s) failed in the VLM backend "
+        f"or its replies were unreadable (Probe by fallback; status 'failed' in "
+        f"{out}/.../calls.jsonl); check the server and rerun (answers already cached are reused)",
         file=sys.stderr,
     )
     return 1

@@ -4,6 +4,10 @@ Per frame: perception, the Stage I gate, and bookkeeping; Stage II (clip encodin
 VLM) runs on a background loop, so the frame loop never waits on a VLM. Every person
 starts at Probe (the default); a Stage II answer replaces it; a failed answer falls back
 to Probe with the reason. Buffers are bounded by the clip horizon, not the recording.
+A ``ConfigError`` from Stage II (a key refused mid-run, a model gone) is not one event's
+failure: the engine cancels the work in flight, closes its loop, backend and cache, and
+raises it from the next ``process_frame``, ``poll`` or ``close``, so the run stops at the
+first one (the engine is finished then: build a new one to go on).
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ from readtheroom.engine.config import EngineConfig
 from readtheroom.engine.live_clip import LiveClip
 from readtheroom.engine.ring import FrameRing
 from readtheroom.engine.worker import BackgroundLoop
+from readtheroom.errors import ConfigError
 from readtheroom.formats.keypoints import table_from_observations
 from readtheroom.records import (
     Action,
@@ -108,6 +113,7 @@ class Engine:
         self.detector = detector if detector is not None else load_detector(config.model_path)
         self.trigger = PreambleTrigger(self.detector, config.trigger, recording=config.recording)
         self.pose = pose if pose is not None else _build_pose(config, fps)
+        self._owns_reasoner = reasoner is None  # built here: closed here
         self.reasoner = reasoner if reasoner is not None else build_reasoner(config)
         self.decider = DecisionLayer(
             config.policy,
@@ -207,6 +213,7 @@ class Engine:
                 self._start(tick)
             self._launch_due(float("inf"))
             self._drain(deadline)
+        self._release()
         self._loop.close()
         return self._take_ready()
 
@@ -316,6 +323,9 @@ class Engine:
                 continue
             try:
                 answer = fut.result()
+            except ConfigError:
+                self._stop()
+                raise
             except Exception as err:  # a bug in a backend must not kill the robot's loop
                 log.exception("event %s: Stage II crashed", p.event.event_id)
                 answer = JobResult(None, None, f"crashed: {type(err).__name__}: {err}", 0.0)
@@ -323,6 +333,34 @@ class Engine:
             self.outcomes.append(outcome)
             self._emit(outcome.decision)
         self._futures = still
+
+    def _stop(self) -> None:
+        """Give up on the Stage II work still waiting or in flight (a fatal error)."""
+        for live in self._live.values():
+            live.finish()
+        self._live.clear()
+        self._pending.clear()
+        self._futures.clear()
+        self._loop.cancel_all()
+        self._release()
+        self._loop.close()
+
+    def _release(self) -> None:
+        """Close the backend this engine built (its HTTP client, on the loop it belongs
+        to) and its response cache now, not whenever they are garbage collected: the
+        cache's last close folds its WAL back into cache.sqlite, which must not happen
+        later, under another run's feet."""
+        if not self._owns_reasoner:
+            return
+        backend = getattr(self.reasoner, "backend", None)
+        if backend is not None:
+            try:
+                self._loop.submit(backend.aclose()).result(timeout=5.0)
+            except Exception:  # closing is best effort: the answers are written already
+                log.debug("closing the VLM backend failed", exc_info=True)
+        cache = getattr(self.reasoner, "cache", None)
+        if cache is not None:
+            cache.close()
 
     def _outcome(self, p: _Pending, answer: JobResult) -> CallRecord:
         # on the frame loop's thread: the decision layer keeps per-person state

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import fcntl
 import hashlib
 import json
 import os
@@ -112,7 +113,9 @@ def _difference(old: dict[str, Any], new: dict[str, Any]) -> tuple[str, Any, Any
 
 
 def is_done(folder: Path, print_: dict[str, Any], *, force: bool = False) -> bool:
-    """True when ``folder`` holds finished outputs made by this very config; refuses
+    """True when ``folder`` holds finished outputs made by this very config, none of its
+    Stage II calls failed (those are asked again, as ``reason`` does: the cache holds
+    only answers, so only the failed calls reach the server); refuses
     (:class:`ConfigError`) finished outputs made otherwise. ``force`` removes them."""
     if not (folder / "summary.json").is_file():
         return False
@@ -126,7 +129,7 @@ def is_done(folder: Path, print_: dict[str, Any], *, force: bool = False) -> boo
     except (OSError, ValueError):
         old = {}
     if isinstance(old, dict) and old.get("config_hash") == config_hash(print_):
-        return True
+        return _failed_calls(folder) == 0
     if not isinstance(old, dict) or "config_hash" not in old:
         raise ConfigError(
             f"{folder} holds outputs with no record of what made them ({RUN_META}); "
@@ -139,51 +142,64 @@ def is_done(folder: Path, print_: dict[str, Any], *, force: bool = False) -> boo
     )
 
 
+def _failed_calls(folder: Path) -> int:
+    try:
+        summary = json.loads((folder / "summary.json").read_text())
+    except (OSError, ValueError):
+        return 1  # unreadable: not finished after all
+    failed = summary.get("failed_calls", 0) if isinstance(summary, dict) else 1
+    return failed if isinstance(failed, int) else 1
+
+
 def _short(value: Any) -> str:
     text = value if isinstance(value, str) else json.dumps(value, sort_keys=True)
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-def _alive(pid: int) -> bool:
+def _holder(fd: int) -> str:
+    """Who holds the lock, from the pid its holder wrote into the file."""
     try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True  # someone else's live process
-    return True
+        text = os.pread(fd, 32, 0).decode(errors="replace").strip()
+    except OSError:
+        text = ""
+    return f"pid {text}" if text.isdigit() else "a run starting up"
 
 
 @contextlib.contextmanager
 def locked(folder: Path) -> Iterator[None]:
-    """Hold ``folder`` for this process (a lock file with its pid); a second writer is
-    refused in one line; a lock left by a dead process is taken over."""
+    """Hold ``folder`` for this process: an exclusive ``flock`` on its lock file, which
+    also holds the pid for the message. A second writer is refused in one line. The
+    kernel releases the lock when its process dies however it dies (kill -9), so a lock
+    file left behind is simply taken over; no pid is trusted to be alive or dead."""
     folder.mkdir(parents=True, exist_ok=True)
     lock = folder / LOCK
-    for _ in range(2):
+    while True:
+        fd = os.open(lock, os.O_CREAT | os.O_RDWR, 0o644)
         try:
-            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-        except FileExistsError:
-            try:
-                pid = int(lock.read_text().strip() or 0)
-            except (OSError, ValueError):
-                pid = 0
-            if pid and _alive(pid):
-                raise ConfigError(
-                    f"{folder} is being written by another run (pid {pid}, {lock}); "
-                    "wait for it to finish or use another --out"
-                ) from None
-            lock.unlink(missing_ok=True)  # stale: its process is gone
-            continue
-        with os.fdopen(fd, "w") as fh:
-            fh.write(f"{os.getpid()}\n")
-        break
-    else:
-        raise ConfigError(f"{lock}: could not take the lock; remove it if no run is writing")
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = _holder(fd)
+            os.close(fd)
+            raise ConfigError(
+                f"{folder} is being written by another run ({holder}, {lock}); "
+                "wait for it to finish or use another --out"
+            ) from None
+        # the holder we waited on may have removed the file as it let go: lock the one
+        # on disk, not the removed one, or two runs would each hold "the" lock
+        try:
+            current = lock.stat().st_ino == os.fstat(fd).st_ino
+        except FileNotFoundError:
+            current = False
+        if current:
+            break
+        os.close(fd)
+    os.ftruncate(fd, 0)
+    os.write(fd, f"{os.getpid()}\n".encode())
     try:
         yield
     finally:
-        lock.unlink(missing_ok=True)
+        lock.unlink(missing_ok=True)  # while still held: no one can lock this file after
+        os.close(fd)
 
 
 def is_leftover_temp(path: Path) -> bool:
@@ -197,8 +213,28 @@ def is_leftover_temp(path: Path) -> bool:
 
 def clean_leftovers(folder: Path) -> list[Path]:
     """Remove the temps an interrupted run left in ``folder`` (call it holding the lock:
-    no live writer owns them then)."""
+    no live writer owns them then), and the locks it left in the recordings' folders
+    below (a recording killed just after it finished keeps its lock file, and a resumed
+    recording is not locked again to remove it); a lock some process still holds stays."""
     removed = [p for p in folder.rglob(".*") if p.is_file() and is_leftover_temp(p)]
     for p in removed:
         p.unlink(missing_ok=True)
+    removed += [lock for lock in folder.glob(f"*/{LOCK}") if _remove_if_unheld(lock)]
     return removed
+
+
+def _remove_if_unheld(lock: Path) -> bool:
+    """Remove a lock file no process holds (removed while held by us, as ``locked``
+    does: a run that opened it meanwhile finds it gone and locks a new one)."""
+    try:
+        fd = os.open(lock, os.O_RDWR)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        return False
+    lock.unlink(missing_ok=True)
+    os.close(fd)
+    return True

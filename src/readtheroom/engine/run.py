@@ -38,7 +38,7 @@ from readtheroom.engine.outdir import (
     write_record,
 )
 from readtheroom.errors import ConfigError
-from readtheroom.records import Decision, FramePeople
+from readtheroom.records import Decision, FramePeople, ReasoningStatus
 
 if TYPE_CHECKING:
     from readtheroom.executors import Executor, TaskResources
@@ -257,8 +257,6 @@ def _summarise(
 
 
 def _failed(outcome: CallRecord) -> bool:
-    from readtheroom.records import ReasoningStatus
-
     return outcome.result is None or outcome.result.status is ReasoningStatus.FAILED
 
 
@@ -312,6 +310,7 @@ class MultiRunResult:
             "resumed": self.skipped,
             "calls": dict(total),
             "decisions": dict(decisions),
+            "failed_calls": sum(r.failed_calls for r in self.results),
             "duration_s": duration,
             "wall_s": wall,
             "speed_x_realtime": duration / wall if wall > 0 else None,
