@@ -14,11 +14,11 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from bench.run_compare import content as _content
 
 from readtheroom.cli.main import main
 from readtheroom.engine.outdir import LOCK
 from readtheroom.formats import read_dataset
-from test_determinism import _content
 
 ray = pytest.importorskip("ray", reason="the ray extra: pip install 'readtheroom[ray]'")
 

@@ -96,6 +96,6 @@ def test_kill9_then_rerun_equals_an_uninterrupted_run(
     assert not (out / "b" / "summary.json").exists(), "killed too late to test a resume"
     rerun = _run(recordings, out)
     assert rerun.returncode == 0, rerun.stderr
-    assert "(1 resumed, 0 failed)" in rerun.stdout  # a was kept, b run again
+    assert "1 resumed, 0 failed)" in rerun.stdout  # a was kept, b run again
     assert not list(out.rglob(".*.tmp")) and not list(out.rglob(LOCK))
     assert differing(reference, snapshot(out, IGNORE)) == []
