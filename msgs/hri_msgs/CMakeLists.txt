@@ -5,6 +5,7 @@ find_package(ament_cmake REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
 find_package(std_msgs REQUIRED)
 include(${CMAKE_CURRENT_SOURCE_DIR}/../cmake/pypi_wheels.cmake)
+include(${CMAKE_CURRENT_SOURCE_DIR}/../cmake/c_generators.cmake)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/EngagementLevel.msg"

@@ -6,6 +6,7 @@ find_package(rosidl_default_generators REQUIRED)
 find_package(builtin_interfaces REQUIRED)
 find_package(std_msgs REQUIRED)
 include(${CMAKE_CURRENT_SOURCE_DIR}/../cmake/pypi_wheels.cmake)
+include(${CMAKE_CURRENT_SOURCE_DIR}/../cmake/c_generators.cmake)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Trigger.msg"
