@@ -50,16 +50,20 @@ test-browser: $(STAMP) browser-deps
 
 # The ROS interface packages in msgs/ (readtheroom_msgs, the ROS4HRI hri_msgs subset,
 # zed_msgs), generated with the rosidl generators from PyPI and installed into the venv
-# (docs/ros2.md). No ROS installation; needs cmake and a C/C++ compiler, installed with
-# apt when missing (like browser-deps). Rebuilt when a definition changes.
+# (docs/ros2.md). No ROS installation. A build is cached in ~/.cache/readtheroom/msgs
+# (msgs/build.sh): on a hit it is only copied; on a miss it needs cmake and a C/C++
+# compiler, installed with apt when missing (like browser-deps). Rebuilt when a
+# definition changes.
 MSGS_STAMP := $(VENV)/.msgs-built
 
 msgs: $(MSGS_STAMP)
 
-$(MSGS_STAMP): $(STAMP) msgs/build.sh msgs/requirements-build.txt msgs/cmake/pypi_wheels.cmake $(wildcard msgs/*/msg/*.msg msgs/*/CMakeLists.txt msgs/*/package.xml)
-	@$(MAKE) --no-print-directory build-deps
+$(MSGS_STAMP): $(STAMP) msgs/build.sh msgs/cache_key.py msgs/requirements-build.txt $(wildcard msgs/cmake/*.cmake msgs/*/msg/*.msg msgs/*/CMakeLists.txt msgs/*/package.xml)
 	$(PY) -m pip install --quiet -r msgs/requirements-build.txt
-	msgs/build.sh $(VENV) build/msgs
+	@rc=0; msgs/build.sh --cached-only $(VENV) || rc=$$?; \
+	if [ $$rc = 3 ]; then \
+	  $(MAKE) --no-print-directory build-deps && msgs/build.sh $(VENV) build/msgs; \
+	else exit $$rc; fi
 	touch $@
 
 build-deps:
