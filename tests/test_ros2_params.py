@@ -118,6 +118,14 @@ def test_ros_args_override_the_flags_and_remap_topics(make_node: Any) -> None:
     assert "/robot/cmd_vel" in topics and "/cmd_vel" not in topics
 
 
+def test_pose_working_size_and_rate_are_parameters(make_node: Any) -> None:
+    _node, factory = make_node("-p", "pose_width:=320", "-p", "pose_fps:=0.0")
+    assert factory.config.pose_width_px == 320 and factory.config.pose_fps == 0.0
+    _node, factory = make_node()  # the defaults: 640 px, the detector's grid
+    assert factory.config.pose_width_px == 640 and factory.config.pose_fps is None
+    assert factory.config.pose_rate_fps == factory.config.trigger.fps
+
+
 def test_bad_parameter_values_are_one_line_errors(make_node: Any) -> None:
     with pytest.raises(ConfigError, match=r"parameter rgb_format='png': choose one of auto"):
         make_node("-p", "rgb_format:=png")

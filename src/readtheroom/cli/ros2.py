@@ -131,6 +131,9 @@ def parameter_defaults(args: Any) -> dict[str, Any]:
         "policy": args.policy,
         "gate": args.gate_kind,
         "decision_model": text(args.decision_model),
+        "pose_width": args.pose_width,
+        # a ROS parameter has no None: -1 stands for "the detector's grid"
+        "pose_fps": -1.0 if args.pose_fps is None else float(args.pose_fps),
     }
     if args.pose is not None:
         values["pose"] = args.pose

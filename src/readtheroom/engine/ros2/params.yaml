@@ -25,6 +25,8 @@
     # detector: model.skops  # gaze-shift detector: a .skops file or a registered name (required)
     pose: "mediapipe"  # pose backend
     keypoints: ""  # precomputed keypoints Parquet (replaces pose); '' for none
+    pose_width: 640  # width pose runs at, px, aspect kept (0: the frame's own size)
+    pose_fps: -1.0  # rate pose runs at, Hz (-1: the detector's grid, trigger.fps; 0: every frame)
     vlm: "heuristic"  # VLM backend
     strategy: "consistency"  # prompting strategy
     prompts: "paper"  # prompt set name (paper, explicit) or folder
@@ -56,6 +58,7 @@
       gemini:
         timeout_s: 120.0  # gemini: per-request timeout (s)
         retries: 4  # gemini: retries after 429 / 5xx / timeout
+        retry_initial_delay_s: 1.0  # gemini: first retry delay, doubling (s)
         retry_after_max_s: 60.0  # gemini: longest wait a 429 / 503 Retry-After header may ask for (s)
         max_concurrency: 8  # gemini: requests in flight at once
         structured: "auto"  # gemini: JSON-schema answers for analyses (auto: probe the server once, else text)
@@ -66,6 +69,7 @@
       openai:
         timeout_s: 120.0  # openai: per-request timeout (s)
         retries: 4  # openai: retries after 429 / 5xx / timeout
+        retry_initial_delay_s: 1.0  # openai: first retry delay, doubling (s)
         retry_after_max_s: 60.0  # openai: longest wait a 429 / 503 Retry-After header may ask for (s)
         max_concurrency: 8  # openai: requests in flight at once
         structured: "auto"  # openai: JSON-schema answers for analyses (auto: probe the server once, else text)

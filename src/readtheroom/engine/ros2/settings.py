@@ -292,6 +292,20 @@ def engine_param_specs() -> tuple[ParamSpec, ...]:
         _spec("detector", "", "gaze-shift detector: a .skops file or a registered name"),
         _spec("pose", DEFAULT_BACKEND, "pose backend", choices=_registry_names(POSE_BACKENDS)),
         _spec("keypoints", "", "precomputed keypoints Parquet (replaces pose); '' for none"),
+        _spec(
+            "pose_width",
+            base.pose_width_px or 0,
+            "width pose runs at, px, aspect kept (0: the frame's own size)",
+            min=0,
+            max=8192,
+        ),
+        _spec(
+            "pose_fps",
+            -1.0,
+            "rate pose runs at, Hz (-1: the detector's grid, trigger.fps; 0: every frame)",
+            min=-1.0,
+            max=240.0,
+        ),
         _spec("vlm", base.vlm, "VLM backend", choices=_registry_names(VLM_BACKENDS)),
         _spec("strategy", base.strategy, "prompting strategy", choices=_registry_names(STRATEGIES)),
         _spec("prompts", base.prompts, "prompt set name (paper, explicit) or folder"),
@@ -371,6 +385,12 @@ def _plugin_values(
     return out
 
 
+def _pose_width(px: int) -> int | None:
+    if 0 < px < 16:
+        raise ConfigError(f"parameter pose_width {px}: use at least 16 px, or 0 for the frame's")
+    return px or None
+
+
 def _path(text: str) -> Path | None:
     return Path(text) if text else None
 
@@ -399,6 +419,8 @@ def engine_config_from(values: Mapping[str, Any], **fixed: Any) -> EngineConfig:
         pose=values["pose"],
         pose_options=pose_options,
         keypoints_path=_path(values["keypoints"]),
+        pose_width_px=_pose_width(values["pose_width"]),
+        pose_fps=None if values["pose_fps"] < 0 else float(values["pose_fps"]),
         vlm=values["vlm"],
         vlm_options=vlm_options,
         strategy=values["strategy"],
