@@ -12,6 +12,7 @@ so later sessions skip that work. Pose estimation is the slow part (docs/stage1.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pandas as pd
@@ -36,11 +37,21 @@ CLIPS = {
 }
 
 
+def _pose_cache() -> Path:
+    """Where the real clips' keypoints are kept between runs: outside the checkout, so a
+    clean clone (CI) does not pay minutes of pose estimation again. The file names carry
+    the clip's size and mtime and the backend's revision (``cache_path``), so a changed
+    clip or a fixed backend is estimated afresh. READTHEROOM_TEST_CACHE moves it."""
+    root = os.environ.get("READTHEROOM_TEST_CACHE")
+    base = Path(root) if root else Path.home() / ".cache" / "readtheroom" / "tests"
+    folder = base / "stage1_realdata"
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
+
+
 @pytest.fixture(scope="session")
-def real_keypoints(
-    realdata: Path, request: pytest.FixtureRequest
-) -> dict[tuple[str, str], pd.DataFrame]:
-    cache = Path(request.config.cache.mkdir("stage1_realdata"))
+def real_keypoints(realdata: Path) -> dict[tuple[str, str], pd.DataFrame]:
+    cache = _pose_cache()
     return {(c, s): clip_keypoints(realdata / c, s, cache) for c, s in sorted(CLIPS)}
 
 
@@ -52,8 +63,8 @@ WEBCAM_S = (12.0, 19.7)
 
 
 @pytest.fixture(scope="session")
-def webcam_turns(realdata: Path, request: pytest.FixtureRequest) -> pd.DataFrame:
-    cache = Path(request.config.cache.mkdir("stage1_realdata"))
+def webcam_turns(realdata: Path) -> pd.DataFrame:
+    cache = _pose_cache()
     part = f"native_{WEBCAM_S[0]:g}-{WEBCAM_S[1]:g}s"
     cached = cache_path(realdata / WEBCAM, part, "mediapipe", cache)
     if not cached.is_file():
