@@ -204,6 +204,39 @@ def server() -> Iterator[FakeVLMServer]:
         yield s
 
 
+@dataclass(frozen=True)
+class Cli:
+    """One case's world: the recording, the FAKE server, a fresh output folder. Runs
+    ``reason`` or ``run`` against them in process: (exit code, stdout, stderr)."""
+
+    rec: dict[str, Path]
+    server: FakeVLMServer
+    out: Path
+    capsys: pytest.CaptureFixture[str]
+
+    def reason(self, sdk: str, *flags: str, events: str = "events") -> tuple[int, str, str]:
+        return self._main(reason_argv(self.rec, self.out, sdk, self.server, *flags, events=events))
+
+    def run(self, sdk: str, *flags: str, target: Path | None = None) -> tuple[int, str, str]:
+        video = self.rec["video"] if target is None else target
+        return self._main(run_argv(video, self.rec, self.out, sdk, self.server, *flags))
+
+    def _main(self, argv: list[str]) -> tuple[int, str, str]:
+        code = main(argv)
+        captured = self.capsys.readouterr()
+        return code, captured.out, captured.err
+
+
+@pytest.fixture
+def cli(
+    recording: dict[str, Path],
+    server: FakeVLMServer,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> Cli:
+    return Cli(recording, server, tmp_path / "out", capsys)
+
+
 def vlm_args(sdk: str, server: FakeVLMServer, flags: tuple[str, ...]) -> list[str]:
     url = server.openai_base_url if sdk == "openai" else server.url
     return ["--vlm", sdk, "--base-url", url, "--vlm-model", MODEL[sdk], *FAST, *flags]
@@ -249,172 +282,129 @@ def no_secret_in(folder: Path) -> None:
 
 
 @pytest.mark.parametrize(("sdk", "case"), CASES)
-def test_every_call_faulty_through_reason(
-    sdk: str,
-    case: FaultCase,
-    recording: dict[str, Path],
-    server: FakeVLMServer,
-    tmp_path: Path,
-    capsys: pytest.CaptureFixture[str],
-) -> None:
+def test_every_call_faulty_through_reason(sdk: str, case: FaultCase, cli: Cli) -> None:
     """Every Stage II request gets the fault (the pre-flight passed)."""
-    server.fail_from(case.fault(sdk))
-    out = tmp_path / "out"
-    code = main(reason_argv(recording, out, sdk, server, *case.flags))
-    captured = capsys.readouterr()
-    analyses = server.count("analysis")
+    cli.server.fail_from(case.fault(sdk))
+    code, out, err = cli.reason(sdk, *case.flags)
+    analyses = cli.server.count("analysis")
     if case.kind == "fatal":
         assert code == 2
-        assert_one_fatal_line(captured.err, sdk, case.says)
+        assert_one_fatal_line(err, sdk, case.says)
         assert analyses == 1  # stopped at the first request: no retry
-        rows = read_jsonl(out / "calls.jsonl") if (out / "calls.jsonl").exists() else []
-        assert rows == []  # no Probe for the event
+        calls = cli.out / "calls.jsonl"
+        assert (read_jsonl(calls) if calls.exists() else []) == []  # no Probe for the event
     else:
-        assert code == 1 and "Traceback" not in captured.err
-        assert "every one of the 1 event(s) failed" in captured.out
-        rows = read_jsonl(out / "calls.jsonl")
+        assert code == 1 and "Traceback" not in err
+        assert "every one of the 1 event(s) failed" in out
+        rows = read_jsonl(cli.out / "calls.jsonl")
         assert [r["event"]["event_id"] for r in rows] == ["ev1"]
         assert rows[0]["action"] == "probe" and rows[0]["status"] == "failed"
         assert analyses == 2  # the one sample: asked, then asked again once
         if case.name == "429-retry-after":
-            first = [r.t_s for r in server.requests if r.purpose == "analysis"][:2]
+            first = [r.t_s for r in cli.server.requests if r.purpose == "analysis"][:2]
             assert first[1] - first[0] >= 0.2  # the server's Retry-After, not the 0.01 s backoff
-    no_secret_in(out)
+    no_secret_in(cli.out)
 
 
 @pytest.mark.parametrize(("sdk", "case"), RECOVERABLE)
-def test_one_faulty_call_through_reason(
-    sdk: str,
-    case: FaultCase,
-    recording: dict[str, Path],
-    server: FakeVLMServer,
-    tmp_path: Path,
-    capsys: pytest.CaptureFixture[str],
-) -> None:
+def test_one_faulty_call_through_reason(sdk: str, case: FaultCase, cli: Cli) -> None:
     """Only the first Stage II request gets the fault: a transient or unreadable one is
     asked again and the event answered (a fatal one stops at the first request, as above)."""
-    server.fail_from(case.fault(sdk), times=1)
-    out = tmp_path / "out"
-    code = main(reason_argv(recording, out, sdk, server, *case.flags))
-    captured = capsys.readouterr()
-    assert code == 0, captured
-    rows = read_jsonl(out / "calls.jsonl")
+    cli.server.fail_from(case.fault(sdk), times=1)
+    code, out, err = cli.reason(sdk, *case.flags)
+    assert code == 0, (out, err)
+    rows = read_jsonl(cli.out / "calls.jsonl")
     assert [(r["status"], r["action"]) for r in rows] == [("answered", "approach")]
-    assert server.count("analysis") == 2  # the faulty one, then the answer
+    assert cli.server.count("analysis") == 2  # the faulty one, then the answer
 
 
 # -- the table, through `run` ----------------------------------------------------------
 
 
 @pytest.mark.parametrize(("sdk", "case"), VIA_RUN)
-def test_every_call_faulty_through_run(
-    sdk: str,
-    case: FaultCase,
-    recording: dict[str, Path],
-    server: FakeVLMServer,
-    tmp_path: Path,
-    capsys: pytest.CaptureFixture[str],
-) -> None:
-    server.fail_from(case.fault(sdk))
-    out = tmp_path / "run"
-    code = main(run_argv(recording["video"], recording, out, sdk, server, *case.flags))
-    captured = capsys.readouterr()
+def test_every_call_faulty_through_run(sdk: str, case: FaultCase, cli: Cli) -> None:
+    cli.server.fail_from(case.fault(sdk))
+    code, _, err = cli.run(sdk, *case.flags)
     if case.kind == "fatal":
         assert code == 2
-        assert_one_fatal_line(captured.err, sdk, case.says)
-        assert not (out / "summary.json").exists()  # not marked done: a rerun runs it
+        assert_one_fatal_line(err, sdk, case.says)
+        assert not (cli.out / "summary.json").exists()  # not marked done: a rerun runs it
     else:
         assert code == 1
-        assert "every one of the 1 Stage II call(s) failed" in captured.err
-        rows = read_jsonl(out / "calls.jsonl")
+        assert "every one of the 1 Stage II call(s) failed" in err
+        rows = read_jsonl(cli.out / "calls.jsonl")
         assert len(rows) == 1 and rows[0]["action"] == "probe" and rows[0]["status"] == "failed"
-        assert json.loads((out / "summary.json").read_text())["failed_calls"] == 1
+        assert json.loads((cli.out / "summary.json").read_text())["failed_calls"] == 1
         # a rerun against a healthy server asks again (failed calls are not "done")
-        server.fail_from(Fault(), times=0)
-        assert main(run_argv(recording["video"], recording, out, sdk, server, *case.flags)) == 0
-        rows = read_jsonl(out / "calls.jsonl")
+        cli.server.fail_from(Fault(), times=0)
+        assert cli.run(sdk, *case.flags)[0] == 0
+        rows = read_jsonl(cli.out / "calls.jsonl")
         assert rows[0]["status"] == "answered" and rows[0]["action"] == "approach"
-    no_secret_in(out)
+    no_secret_in(cli.out)
 
 
 # -- a key revoked mid-run -------------------------------------------------------------
 
 
 @pytest.mark.parametrize("sdk", SDKS)
-def test_key_revoked_mid_reason_stops_and_resumes(
-    sdk: str,
-    recording: dict[str, Path],
-    server: FakeVLMServer,
-    tmp_path: Path,
-    capsys: pytest.CaptureFixture[str],
-) -> None:
+def test_key_revoked_mid_reason_stops_and_resumes(sdk: str, cli: Cli) -> None:
     # K=1, consistency: an event is analysis, synthesis, action (3 requests)
-    server.fail_from(Fault(status=401), after=3)
-    out = tmp_path / "out"
-    assert main(reason_argv(recording, out, sdk, server, events="two_events")) == 2
-    assert_one_fatal_line(capsys.readouterr().err, sdk, "refused the credentials (HTTP 401)")
-    rows = read_jsonl(out / "calls.jsonl")
+    cli.server.fail_from(Fault(status=401), after=3)
+    code, _, err = cli.reason(sdk, events="two_events")
+    assert code == 2
+    assert_one_fatal_line(err, sdk, "refused the credentials (HTTP 401)")
+    rows = read_jsonl(cli.out / "calls.jsonl")
     assert [(r["event"]["event_id"], r["status"]) for r in rows] == [("ev1", "answered")]
 
-    server.fail_from(Fault(), times=0)  # the key is valid again
-    before = server.count()
-    assert main(reason_argv(recording, out, sdk, server, events="two_events")) == 0
-    assert "skipped 1 already done" in capsys.readouterr().out
-    rows = read_jsonl(out / "calls.jsonl")
+    cli.server.fail_from(Fault(), times=0)  # the key is valid again
+    before = cli.server.count()
+    code, out, _ = cli.reason(sdk, events="two_events")
+    assert code == 0 and "skipped 1 already done" in out
+    rows = read_jsonl(cli.out / "calls.jsonl")
     assert [r["event"]["event_id"] for r in rows] == ["ev1", "ev2"]
     assert all(r["status"] == "answered" for r in rows)
-    assert server.count() - before <= 3 + 3  # pre-flight probes + ev2's three requests
+    assert cli.server.count() - before <= 3 + 3  # pre-flight probes + ev2's three requests
 
 
 @pytest.mark.parametrize("sdk", SDKS)
 def test_key_revoked_mid_run_stops_the_batch_and_resumes(
-    sdk: str,
-    recording: dict[str, Path],
-    server: FakeVLMServer,
-    tmp_path: Path,
-    capsys: pytest.CaptureFixture[str],
-    caplog: pytest.LogCaptureFixture,
+    sdk: str, cli: Cli, tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
     """A batch of two recordings; the key is refused after the first one's three calls:
     exit 2 and one line, the first recording's outputs kept, the rerun resumes it."""
     folder = tmp_path / "recs"
     folder.mkdir()
     for name in ("a.mp4", "b.mp4"):
-        (folder / name).write_bytes(recording["video"].read_bytes())
-    server.fail_from(Fault(status=401), after=3)
-    out = tmp_path / "run"
-    assert main(run_argv(folder, recording, out, sdk, server)) == 2
-    assert_one_fatal_line(capsys.readouterr().err, sdk, "refused the credentials (HTTP 401)")
-    assert (out / "a" / "summary.json").is_file() and not (out / "b" / "summary.json").exists()
-    kept = (out / "a" / "calls.jsonl").read_bytes()
-    assert [r["status"] for r in read_jsonl(out / "a" / "calls.jsonl")] == ["answered"]
+        (folder / name).write_bytes(cli.rec["video"].read_bytes())
+    cli.server.fail_from(Fault(status=401), after=3)
+    code, _, err = cli.run(sdk, target=folder)
+    assert code == 2
+    assert_one_fatal_line(err, sdk, "refused the credentials (HTTP 401)")
+    a, b = cli.out / "a", cli.out / "b"
+    assert (a / "summary.json").is_file() and not (b / "summary.json").exists()
+    kept = (a / "calls.jsonl").read_bytes()
+    assert [r["status"] for r in read_jsonl(a / "calls.jsonl")] == ["answered"]
     # the engine cancelled what was in flight: asyncio reported no task left pending
     assert not [r for r in caplog.records if r.name == "asyncio" and r.levelname == "ERROR"]
 
-    server.fail_from(Fault(), times=0)
-    assert main(run_argv(folder, recording, out, sdk, server)) == 0
-    assert "1 resumed" in capsys.readouterr().out
-    assert (out / "a" / "calls.jsonl").read_bytes() == kept
-    assert [r["status"] for r in read_jsonl(out / "b" / "calls.jsonl")] == ["answered"]
+    cli.server.fail_from(Fault(), times=0)
+    code, out, _ = cli.run(sdk, target=folder)
+    assert code == 0 and "1 resumed" in out
+    assert (a / "calls.jsonl").read_bytes() == kept
+    assert [r["status"] for r in read_jsonl(b / "calls.jsonl")] == ["answered"]
 
 
 @pytest.mark.parametrize("sdk", SDKS)
-def test_key_revoked_mid_recording_keeps_the_answers_got(
-    sdk: str,
-    recording: dict[str, Path],
-    server: FakeVLMServer,
-    tmp_path: Path,
-    capsys: pytest.CaptureFixture[str],
-) -> None:
+def test_key_revoked_mid_recording_keeps_the_answers_got(sdk: str, cli: Cli) -> None:
     """Refused after the analysis, inside the one recording's Stage II call: exit 2; the
     analysis already answered is in the cache, so the rerun does not ask for it again."""
-    server.fail_from(Fault(status=401), after=1)
-    out = tmp_path / "run"
-    assert main(run_argv(recording["video"], recording, out, sdk, server)) == 2
-    assert_one_fatal_line(capsys.readouterr().err, sdk, "refused the credentials (HTTP 401)")
-    assert not (out / "summary.json").exists()
-    server.fail_from(Fault(), times=0)
-    analyses = server.count("analysis")
-    assert main(run_argv(recording["video"], recording, out, sdk, server)) == 0
-    assert server.count("analysis") == analyses  # from the cache
-    assert [r["status"] for r in read_jsonl(out / "calls.jsonl")] == ["answered"]
+    cli.server.fail_from(Fault(status=401), after=1)
+    code, _, err = cli.run(sdk)
+    assert code == 2
+    assert_one_fatal_line(err, sdk, "refused the credentials (HTTP 401)")
+    assert not (cli.out / "summary.json").exists()
+    cli.server.fail_from(Fault(), times=0)
+    analyses = cli.server.count("analysis")
+    assert cli.run(sdk)[0] == 0
+    assert cli.server.count("analysis") == analyses  # from the cache
+    assert [r["status"] for r in read_jsonl(cli.out / "calls.jsonl")] == ["answered"]
