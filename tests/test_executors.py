@@ -7,6 +7,7 @@ from __future__ import annotations
 import asyncio
 import json
 import multiprocessing
+import sqlite3
 import sys
 from pathlib import Path
 
@@ -20,7 +21,7 @@ from readtheroom.executors import EXECUTORS, TokenBudget, create_executor, insta
 from readtheroom.executors.base import run_task
 from readtheroom.executors.budget import LocalGate
 from readtheroom.stage2.backends.base import RetryPolicy, TransientError, with_retries
-from readtheroom.stage2.cache import ResponseCache, SampleOrigin, open_cache
+from readtheroom.stage2.cache import Answer, ResponseCache, SampleOrigin, open_cache
 from readtheroom.stage2.filecache import FileResponseCache
 
 
@@ -107,17 +108,8 @@ async def test_a_local_gate_makes_requests_wait_their_turn() -> None:
 
 
 def _put(cache: FileResponseCache | ResponseCache, key: str, text: str, model: str = "m") -> None:
-    cache.put(
-        SampleOrigin(key, "c" + key[-1], "b", model, "analysis", 0),
-        temperature=0.7,
-        media_sha256="",
-        prompt="p",
-        text=text,
-        latency_s=0.5,
-        tokens_in=3,
-        tokens_out=4,
-        cost_usd=None,
-    )
+    answer = Answer(0.7, "", "p", text, latency_s=0.5, tokens_in=3, tokens_out=4, cost_usd=None)
+    cache.put(SampleOrigin(key, "c" + key[-1], "b", model, "analysis", 0), answer)
 
 
 def test_the_file_cache_behaves_as_the_sqlite_cache(tmp_path: Path) -> None:
@@ -148,6 +140,47 @@ def _writer(folder: str, worker: int) -> None:
     cache = FileResponseCache(folder)
     for i in range(60):
         _put(cache, f"key{i % 20}", f"w{worker}-{i}")
+
+
+def test_caches_written_before_the_shared_row_layout_still_hit(tmp_path: Path) -> None:
+    """Rows as the stores wrote them before :func:`answer_row` (a SQLite file from before
+    the ``structured`` column; a JSON reply file) are served, and a new row reads back
+    with every field the old layout had."""
+    db = sqlite3.connect(tmp_path / "old.sqlite")
+    db.executescript(
+        "CREATE TABLE replies (key TEXT PRIMARY KEY, content_key TEXT NOT NULL, backend TEXT "
+        "NOT NULL, model TEXT NOT NULL, purpose TEXT NOT NULL, sample_index INTEGER NOT NULL, "
+        "temperature REAL NOT NULL, media_sha256 TEXT NOT NULL, prompt TEXT NOT NULL, text "
+        "TEXT NOT NULL, latency_s REAL NOT NULL, tokens_in INTEGER, tokens_out INTEGER, "
+        "cost_usd REAL, created_unix_s REAL NOT NULL);"
+    )
+    old = ("k1", "c1", "b", "m", "analysis", 0, 0.7, "", "p", "old", 0.5, 3, 4, None, 1.0)
+    db.execute(f"INSERT INTO replies VALUES ({','.join('?' * len(old))})", old)
+    db.commit()
+    db.close()
+    folder = tmp_path / "old_files"
+    names = ("key", "content_key", "backend", "model", "purpose", "sample_index")
+    names += ("temperature", "media_sha256", "prompt", "text", "latency_s", "tokens_in")
+    names += ("tokens_out", "cost_usd", "created_unix_s")
+    row = {**dict(zip(names, old, strict=True)), "structured": True}
+    (folder / "replies" / "k1").mkdir(parents=True)
+    (folder / "replies" / "k1" / "k1.json").write_text(json.dumps(row))
+    (folder / "by_content" / "c1" / "c1").mkdir(parents=True)
+    (folder / "by_content" / "c1" / "c1" / "k1").write_text("")
+    for cache, structured in (
+        (open_cache(tmp_path / "old.sqlite"), False),
+        (open_cache(folder), True),
+    ):
+        hit, found = cache.get("k1"), cache.find("c1")
+        assert hit is not None and found == hit
+        assert (hit.text, hit.latency_s, hit.tokens_in, hit.backend) == ("old", 0.5, 3, "b")
+        assert hit.structured is structured
+        _put(cache, "k2", "new")  # beside the old row, in the same file or folder
+        new = cache.get("k2")
+        assert new is not None and (new.text, new.tokens_out, new.structured) == ("new", 4, False)
+        cache.close()
+    written = json.loads(next((folder / "replies").glob("*/k2.json")).read_text())
+    assert list(written) == [*names, "structured"]  # the same fields, in the same order
 
 
 def test_the_file_cache_takes_writers_from_several_processes(tmp_path: Path) -> None:

@@ -20,7 +20,7 @@ import os
 import sqlite3
 import threading
 import time
-from dataclasses import astuple, dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Protocol
 
@@ -83,7 +83,7 @@ def sample_key(backend: str, model: str, options_key: str, seed: int, content: s
 @dataclass(frozen=True, slots=True)
 class SampleOrigin:
     """Which sample a stored row answers: the first columns of both ``replies`` and
-    ``failures``, in their order (rows are written with ``astuple``)."""
+    ``failures`` (:func:`origin_row`)."""
 
     key: str
     content: str
@@ -91,6 +91,48 @@ class SampleOrigin:
     model: str
     purpose: str
     sample_index: int
+
+
+@dataclass(frozen=True, slots=True)
+class Answer:
+    """A fresh answer to store: the columns of ``replies`` between the origin's and the
+    write time, in their order (the last, ``structured``, was added later)."""
+
+    temperature: float
+    media_sha256: str
+    prompt: str
+    text: str
+    latency_s: float
+    tokens_in: int | None
+    tokens_out: int | None
+    cost_usd: float | None
+    structured: bool = False
+
+
+def origin_row(origin: SampleOrigin) -> dict[str, object]:
+    """A stored row's first fields, named as the columns of ``replies`` and ``failures``."""
+    return {
+        "key": origin.key,
+        "content_key": origin.content,
+        "backend": origin.backend,
+        "model": origin.model,
+        "purpose": origin.purpose,
+        "sample_index": origin.sample_index,
+    }
+
+
+def answer_row(origin: SampleOrigin, answer: Answer, created_unix_s: float) -> dict[str, object]:
+    """The one row layout of a stored answer, both stores': every column of ``replies``
+    by name, in the table's order (the SQLite cache inserts the values, the file cache
+    writes the row as JSON)."""
+    row = {**origin_row(origin), **asdict(answer), "created_unix_s": created_unix_s}
+    row["structured"] = row.pop("structured")  # the column added last stays last
+    return row
+
+
+def failure_row(origin: SampleOrigin, text: str, created_unix_s: float) -> dict[str, object]:
+    """The row of a reply that is no answer: the columns of ``failures``, in their order."""
+    return {**origin_row(origin), "text": text, "created_unix_s": created_unix_s}
 
 
 @dataclass(frozen=True, slots=True)
@@ -119,20 +161,7 @@ class ReplyStore(Protocol):
 
     def find(self, content: str, model: str | None = None) -> CachedReply | None: ...
 
-    def put(
-        self,
-        origin: SampleOrigin,
-        *,
-        temperature: float,
-        media_sha256: str,
-        prompt: str,
-        text: str,
-        latency_s: float,
-        tokens_in: int | None,
-        tokens_out: int | None,
-        cost_usd: float | None,
-        structured: bool = False,
-    ) -> None: ...
+    def put(self, origin: SampleOrigin, answer: Answer) -> None: ...
 
     def put_failure(self, origin: SampleOrigin, *, text: str) -> None: ...
 
@@ -220,51 +249,25 @@ class ResponseCache:
             args,
         )
 
-    def put(
-        self,
-        origin: SampleOrigin,
-        *,
-        temperature: float,
-        media_sha256: str,
-        prompt: str,
-        text: str,
-        latency_s: float,
-        tokens_in: int | None,
-        tokens_out: int | None,
-        cost_usd: float | None,
-        structured: bool = False,
-    ) -> None:
+    def put(self, origin: SampleOrigin, answer: Answer) -> None:
+        self._insert("INSERT OR REPLACE INTO replies", answer_row(origin, answer, time.time()))
+
+    def put_failure(self, origin: SampleOrigin, *, text: str) -> None:
+        """Record a reply that is no answer (empty, unreadable); :meth:`get` never serves it."""
+        self._insert("INSERT INTO failures", failure_row(origin, text, time.time()))
+
+    def _insert(self, into: str, row: dict[str, object]) -> None:
+        """One row, by column name, in one transaction."""
+        columns = ", ".join(row)
+        marks = ", ".join("?" * len(row))
         with self._lock:
             self._db.execute("BEGIN IMMEDIATE")
             try:
-                self._db.execute(
-                    "INSERT OR REPLACE INTO replies VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)",
-                    (
-                        *astuple(origin),
-                        temperature,
-                        media_sha256,
-                        prompt,
-                        text,
-                        latency_s,
-                        tokens_in,
-                        tokens_out,
-                        cost_usd,
-                        time.time(),
-                        int(structured),
-                    ),
-                )
+                self._db.execute(f"{into} ({columns}) VALUES ({marks})", tuple(row.values()))
                 self._db.execute("COMMIT")
             except BaseException:
                 self._db.execute("ROLLBACK")
                 raise
-
-    def put_failure(self, origin: SampleOrigin, *, text: str) -> None:
-        """Record a reply that is no answer (empty, unreadable); :meth:`get` never serves it."""
-        with self._lock:
-            self._db.execute(
-                "INSERT INTO failures VALUES (?,?,?,?,?,?,?,?)",
-                (*astuple(origin), text, time.time()),
-            )
 
     def failures(self) -> int:
         """How many replies were recorded as failures (not answers)."""

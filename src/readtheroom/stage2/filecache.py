@@ -30,7 +30,13 @@ from typing import Any
 
 from readtheroom.atomic import write_json, write_text
 from readtheroom.errors import StageTwoError
-from readtheroom.stage2.cache import CachedReply, SampleOrigin
+from readtheroom.stage2.cache import (
+    Answer,
+    CachedReply,
+    SampleOrigin,
+    answer_row,
+    failure_row,
+)
 
 
 class FileResponseCache:
@@ -105,40 +111,15 @@ class FileResponseCache:
             return None
         return self._reply(max(rows, key=lambda r: (r["created_unix_s"], r["key"])))
 
-    def put(
-        self,
-        origin: SampleOrigin,
-        *,
-        temperature: float,
-        media_sha256: str,
-        prompt: str,
-        text: str,
-        latency_s: float,
-        tokens_in: int | None,
-        tokens_out: int | None,
-        cost_usd: float | None,
-        structured: bool = False,
-    ) -> None:
-        row = {
-            **_origin_row(origin),
-            "temperature": temperature,
-            "media_sha256": media_sha256,
-            "prompt": prompt,
-            "text": text,
-            "latency_s": latency_s,
-            "tokens_in": tokens_in,
-            "tokens_out": tokens_out,
-            "cost_usd": cost_usd,
-            "created_unix_s": time.time(),
-            "structured": structured,
-        }
+    def put(self, origin: SampleOrigin, answer: Answer) -> None:
         key, content = origin.key, origin.content
+        row = answer_row(origin, answer, time.time())
         write_json(self._reply_file(key), row)  # the reply first: a marker never dangles
         write_text(self.path / "by_content" / content[:2] / content / key, "")
 
     def put_failure(self, origin: SampleOrigin, *, text: str) -> None:
         """Record a reply that is no answer (empty, unreadable); :meth:`get` never serves it."""
-        row = {**_origin_row(origin), "text": text, "created_unix_s": time.time()}
+        row = failure_row(origin, text, time.time())
         write_json(self.path / "failures" / f"{origin.key}.{uuid.uuid4().hex}.json", row)
 
     def failures(self) -> int:
@@ -155,15 +136,3 @@ class FileResponseCache:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-def _origin_row(origin: SampleOrigin) -> dict[str, Any]:
-    """A stored row's first fields, named as the SQLite cache names its columns."""
-    return {
-        "key": origin.key,
-        "content_key": origin.content,
-        "backend": origin.backend,
-        "model": origin.model,
-        "purpose": origin.purpose,
-        "sample_index": origin.sample_index,
-    }

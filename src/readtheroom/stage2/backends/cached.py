@@ -16,7 +16,7 @@ from __future__ import annotations
 import dataclasses
 
 from readtheroom.stage2.backends.base import VLMBackend, VLMReply, VLMRequest
-from readtheroom.stage2.cache import CachedReply, ReplyStore, SampleOrigin, sample_key
+from readtheroom.stage2.cache import Answer, CachedReply, ReplyStore, SampleOrigin, sample_key
 from readtheroom.stage2.parsing import readable
 
 
@@ -81,8 +81,7 @@ class CachedBackend:
         if not readable(request.purpose, reply.text):
             self.cache.put_failure(origin, text=reply.text)
             return
-        self.cache.put(
-            origin,
+        answer = Answer(
             temperature=request.temperature,
             media_sha256=request.clip.media_sha256 if request.clip else "",
             prompt=request.prompt,
@@ -93,6 +92,7 @@ class CachedBackend:
             cost_usd=reply.cost_usd,
             structured=reply.structured,
         )
+        self.cache.put(origin, answer)
 
 
 def served(hit: CachedReply | None) -> VLMReply | None:
