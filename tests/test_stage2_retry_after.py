@@ -68,11 +68,12 @@ async def test_a_huge_retry_after_is_capped(name: str, server: FakeVLMServer, cl
 
 
 async def test_retry_after_http_date_is_waited(server: FakeVLMServer, clip: Clip) -> None:
-    import time
-
-    # an HTTP-date has whole seconds: 3 s ahead is more than 2 s ahead as written
-    server.fail_next(Fault(status=503, retry_after=formatdate(time.time() + 3.0, usegmt=True)))
-    assert await gap_after_fault("openai", server, clip) >= 1.5
+    # dated by the server 3 s after the faulted request arrived; an HTTP-date has whole
+    # seconds, so it is more than 2 s after that arrival, however late the client reads it.
+    # The retry cannot reach the server before that date if the date is honoured, and
+    # comes after the 0.01 s backoff if it is not.
+    server.fail_next(Fault(status=503, retry_after_date_in_s=3.0))
+    assert await gap_after_fault("openai", server, clip) >= 2.0
 
 
 def test_retry_after_values() -> None:

@@ -28,6 +28,7 @@ import threading
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from email.utils import formatdate
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
 
@@ -87,6 +88,10 @@ class Fault:
     drop: bool = False  # close the connection without answering
     reset: bool = False  # abort the connection (TCP RST) without answering
     retry_after: str | None = None  # a Retry-After header with the error status
+    #: a Retry-After HTTP-date this many seconds after the request reached the server
+    #: (dated by the server: a date fixed before the request was sent may be past when it
+    #: arrives, on a loaded machine)
+    retry_after_date_in_s: float | None = None
     content_type: str = "application/json"  # e.g. "text/html" for a proxy's error page
 
 
@@ -265,6 +270,7 @@ class FakeVLMServer:
             self.requests.append(
                 RecordedRequest(protocol, path, headers, body, purpose, time.monotonic())
             )
+        arrived_unix_s = time.time()  # after t_s: a date from it is no earlier than t_s
         refused = self._refusal(protocol, path, headers, body)
         if refused is not None:
             return refused[0], _error(*refused), self.delay_s
@@ -276,9 +282,12 @@ class FakeVLMServer:
             with self._lock:
                 self._content_type[threading.get_ident()] = fault.content_type
         if fault is not None and fault.status != 200:
-            if fault.retry_after is not None:
+            retry_after = fault.retry_after
+            if fault.retry_after_date_in_s is not None:
+                retry_after = formatdate(arrived_unix_s + fault.retry_after_date_in_s, usegmt=True)
+            if retry_after is not None:
                 with self._lock:
-                    self._retry_after[threading.get_ident()] = fault.retry_after
+                    self._retry_after[threading.get_ident()] = retry_after
             msg = {
                 "error": {"code": fault.status, "message": "fake fault", "status": "UNAVAILABLE"}
             }
