@@ -161,6 +161,43 @@ def test_a_rerun_with_another_detector_replays_the_kept_keypoints(
     assert built == ["precomputed", "precomputed"]
 
 
+def test_the_start_up_line_says_the_kept_keypoints_are_reused(
+    sim_bags: Path,
+    sim_model: Path,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """A rerun with another detector replays what the first run's pose found: its one
+    start-up line names that file, not the pose backend that will not run."""
+    import readtheroom.engine.engine as engine_module
+    from readtheroom.perception import create_backend
+
+    bag, keypoints = _episode(sim_bags)
+    # the precomputed backend stands in for mediapipe (the default --pose): the run keeps
+    # what it gives as the keypoints mediapipe made
+    monkeypatch.setattr(
+        engine_module,
+        "_build_pose",
+        lambda config, fps: create_backend("precomputed", path=keypoints),
+    )
+    out = tmp_path / "run"
+    argv = ["run", str(bag), "--out", str(out), "--no-progress"]
+
+    def start_up_line(*flags: str) -> str:
+        assert main([*argv, *flags]) == 0
+        lines = [line for line in capsys.readouterr().err.splitlines() if "; detector " in line]
+        assert len(lines) == 1, lines
+        return lines[0]
+
+    first = start_up_line("--detector", str(sim_model))
+    assert "; pose mediapipe;" in first and "reused" not in first
+    # another detector (--force: the outputs go, the kept keypoints stay), the same pose
+    again = start_up_line("--detector", "geometric", "--force")
+    assert f"; keypoints reused from {out / 'keypoints.parquet'};" in again
+    assert "pose mediapipe" not in again
+
+
 def test_a_resumed_run_does_not_open_the_recording_for_its_start_up_line(
     sim_bags: Path, sim_model: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -205,7 +205,7 @@ def write_report(run_dir: Path) -> Path:
 
 
 def run(args: Any) -> int:
-    from readtheroom.engine.run import resume_or_run, run_many
+    from readtheroom.engine.run import keypoints_to_replay, resume_or_run, run_many
     from readtheroom.engine.sources import plan_items
     from readtheroom.stage2.reasoner import check_backend
 
@@ -228,7 +228,10 @@ def run(args: Any) -> int:
 
         def announce() -> None:  # only once the run really starts: it opens the recording
             detector, kp = Path(cfg.model_path).name, cfg.keypoints_path
-            line = startup_line("run", path, pose=cfg.pose, detector=detector, keypoints=kp)
+            reused = keypoints_to_replay(path, cfg, args.out)
+            line = startup_line(
+                "run", path, pose=cfg.pose, detector=detector, keypoints=kp, reused=reused
+            )
             print(line, file=sys.stderr)
 
         from readtheroom.executors import local_budget

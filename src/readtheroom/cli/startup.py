@@ -17,11 +17,14 @@ def startup_line(
     detector: str,
     keypoints: Path | None = None,
     has_distance: bool | None = None,
+    reused: Path | None = None,
 ) -> str:
     """``readtheroom COMMAND: NAME: streams ...; pose ...; detector ...[; ... off: why]``.
 
     With ``keypoints``, perception does not run; ``has_distance`` then says whether the
-    keypoints carry any distance (None: not known yet, nothing is claimed).
+    keypoints carry any distance (None: not known yet, nothing is claimed). With
+    ``reused`` (what an earlier run kept), pose does not run either: its keypoints are
+    replayed.
     """
     from readtheroom.errors import RecordingError
     from readtheroom.recordings import open_recording
@@ -43,7 +46,7 @@ def startup_line(
         if has_distance is False:
             off.append("proxemic trigger off: the keypoints hold no distance")
     else:
-        parts.append(f"pose {pose}")
+        parts.append(f"pose {pose}" if reused is None else f"keypoints reused from {reused}")
         if no_depth:
             off.append("proxemic trigger off: no depth stream")
     parts.append(f"detector {detector}")

@@ -118,6 +118,18 @@ def resume_or_run(
         return _run_recording(recording, config, out, realtime, progress, None), False
 
 
+def keypoints_to_replay(
+    recording: str | Path, config: EngineConfig, out_dir: str | Path
+) -> Path | None:
+    """The keypoints an earlier run kept in ``out_dir`` that a run of ``recording`` with
+    ``config`` replays instead of running pose (None: pose runs, or the config names its
+    own keypoints file)."""
+    if config.keypoints_path is not None:
+        return None
+    made_by = pose_made_by(fingerprint(config, Path(recording)))
+    return reusable_keypoints(Path(out_dir), made_by)
+
+
 def _run_recording(
     recording: str | Path,
     config: EngineConfig,
@@ -141,7 +153,7 @@ def _run_recording(
     # pose is kept in the folder and replayed when recording and pose settings match
     pose_by = pose_made_by(made_by)
     own_pose = engine_factory is None and config.keypoints_path is None
-    kept = reusable_keypoints(out, pose_by) if own_pose else None
+    kept = keypoints_to_replay(recording, config, out) if own_pose else None
     seen: list[FramePeople] | None = [] if own_pose and kept is None else None
     with open_recording(recording) as rec:
         fps = rec.fps
