@@ -11,6 +11,7 @@ import av
 import cv2
 import numpy as np
 import pandas as pd
+import pytest
 
 from readtheroom.formats import write_keypoints
 from readtheroom.records import COCO17
@@ -103,3 +104,22 @@ def own_folder(
         metadata={"fps": float(FPS), "width_px": SIZE[0], "height_px": SIZE[1]},
     )
     return root / "videos"
+
+
+def run_beside(root: Path, monkeypatch: pytest.MonkeyPatch) -> tuple[Path, Path]:
+    """``readtheroom run`` over one own video into ``root/run``, the precomputed keypoints
+    standing in for the pose backend (the run keeps them as its keypoints.parquet):
+    (the video, the run directory)."""
+    import readtheroom.engine.engine as engine_module
+    from readtheroom.cli.main import main
+    from readtheroom.perception import create_backend
+
+    video = own_folder(root, ("a.mp4",)) / "a.mp4"
+    pose = root / "pose.parquet"
+    monkeypatch.setattr(
+        engine_module, "_build_pose", lambda config, fps: create_backend("precomputed", path=pose)
+    )
+    run = root / "run"
+    argv = ["run", str(video), "--detector", "geometric", "--out", str(run), "--no-progress"]
+    assert main(argv) == 0 and (run / "keypoints.parquet").is_file()
+    return video, run

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from own_footage import own_folder
+from own_footage import own_folder, run_beside
 from readtheroom.cli.main import main
 from readtheroom.evaluation.review.server import ReviewServer
 from readtheroom.formats import read_annotations, read_dataset
@@ -179,3 +179,30 @@ def test_quickstart_from_a_folder_of_videos(tmp_path: Path) -> None:
     assert runs == ["day2_c"]
     calls = (tmp_path / "run" / "day2_c" / "calls.jsonl").read_text().splitlines()
     assert any(json.loads(c)["event"]["kind"] == "proxemic" for c in calls)  # p1 within 1.2 m
+
+
+def test_a_recording_annotated_beside_its_run_shows_the_boxes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """`review RUN --annotate REC`: the boxes come from the keypoints the run kept."""
+    if not CHROMIUM.is_file():
+        pytest.skip("/usr/bin/chromium missing: `make test-browser` installs chromium")
+    sync_api = pytest.importorskip(
+        "playwright.sync_api", reason="pip install 'readtheroom[browser]'"
+    )
+    video, run = run_beside(tmp_path, monkeypatch)
+    with ReviewServer(run, port=0, annotate=[video]) as srv, sync_api.sync_playwright() as pw:
+        ctx = pw.chromium.launch_persistent_context(
+            str(tmp_path / "profile"), executable_path=str(CHROMIUM), args=ARGS, headless=True,
+            viewport={"width": 1360, "height": 760}, bypass_csp=True,
+        )  # fmt: skip
+        try:
+            page = ctx.new_page()
+            page.goto(srv.url)
+            page.wait_for_selector("body[data-ready='1']", timeout=15_000)
+            page.click("#tab-annotate")
+            assert page.input_value("#ann-recording") == "a"
+            page.wait_for_function("document.getElementById('ann-overlay').dataset.boxes === '1,2'")
+            assert page.text_content("#ann-tracks") == "p1p2"
+        finally:
+            ctx.close()

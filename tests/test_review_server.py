@@ -221,6 +221,7 @@ def test_annotate_converts_a_non_browser_video(tmp_path):
             "url": "/media/0",
             "source": "command line",
             "people": [],
+            "keypoints": False,  # no run's pose went over it: no boxes
         }
         status, headers, body = _req(srv, "GET", "/media/0")
         assert status == 200 and headers["Content-Type"] == "video/mp4"
@@ -233,6 +234,27 @@ def test_annotate_converts_a_non_browser_video(tmp_path):
         assert len(frames) == 45
         assert frames[-1].time == pytest.approx(44 / 15, abs=0.01)
     assert _req_free_port_busy(root)
+
+
+def test_a_recording_annotated_beside_its_run_gets_the_kept_keypoints_boxes(tmp_path, monkeypatch):
+    """`run REC --out RUN` keeps RUN/keypoints.parquet; `review RUN --annotate REC` offers
+    that recording with its tracks, so the page fetches and draws their boxes."""
+    from own_footage import DURATION_S, FPS, SIZE, run_beside
+
+    video, run = run_beside(tmp_path, monkeypatch)
+    other = tmp_path / "other.mp4"  # a recording the run did not go over
+    other.write_bytes(video.read_bytes())
+    with ReviewServer(run, port=0, annotate=[video, other]) as srv:
+        recs = {r["name"]: r for r in json.loads(_req(srv, "GET", "/api/recordings")[2])}
+        assert recs["a"]["keypoints"] is True and recs["a"]["people"] == [1, 2]
+        assert recs["other"]["keypoints"] is False
+        status, _, body = _req(srv, "GET", "/api/tracks?recording=a")
+        tracks = json.loads(body)
+        assert status == 200 and (tracks["width_px"], tracks["height_px"]) == SIZE
+        assert len(tracks["t_s"]) == len(tracks["x1"]) == 2 * round(DURATION_S * FPS)
+        assert set(tracks["track_id"]) == {1, 2}
+        assert all(x1 < x2 for x1, x2 in zip(tracks["x1"], tracks["x2"], strict=True))
+        assert json.loads(_req(srv, "GET", "/api/tracks?recording=other")[2]) == {"track_id": []}
 
 
 def _req_free_port_busy(root):

@@ -22,13 +22,11 @@ from functools import cached_property
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from readtheroom.errors import EvaluationError, FormatError
+from readtheroom.errors import EvaluationError
+from readtheroom.evaluation.review.boxes import read_boxes
 from readtheroom.evaluation.verdicts import VerdictStore
 from readtheroom.formats.annotations import read_annotations, write_annotations
 from readtheroom.formats.discover import ANNOTATIONS_CSV, WORK_DIR
-from readtheroom.formats.keypoints import read_keypoints
 from readtheroom.formats.manifest import MANIFEST, Dataset, EpisodeEntry, read_dataset
 
 log = logging.getLogger(__name__)
@@ -134,30 +132,8 @@ class DatasetAnnotation:
     def _read_tracks(self, e: EpisodeEntry) -> dict[str, Any] | None:
         if "keypoints" not in e.files:
             return None
-        path = self.dataset.path(e, "keypoints")
-        try:
-            df = read_keypoints(path)
-        except FormatError as err:
-            log.warning("%s; no boxes for episode %s", err, e.episode_id)
-            return None
-        size = (df.attrs.get("width_px"), df.attrs.get("height_px"))
-        if not all(isinstance(v, int | float) and v > 0 for v in size):
-            size = self._recording_size(e)
-        out: dict[str, Any] = {
-            "width_px": size[0],
-            "height_px": size[1],
-            "t_s": np.round(df["t_s"].to_numpy(float), 4).tolist(),
-            "track_id": df["track_id"].astype(int).tolist(),
-        }
-        for col in ("bbox_x1", "bbox_y1", "bbox_x2", "bbox_y2"):
-            out[col.removeprefix("bbox_")] = np.round(df[col].to_numpy(float), 1).tolist()
-        return out
-
-    def _recording_size(self, e: EpisodeEntry) -> tuple[int, int]:
-        from readtheroom.recordings import open_recording
-
-        with open_recording(self.dataset.path(e, "bag")) as rec:
-            return rec.width_px, rec.height_px
+        path, recording = self.dataset.path(e, "keypoints"), self.dataset.path(e, "bag")
+        return read_boxes(path, recording, f"episode {e.episode_id}")
 
     # -- after every change --------------------------------------------------------------
     def save(self) -> None:

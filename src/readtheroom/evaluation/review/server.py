@@ -47,6 +47,7 @@ from readtheroom.evaluation.review.bodies import (
     parse_body,
     verdict_from_body,
 )
+from readtheroom.evaluation.review.boxes import kept_keypoints, read_boxes
 from readtheroom.evaluation.review.dataset import DatasetAnnotation, is_dataset_folder
 from readtheroom.evaluation.rundir import RunDir, load_run
 from readtheroom.evaluation.verdicts import VERDICTS_DB, VerdictStore
@@ -89,6 +90,16 @@ class ReviewApp:
         self.root = self.run.root.resolve()
         self.store = VerdictStore(self.root)
         self.media = [_browser_media(self.root, Path(p)) for p in annotate]
+        # a recording given to annotate that the run's pose went over: its boxes are in
+        # the keypoints the run kept (there is no dataset manifest to name them)
+        kept = kept_keypoints(self.root)
+        sources = [Path(p).resolve() for p in annotate]
+        self._kept = {
+            name: (kept[src], src)
+            for (name, _), src in zip(self.media, sources, strict=True)
+            if src in kept
+        }
+        self._boxes: dict[str, dict[str, Any] | None] = {}
 
     @property
     def mode(self) -> str:
@@ -160,6 +171,8 @@ class ReviewApp:
                 {"name": rel.rsplit(".", 1)[0], "url": "/files/" + quote(rel), "source": "run"}
             )
         for rec in out:
+            boxes = self._kept_boxes(rec["name"]) if rec["source"] == "command line" else None
+            rec["keypoints"] = boxes is not None
             rec["people"] = sorted(
                 {
                     int(it.event.get("track_id", 0))
@@ -167,8 +180,24 @@ class ReviewApp:
                     if rec["name"] in (it.episode, str(it.event.get("recording", "")))
                     or (it.clip is not None and rec["name"] == it.clip.rsplit(".", 1)[0])
                 }
+                | ({int(t) for t in boxes["track_id"]} if boxes else set())
             )
         return out
+
+    def tracks(self, name: str) -> dict[str, Any]:
+        """The boxes to draw on ``name``, column by column: a dataset episode's keypoints,
+        or those the run kept for a recording given to annotate."""
+        if self.dataset is not None:
+            return self.dataset.tracks(name)
+        return self._kept_boxes(name) or {"track_id": []}
+
+    def _kept_boxes(self, name: str) -> dict[str, Any] | None:
+        if name not in self._kept:
+            return None
+        if name not in self._boxes:  # read once (two threads at once read it twice: alike)
+            path, source = self._kept[name]
+            self._boxes[name] = read_boxes(path, source, f"recording {name}")
+        return self._boxes[name]
 
     def recording_duration_s(self, name: str) -> float | None:
         """Length of the recording ``name`` (as listed by :meth:`recordings`), or None."""
@@ -309,7 +338,7 @@ class Handler(BaseHTTPRequestHandler):
             self._json(self.app.recordings())
         elif path == "/api/tracks":
             name = query.get("recording", [""])[0]
-            self._json(self.app.dataset.tracks(name) if self.app.dataset else {"track_id": []})
+            self._json(self.app.tracks(name))
         elif path == "/api/labels":
             rec = query.get("recording", [None])[0]
             df = self.app.store.labels(rec)
