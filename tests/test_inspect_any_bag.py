@@ -9,12 +9,12 @@ from pathlib import Path
 import pytest
 
 from readtheroom.cli.main import main
-from readtheroom.recordings.writer import BagWriter
+from readtheroom.recordings.writer import BagWriter, Storage
 
 
-def _tf_and_humans_bag(path: Path) -> Path:
+def _tf_and_humans_bag(path: Path, storage: Storage = "sqlite3") -> Path:
     """2 s of /tf at 10 Hz and /humans/bodies/tracked at 5 Hz, no image topic."""
-    with BagWriter(path) as w:
+    with BagWriter(path, storage=storage) as w:
         types = w._store.types
         for i in range(20):
             tf = types["tf2_msgs/msg/TFMessage"](transforms=[])
@@ -25,10 +25,11 @@ def _tf_and_humans_bag(path: Path) -> Path:
     return path
 
 
+@pytest.mark.parametrize("storage", ["sqlite3", "mcap"])  # rosbag2's two storages
 def test_inspect_lists_a_bag_without_a_camera(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    storage: Storage, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    bag = _tf_and_humans_bag(tmp_path / "hri")
+    bag = _tf_and_humans_bag(tmp_path / "hri", storage)
     assert main(["inspect", str(bag)]) == 0
     captured = capsys.readouterr()
     assert captured.err == ""
