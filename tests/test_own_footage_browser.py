@@ -9,7 +9,10 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -55,12 +58,29 @@ def _annotate_person_one(page, saves: int) -> int:
     return saves
 
 
-def test_quickstart_from_a_folder_of_videos(tmp_path: Path) -> None:
+def _playwright() -> Any:
+    """Playwright's sync API; the test is skipped where chromium or Playwright is missing."""
     if not CHROMIUM.is_file():
         pytest.skip("/usr/bin/chromium missing: `make test-browser` installs chromium")
-    sync_api = pytest.importorskip(
-        "playwright.sync_api", reason="pip install 'readtheroom[browser]'"
-    )
+    return pytest.importorskip("playwright.sync_api", reason="pip install 'readtheroom[browser]'")
+
+
+@contextmanager
+def _chromium(sync_api: Any, tmp_path: Path) -> Iterator[Any]:
+    """A new page in a fresh headless chromium."""
+    with sync_api.sync_playwright() as pw:
+        ctx = pw.chromium.launch_persistent_context(
+            str(tmp_path / "profile"), executable_path=str(CHROMIUM), args=ARGS, headless=True,
+            viewport={"width": 1360, "height": 760}, bypass_csp=True,
+        )  # fmt: skip
+        try:
+            yield ctx.new_page()
+        finally:
+            ctx.close()
+
+
+def test_quickstart_from_a_folder_of_videos(tmp_path: Path) -> None:
+    sync_api = _playwright()
     videos = own_folder(tmp_path, NAMES)
     pose = tmp_path / "pose.parquet"
 
@@ -85,56 +105,46 @@ def test_quickstart_from_a_folder_of_videos(tmp_path: Path) -> None:
         else tmp_path / "annotate.png"
     )
 
-    with ReviewServer(videos, port=0) as srv, sync_api.sync_playwright() as pw:
-        ctx = pw.chromium.launch_persistent_context(
-            str(tmp_path / "profile"), executable_path=str(CHROMIUM), args=ARGS, headless=True,
-            viewport={"width": 1360, "height": 760}, bypass_csp=True,
-        )  # fmt: skip
-        try:
-            page = ctx.new_page()
-            # count the page's answered label requests, to wait on them
-            page.add_init_script(
-                "window.__saves = 0; const f = window.fetch; window.fetch = async (...a) => {"
-                " const r = await f(...a); if ((a[1] || {}).method === 'POST') window.__saves++;"
-                " return r; };"
-            )
-            page.goto(srv.url)
-            page.wait_for_selector("body[data-ready='1']", timeout=15_000)
-            assert page.is_hidden("#tab-review") and page.is_visible("#annotate-view")
-            page.wait_for_function("document.getElementById('ann-overlay').dataset.boxes === '1,2'")
-            assert page.text_content("#ann-tracks") == "p1p2"
-            _keys(page, "]")  # pick track 2, then back
-            assert page.input_value("#ann-person") == "2"
-            assert page.text_content("#ann-tracks button.on") == "p2"
-            _keys(page, "[")
-            assert page.input_value("#ann-person") == "1"
+    with ReviewServer(videos, port=0) as srv, _chromium(sync_api, tmp_path) as page:
+        # count the page's answered label requests, to wait on them
+        page.add_init_script(
+            "window.__saves = 0; const f = window.fetch; window.fetch = async (...a) => {"
+            " const r = await f(...a); if ((a[1] || {}).method === 'POST') window.__saves++;"
+            " return r; };"
+        )
+        page.goto(srv.url)
+        page.wait_for_selector("body[data-ready='1']", timeout=15_000)
+        assert page.is_hidden("#tab-review") and page.is_visible("#annotate-view")
+        page.wait_for_function("document.getElementById('ann-overlay').dataset.boxes === '1,2'")
+        assert page.text_content("#ann-tracks") == "p1p2"
+        _keys(page, "]")  # pick track 2, then back
+        assert page.input_value("#ann-person") == "2"
+        assert page.text_content("#ann-tracks button.on") == "p2"
+        _keys(page, "[")
+        assert page.input_value("#ann-person") == "1"
 
-            saves = _annotate_person_one(page, 0)
-            # a stray interval at 4.0-4.5 s, deleted again
-            _keys(page, "Home", *["ArrowRight"] * 8, "i", "ArrowRight", "i")
-            _saved(page, saves := saves + 1)
-            _keys(page, "x")
-            _saved(page, saves := saves + 1)
-            page.wait_for_function(
-                "document.getElementById('status').textContent === 'deleted label day1_a p1 4.00–4.50 s'"
-            )
-            # the screenshot: the first gaze shift selected, p1 facing the camera at 3.5 s
-            _keys(page, "Home", "j", "j")  # nothing selected: the first row, then the next
-            page.wait_for_selector("#ann-table tr.sel[data-t0='2.5']")
-            _keys(page, "ArrowRight", "ArrowRight")
-            page.wait_for_function("document.getElementById('ann-overlay').dataset.boxes === '1,2'")
-            assert page.text_content("#ann-time") == "3.50 s"
-            page.screenshot(path=str(shot))
-            for name in ("day1_b", "day2_c"):
-                page.select_option("#ann-recording", name)
-                page.wait_for_function(
-                    f"document.getElementById('ann-export').href.endsWith('{name}')"
-                )
-                saves = _annotate_person_one(page, saves)
-            _keys(page, "]", "g", "1")  # p2 of day2_c: a quiet 0-2 s row
-            _saved(page, saves := saves + 1)
-        finally:
-            ctx.close()
+        saves = _annotate_person_one(page, 0)
+        # a stray interval at 4.0-4.5 s, deleted again
+        _keys(page, "Home", *["ArrowRight"] * 8, "i", "ArrowRight", "i")
+        _saved(page, saves := saves + 1)
+        _keys(page, "x")
+        _saved(page, saves := saves + 1)
+        page.wait_for_function(
+            "document.getElementById('status').textContent === 'deleted label day1_a p1 4.00–4.50 s'"
+        )
+        # the screenshot: the first gaze shift selected, p1 facing the camera at 3.5 s
+        _keys(page, "Home", "j", "j")  # nothing selected: the first row, then the next
+        page.wait_for_selector("#ann-table tr.sel[data-t0='2.5']")
+        _keys(page, "ArrowRight", "ArrowRight")
+        page.wait_for_function("document.getElementById('ann-overlay').dataset.boxes === '1,2'")
+        assert page.text_content("#ann-time") == "3.50 s"
+        page.screenshot(path=str(shot))
+        for name in ("day1_b", "day2_c"):
+            page.select_option("#ann-recording", name)
+            page.wait_for_function(f"document.getElementById('ann-export').href.endsWith('{name}')")
+            saves = _annotate_person_one(page, saves)
+        _keys(page, "]", "g", "1")  # p2 of day2_c: a quiet 0-2 s row
+        _saved(page, saves := saves + 1)
     assert shot.stat().st_size > 10_000
 
     ds = read_dataset(videos)
@@ -185,24 +195,12 @@ def test_a_recording_annotated_beside_its_run_shows_the_boxes(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """`review RUN --annotate REC`: the boxes come from the keypoints the run kept."""
-    if not CHROMIUM.is_file():
-        pytest.skip("/usr/bin/chromium missing: `make test-browser` installs chromium")
-    sync_api = pytest.importorskip(
-        "playwright.sync_api", reason="pip install 'readtheroom[browser]'"
-    )
+    sync_api = _playwright()
     video, run = run_beside(tmp_path, monkeypatch)
-    with ReviewServer(run, port=0, annotate=[video]) as srv, sync_api.sync_playwright() as pw:
-        ctx = pw.chromium.launch_persistent_context(
-            str(tmp_path / "profile"), executable_path=str(CHROMIUM), args=ARGS, headless=True,
-            viewport={"width": 1360, "height": 760}, bypass_csp=True,
-        )  # fmt: skip
-        try:
-            page = ctx.new_page()
-            page.goto(srv.url)
-            page.wait_for_selector("body[data-ready='1']", timeout=15_000)
-            page.click("#tab-annotate")
-            assert page.input_value("#ann-recording") == "a"
-            page.wait_for_function("document.getElementById('ann-overlay').dataset.boxes === '1,2'")
-            assert page.text_content("#ann-tracks") == "p1p2"
-        finally:
-            ctx.close()
+    with ReviewServer(run, port=0, annotate=[video]) as srv, _chromium(sync_api, tmp_path) as page:
+        page.goto(srv.url)
+        page.wait_for_selector("body[data-ready='1']", timeout=15_000)
+        page.click("#tab-annotate")
+        page.wait_for_function("document.getElementById('ann-overlay').dataset.boxes === '1,2'")
+        assert page.input_value("#ann-recording") == "a"
+        assert page.text_content("#ann-tracks") == "p1p2"
