@@ -89,6 +89,20 @@ KP = {name: i for i, name in enumerate(COCO17)}
 
 
 @dataclass(frozen=True, slots=True)
+class HeadPose:
+    """A head's rotation seen from the camera, in degrees (perception.head_pose).
+
+    ``yaw_deg`` > 0: the face turned toward the image's right (the person's left);
+    ``pitch_deg`` > 0: chin down; ``roll_deg`` > 0: the head tilted clockwise in the
+    image. All 0: the face looks straight into the camera.
+    """
+
+    yaw_deg: float
+    pitch_deg: float
+    roll_deg: float
+
+
+@dataclass(frozen=True, slots=True)
 class PersonObservation:
     """One tracked person in one frame.
 
@@ -101,6 +115,7 @@ class PersonObservation:
     keypoints_xy_px: FloatArray
     keypoint_conf: FloatArray
     distance_m: float = float("nan")
+    head_pose: HeadPose | None = None  # None: no head-pose stream, or no face found
 
 
 @dataclass(frozen=True, slots=True)

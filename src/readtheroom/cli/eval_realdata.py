@@ -37,6 +37,12 @@ def register(sub: Any) -> None:
         help="keypoints cache, one Parquet file per clip and size (default %(default)s)",
     )
     parser.add_argument("--backend", default="mediapipe", help="pose backend (default mediapipe)")
+    parser.add_argument(
+        "--head-pose",
+        default="facemesh",
+        help="head-pose estimator on each head crop, cached beside the keypoints "
+        "(default %(default)s; 'none': the keypoints' head yaw only)",
+    )
     parser.add_argument("--threshold", type=float, default=0.5, help="gaze probability threshold")
     parser.add_argument("--tolerance-s", type=float, default=0.5, help="label time tolerance")
     parser.set_defaults(func=run)
@@ -63,6 +69,7 @@ def run(args: argparse.Namespace) -> int:
         config=config,
         backend=args.backend,
         tolerance_s=args.tolerance_s,
+        head_pose=None if args.head_pose == "none" else args.head_pose,
     )
     written = write_realdata(result, labels, args.out, config, args.tolerance_s)
     print(result)

@@ -23,8 +23,10 @@ import cv2
 import numpy as np
 import pandas as pd
 
+from readtheroom.atomic import atomic_open
 from readtheroom.errors import ConfigError
 from readtheroom.formats import read_keypoints, write_keypoints
+from readtheroom.perception.head_pose import with_head_pose_columns
 from readtheroom.records import Frame
 
 log = logging.getLogger(__name__)
@@ -93,22 +95,76 @@ def clip_keypoints(
     size: str = NATIVE,
     cache_dir: str | os.PathLike[str] | None = None,
     backend: str = "mediapipe",
+    head_pose: str | None = None,
 ) -> pd.DataFrame:
-    """Keypoints of ``video`` at ``size``; read from ``cache_dir`` when computed before."""
+    """Keypoints of ``video`` at ``size``; read from ``cache_dir`` when computed before.
+
+    ``head_pose`` (an estimator of perception.head_pose, e.g. ``facemesh``) adds the
+    head-pose columns, computed on the cached keypoints' head crops and cached beside
+    them in a sidecar file of their own (:func:`head_pose_cache_path`): keypoint caches
+    from before the stream stay valid, and the pose backend does not re-run.
+    """
     from readtheroom.perception import extract_keypoints
 
     path = Path(video)
     box = parse_size(size)
     cached = cache_path(path, size, backend, Path(cache_dir)) if cache_dir is not None else None
     if cached is not None and cached.is_file():
-        return read_keypoints(cached)
-    log.info("pose estimation on %s at %s (%s)", path.name, size, backend)
-    df = extract_keypoints(ResizedVideo(path, box), backend)
-    if cached is not None:
-        cached.parent.mkdir(parents=True, exist_ok=True)
-        write_keypoints(cached, df)
-        df = read_keypoints(cached)  # the same dtypes and attrs as a later cached read
-    return df
+        df = read_keypoints(cached)
+    else:
+        log.info("pose estimation on %s at %s (%s)", path.name, size, backend)
+        df = extract_keypoints(ResizedVideo(path, box), backend)
+        if cached is not None:
+            cached.parent.mkdir(parents=True, exist_ok=True)
+            write_keypoints(cached, df)
+            df = read_keypoints(cached)  # the same dtypes and attrs as a later cached read
+    if head_pose is None:
+        return df
+    return with_head_pose_columns(df, clip_head_pose(path, box, df, head_pose, cached))
 
 
-__all__ = ["NATIVE", "ResizedVideo", "cache_path", "clip_keypoints", "fitted_size", "parse_size"]
+def head_pose_cache_path(keypoints_cache: Path, estimator: str) -> Path:
+    """The head-pose sidecar of a keypoints cache file: named by the estimator and its
+    ``revision`` (a fixed estimator re-runs)."""
+    from readtheroom.perception.head_pose import HEAD_POSE_ESTIMATORS
+
+    rev = getattr(HEAD_POSE_ESTIMATORS.factory(estimator), "revision", 1)
+    return keypoints_cache.with_name(
+        keypoints_cache.name.removesuffix(".parquet") + f".{estimator}-r{rev}.parquet"
+    )
+
+
+def clip_head_pose(
+    path: Path,
+    box: tuple[int, int] | None,
+    keypoints: pd.DataFrame,
+    estimator: str,
+    keypoints_cache: Path | None,
+) -> pd.DataFrame:
+    from readtheroom.perception.head_pose import create_estimator, head_pose_table
+
+    sidecar = head_pose_cache_path(keypoints_cache, estimator) if keypoints_cache else None
+    if sidecar is not None and sidecar.is_file():
+        return pd.read_parquet(sidecar)
+    log.info("head pose (%s) on %s", estimator, path.name)
+    est = create_estimator(estimator)
+    try:
+        poses = head_pose_table(ResizedVideo(path, box).frames(), keypoints, est)
+    finally:
+        est.close()
+    if sidecar is not None:
+        with atomic_open(sidecar, "wb") as fh:
+            poses.to_parquet(fh, index=False)
+    return poses
+
+
+__all__ = [
+    "NATIVE",
+    "ResizedVideo",
+    "cache_path",
+    "clip_head_pose",
+    "clip_keypoints",
+    "fitted_size",
+    "head_pose_cache_path",
+    "parse_size",
+]

@@ -36,12 +36,15 @@ import pyarrow.parquet as pq
 
 from readtheroom.atomic import atomic_open
 from readtheroom.errors import FormatError
-from readtheroom.records import COCO17, FramePeople, PersonObservation
+from readtheroom.records import COCO17, FramePeople, HeadPose, PersonObservation
 
 ID_COLUMNS = ("frame", "t_s", "track_id")
 BBOX_COLUMNS = ("bbox_x1", "bbox_y1", "bbox_x2", "bbox_y2")
 KP_XY_COLUMNS = tuple(c for name in COCO17 for c in (f"{name}_x", f"{name}_y"))
 KP_CONF_COLUMNS = tuple(f"{name}_conf" for name in COCO17)
+# Optional: written when the people carry a head pose (perception.head_pose), degrees,
+# NaN where no face was found; a table without them has no head-pose stream.
+HEAD_POSE_COLUMNS = ("head_yaw_deg", "head_pitch_deg", "head_roll_deg")
 
 
 @dataclass(frozen=True, slots=True)
@@ -243,7 +246,14 @@ def row_of(p: PersonObservation) -> dict[str, float]:
         row[f"{name}_x"] = float(p.keypoints_xy_px[k, 0])
         row[f"{name}_y"] = float(p.keypoints_xy_px[k, 1])
         row[f"{name}_conf"] = float(p.keypoint_conf[k])
+    if p.head_pose is not None:
+        row.update(zip(HEAD_POSE_COLUMNS, _angles(p), strict=True))
     return row
+
+
+def _angles(p: PersonObservation) -> tuple[float, float, float]:
+    hp = p.head_pose
+    return (hp.yaw_deg, hp.pitch_deg, hp.roll_deg) if hp is not None else (math.nan,) * 3
 
 
 def table_from_observations(frames: Iterable[FramePeople]) -> pd.DataFrame:
@@ -267,7 +277,12 @@ def table_from_observations(frames: Iterable[FramePeople]) -> pd.DataFrame:
         cols[f"{name}_x"] = xy[:, k, 0]
         cols[f"{name}_y"] = xy[:, k, 1]
         cols[f"{name}_conf"] = conf[:, k]
-    return pd.DataFrame({c: cols[c] for c in KEYPOINT_COLUMNS})
+    names = list(KEYPOINT_COLUMNS)
+    if any(p.head_pose is not None for _, p in people):
+        angles = np.array([_angles(p) for _, p in people], dtype=np.float32).reshape(n, 3)
+        cols.update((c, angles[:, i]) for i, c in enumerate(HEAD_POSE_COLUMNS))
+        names += HEAD_POSE_COLUMNS
+    return pd.DataFrame({c: cols[c] for c in names})
 
 
 def observations_from_table(df: pd.DataFrame) -> list[FramePeople]:
@@ -278,6 +293,10 @@ def observations_from_table(df: pd.DataFrame) -> list[FramePeople]:
     ts = df["t_s"].to_numpy()
     tids = df["track_id"].to_numpy()
     dist = df["distance_m"].to_numpy(dtype=np.float32)
+    poses: list[HeadPose | None] = [None] * len(df)
+    if all(c in df.columns for c in HEAD_POSE_COLUMNS):
+        a = df.loc[:, list(HEAD_POSE_COLUMNS)].to_numpy(dtype=np.float64)
+        poses = [None if np.isnan(r).any() else HeadPose(*map(float, r)) for r in a]
     out: list[FramePeople] = []
     start = 0
     n = len(df)
@@ -297,6 +316,7 @@ def observations_from_table(df: pd.DataFrame) -> list[FramePeople]:
                 keypoints_xy_px=xy[i],
                 keypoint_conf=conf[i],
                 distance_m=float(dist[i]),
+                head_pose=poses[i],
             )
             for i in range(start, stop)
         )

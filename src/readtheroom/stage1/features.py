@@ -86,6 +86,10 @@ MAX_YAW_STEP_DEG = 60.0
 # Torso length (shoulder to hip midpoint) over shoulder width: about 1.35 for adults
 # (1.36 measured with mediapipe on the two-girls clip, where both are visible).
 TORSO_PER_SHOULDER = 1.35
+# Torso length over ear separation, for close-ups that show no shoulders: median 3.3
+# over the real clips' faces (2.8-3.6 per clip; mediapipe, native size).
+TORSO_PER_EAR = 3.3
+N_POSE = N_PX + 1  # window columns with the head-pose stream: the eight, then off_axis_deg
 
 F64 = npt.NDArray[np.float64]
 
@@ -217,14 +221,29 @@ def _nanmedian_rows(a: F64) -> F64:
     return out
 
 
+def off_axis_deg(yaw_deg: npt.ArrayLike, pitch_deg: npt.ArrayLike) -> F64:
+    """Angle between where a face points and the camera, from a head pose's yaw and
+    pitch (perception.head_pose): ``acos(cos(yaw) cos(pitch))``; roll does not move it."""
+    y, p = (
+        np.radians(np.asarray(yaw_deg, np.float64)),
+        np.radians(np.asarray(pitch_deg, np.float64)),
+    )
+    out: F64 = np.degrees(np.arccos(np.clip(np.cos(y) * np.cos(p), -1.0, 1.0)))
+    return out
+
+
 def window_features(
     windows: npt.ArrayLike, min_valid_frac: float = 0.5, min_features: int = 3
 ) -> F64:
-    """21 velocity statistics per window: ``(n, W, 7)`` head features -> ``(n, 21)``.
+    """Feature rows per window: ``(n, W, 7)`` head features -> ``(n, 27)``.
 
     With ``(n, W, 8)`` input (:func:`head_pixel_features`), the six length features are
     divided by the window's median torso length first; a window without any torso
-    length is invalid.
+    length takes :data:`TORSO_PER_EAR` times its median ear separation (a close-up with
+    no shoulders), and one without either is invalid. With ``(n, W, 9)`` input the last
+    column is the head-pose stream's :func:`off_axis_deg` (NaN where absent): a window
+    with at least ``min_valid_frac`` of it measures its turn (the three ``head_yaw_*``
+    features) on it instead of on the ears' yaw estimate.
 
     A feature with fewer than ``min_valid_frac`` valid samples in a window has NaN
     statistics (the classifier treats them as missing: a profile view hides one ear);
@@ -233,17 +252,27 @@ def window_features(
     # A contiguous copy: reductions over strided views round differently, and streaming
     # must reproduce batch numbers bit for bit.
     w = np.ascontiguousarray(windows, dtype=np.float64)
-    if w.ndim != 3 or w.shape[2] not in (N_HEAD, N_HEAD + 1) or w.shape[1] < 3:
+    if w.ndim != 3 or w.shape[2] not in (N_HEAD, N_PX, N_POSE) or w.shape[1] < 3:
         raise StageOneError(
-            f"window_features: windows must have shape (n, W>=3, {N_HEAD} or {N_HEAD + 1}), "
-            f"got {w.shape}"
+            f"window_features: windows must have shape (n, W>=3, {N_HEAD}, {N_PX} or "
+            f"{N_POSE}), got {w.shape}"
         )
     no_scale = np.zeros(w.shape[0], dtype=bool)
-    if w.shape[2] == N_HEAD + 1:
+    pose: F64 | None = None
+    if w.shape[2] == N_POSE:
+        pose_ok = np.mean(~np.isnan(w[:, :, N_PX]), axis=1) >= min_valid_frac
+        pose = fill_gaps(w[:, :, N_PX : N_PX + 1])[0][:, :, 0]
+        pose[~pose_ok] = np.nan
+        w = w[:, :, :N_PX]
+    if w.shape[2] == N_PX:
         torso = w[:, :, N_HEAD]
-        no_scale = np.asarray(np.isnan(torso).all(axis=1), dtype=bool)
+        no_torso = np.asarray(np.isnan(torso).all(axis=1), dtype=bool)
         # all-NaN rows give NaN: see below
         scale = _nanmedian_rows(torso) if np.isnan(torso).any() else np.median(torso, axis=1)
+        if no_torso.any():
+            ears = TORSO_PER_EAR * _nanmedian_rows(w[no_torso, :, 5])
+            scale[no_torso] = np.where(ears > 1.0, ears, np.nan)
+        no_scale = np.asarray(np.isnan(scale), dtype=bool)
         w = w[:, :, :N_HEAD].copy()
         w[:, :, :6] /= scale[:, None, None]
     filled, valid = fill_gaps(w)
@@ -253,10 +282,13 @@ def window_features(
     std = np.sqrt(seq_sum((vel - mean[:, None, :]) ** 2) / vel.shape[1])
     stats = np.concatenate((vel.max(axis=1), vel.min(axis=1), std), axis=1)
     stats[~np.tile(usable, (1, len(STATS)))] = np.nan
-    out = np.concatenate((stats, view_features(filled)), axis=1)
-    # the view features need both ears and the nose (the ear-to-nose features)
+    out = np.concatenate((stats, view_features(filled, pose)), axis=1)
+    # the view features need both ears and the nose (the ear-to-nose features), except
+    # a turn measured on the head-pose stream
     ears = usable[:, :4].all(axis=1) & usable[:, 5]
-    out[~ears, N_PAPER:] = np.nan
+    out[~ears, N_PAPER + 3 :] = np.nan
+    turn_ok = ears if pose is None else ears | ~np.isnan(pose[:, 0])
+    out[~turn_ok, N_PAPER : N_PAPER + 3] = np.nan
     out[(usable.sum(axis=1) < min_features) | no_scale] = np.nan
     return out
 
@@ -285,8 +317,12 @@ def head_yaw_deg(filled: F64) -> F64:
     return out
 
 
-def view_features(filled: F64) -> F64:
+def view_features(filled: F64, pose_off_axis_deg: F64 | None = None) -> F64:
     """Six direction features of filled windows ``(n, W, 7)`` -> ``(n, 6)``.
+
+    ``pose_off_axis_deg`` ``(n, W)``, filled, NaN rows where a window has no head-pose
+    stream: where given, the turn is measured on it (the face's angle from the camera,
+    which a look down or up moves as much as a turn sideways) instead of ``|yaw|``.
 
     Yaw is :func:`head_yaw_deg`; turning toward the camera brings its magnitude down.
     Pitch is the ear-to-nose height (mean of both ears) in torso lengths (the ear
@@ -310,6 +346,8 @@ def view_features(filled: F64) -> F64:
     tail = max(2, length // 10)
     lag = max(1, length // 6)
     yaw = np.abs(head_yaw_deg(filled))
+    if pose_off_axis_deg is not None:
+        yaw = np.where(np.isnan(pose_off_axis_deg[:, :1]), yaw, pose_off_axis_deg)
     # a running median of 3 drops one-sample flips of the ears (the estimator's
     # "abrupt, spurious changes" under occlusion), which would read as 50-80 deg turns
     yaw[:, 1:-1] = np.median(np.stack((yaw[:, :-2], yaw[:, 1:-1], yaw[:, 2:])), axis=0)

@@ -28,7 +28,13 @@ import pandas as pd
 from readtheroom.errors import StageOneError
 from readtheroom.records import FramePeople, PreambleEvent, TriggerKind
 from readtheroom.stage1.config import GateConfig
-from readtheroom.stage1.features import F64, N_PX, head_pixel_features, window_features
+from readtheroom.stage1.features import (
+    F64,
+    N_PX,
+    head_pixel_features,
+    off_axis_deg,
+    window_features,
+)
 from readtheroom.stage1.windows import (
     EPS_S,
     TrackWindows,
@@ -212,13 +218,14 @@ class _Track:
     __slots__ = ("buf", "filled", "k", "pos", "segment_t", "state", "t", "v")
 
     def __init__(self, length: int) -> None:
-        self.buf = np.full((4 * length, N_PX + 1), np.nan)  # 7 features, torso, distance
+        # 7 features, torso, distance, head-pose off-axis angle
+        self.buf = np.full((4 * length, N_PX + 2), np.nan)
         self.pos = length  # rows [pos - length, pos) are the current window
         self.filled = 0  # grid rows seen, capped at the window length
         self.k = 0  # grid index at or before the last sample
         self.t = -math.inf  # last sample time (-inf: no sample yet)
         self.segment_t = -math.inf  # first sample since the track was (re)found
-        self.v = np.full(N_PX + 1, np.nan)
+        self.v = np.full(N_PX + 2, np.nan)
         self.state = TriggerState()
 
     def push(self, row: F64, length: int) -> None:
@@ -266,6 +273,7 @@ class PreambleTrigger:
             (
                 head_pixel_features(xy, conf, cfg.min_conf),
                 np.array([p.distance_m for p in frame.people], dtype=np.float32),
+                _off_axis(frame),
             )
         ).astype(np.float64)
         t1 = float(frame.t_s)
@@ -318,7 +326,7 @@ class PreambleTrigger:
         mean_d = np.full(len(new), np.nan)
         if full:
             bufs = np.stack(windows)
-            x = window_features(bufs[:, :, :N_PX], cfg.min_valid_frac)
+            x = window_features(np.delete(bufs, N_PX, axis=2), cfg.min_valid_frac)
             excluded[full], mean_d[full] = window_distance_stats(bufs[:, :, N_PX], cfg.far_m)
             ok = ~np.isnan(x).all(axis=1)
             if ok.any():
@@ -340,6 +348,19 @@ class PreambleTrigger:
             if ev is not None:
                 events.append(ev)
         return events
+
+
+def _off_axis(frame: FramePeople) -> F64:
+    """The head-pose stream's angle per person, as the batch path reads it from the
+    table (float32 degrees, windows.table_off_axis_deg)."""
+    angles = np.array(
+        [
+            (p.head_pose.yaw_deg, p.head_pose.pitch_deg) if p.head_pose else (np.nan, np.nan)
+            for p in frame.people
+        ],
+        dtype=np.float32,
+    ).astype(np.float64)
+    return off_axis_deg(angles[:, 0], angles[:, 1])
 
 
 __all__ = [

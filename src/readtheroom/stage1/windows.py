@@ -22,13 +22,14 @@ import numpy.typing as npt
 import pandas as pd
 
 from readtheroom.errors import StageOneError
-from readtheroom.formats.keypoints import keypoint_arrays
+from readtheroom.formats.keypoints import HEAD_POSE_COLUMNS, keypoint_arrays
 from readtheroom.stage1.config import GateConfig
 from readtheroom.stage1.features import (
     F64,
     N_FEATURES,
     N_PX,
     head_pixel_features,
+    off_axis_deg,
     seq_sum,
     window_features,
 )
@@ -133,6 +134,16 @@ class TrackWindows:
     mean_distance_m: F64  # mean finite distance over the window
 
 
+def table_off_axis_deg(df: pd.DataFrame) -> F64:
+    """Per row, the head-pose stream's angle from the camera (features.off_axis_deg);
+    all NaN for a table without the stream (formats.keypoints.HEAD_POSE_COLUMNS)."""
+    if not all(c in df.columns for c in HEAD_POSE_COLUMNS[:2]):
+        return np.full(len(df), np.nan)
+    yaw = df[HEAD_POSE_COLUMNS[0]].to_numpy(dtype=np.float32).astype(np.float64)
+    pitch = df[HEAD_POSE_COLUMNS[1]].to_numpy(dtype=np.float32).astype(np.float64)
+    return off_axis_deg(yaw, pitch)
+
+
 def window_distance_stats(dist_windows: F64, far_m: float) -> tuple[npt.NDArray[np.bool_], F64]:
     """``(n, W)`` distances -> (beyond far_m for the whole window, mean finite distance)."""
     finite = np.isfinite(dist_windows)
@@ -174,7 +185,7 @@ def track_windows(
     feats = head_pixel_features(xy, conf, config.min_conf)
     # Distances are float32 in the file format and in PersonObservation: same here.
     dist = df["distance_m"].to_numpy(dtype=np.float32).astype(np.float64)
-    values = np.column_stack((feats, dist))
+    values = np.column_stack((feats, dist, table_off_axis_deg(df)))
     tids = df["track_id"].to_numpy(dtype=np.int64)
     ts = df["t_s"].to_numpy(dtype=np.float64)
     order = np.lexsort((ts, tids))
@@ -191,7 +202,9 @@ def track_windows(
         excluded = np.zeros(m, dtype=bool)
         mean_d = np.full(m, np.nan)
         if m >= length:
-            fw = np.lib.stride_tricks.sliding_window_view(grid[:, :N_PX], length, axis=0)
+            # the eight head columns, then the head-pose stream's (after the distance)
+            cols = np.delete(grid, N_PX, axis=1)
+            fw = np.lib.stride_tricks.sliding_window_view(cols, length, axis=0)
             x[length - 1 :] = window_features(fw.transpose(0, 2, 1), config.min_valid_frac)
             dw = np.lib.stride_tricks.sliding_window_view(grid[:, N_PX], length)
             excluded[length - 1 :], mean_d[length - 1 :] = window_distance_stats(dw, config.far_m)
@@ -224,6 +237,7 @@ __all__ = [
     "interpolate",
     "resample_track",
     "settling",
+    "table_off_axis_deg",
     "track_windows",
     "window_at",
 ]

@@ -1,0 +1,256 @@
+"""A head-pose stream: yaw, pitch and roll of each tracked person's face, in degrees.
+
+COCO head keypoints (nose, eyes, ears) give only a coarse yaw and no pitch a window can
+trust (docs/stage1.md, "Real footage"). Here a face-landmark model runs on a square crop
+around each person's head keypoints, and the pose comes from its 3-D landmarks: the
+face's left-right axis (eye and mouth corners), its up-down axis (forehead to chin), and
+their normal, the direction the face points (:func:`head_pose_from_landmarks`).
+
+Estimators are plug-ins of :data:`HEAD_POSE_ESTIMATORS`; ``facemesh`` is MediaPipe's
+468-point face mesh, shipped in the ``mediapipe==0.10.14`` wheel (nothing downloaded).
+:class:`WithHeadPose` wraps any pose backend that reads pixels, so the head pose rides
+on :class:`~readtheroom.records.PersonObservation` (``head_pose``) into the keypoints
+table (:data:`HEAD_POSE_COLUMNS`) and the streaming gate. The crop is cut from the
+frame's own pixels, whatever size the pose backend ran at.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+import warnings
+from collections.abc import Iterable
+from typing import Any, Protocol
+
+import numpy as np
+import numpy.typing as npt
+import pandas as pd
+
+from readtheroom.errors import MissingExtraError
+from readtheroom.formats.keypoints import HEAD_POSE_COLUMNS, observations_from_table
+from readtheroom.options import PluginOptions, option
+from readtheroom.records import KP, Frame, FramePeople, HeadPose, ImageArray, PersonObservation
+from readtheroom.registry import Registry
+
+from .native_logs import quiet_native_logs
+
+log = logging.getLogger(__name__)
+
+
+_HEAD_KEYPOINTS = tuple(KP[k] for k in ("nose", "left_eye", "right_eye", "left_ear", "right_ear"))
+# Crop side over the head keypoints' extent (ear to ear on a frontal face): the face
+# detector inside the face mesh wants the whole face with a margin. Measured on the real
+# clips: at 2.6 it finds a face on 98.6-100% of frontal-to-profile frames.
+_CROP_PER_EXTENT = 2.6
+_MIN_CROP_PX = 48.0
+# The eyes sit above the face's centre: centre the crop a little lower.
+_CROP_DROP = 0.15
+# Face-mesh landmark indices: the outer eye corners and the mouth corners on the
+# person's right and left, the top of the forehead and the chin.
+_RIGHT = (33, 61)
+_LEFT = (263, 291)
+_FOREHEAD, _CHIN = 10, 152
+
+
+class HeadPoseEstimator(Protocol):
+    """What every head-pose estimator provides."""
+
+    name: str
+
+    def estimate(
+        self, rgb: ImageArray, people: tuple[PersonObservation, ...]
+    ) -> list[HeadPose | None]:
+        """One pose per person (None where no face is found), from the frame's pixels."""
+        ...
+
+    def close(self) -> None: ...
+
+
+HEAD_POSE_ESTIMATORS: Registry[HeadPoseEstimator] = Registry("head-pose estimator")
+
+
+def head_pose_from_landmarks(points: npt.ArrayLike) -> HeadPose:
+    """The pose of a face from its 468 face-mesh landmarks ``(468, 3)`` in pixels.
+
+    ``x`` right, ``y`` down, ``z`` away from the camera (the mesh's depth is on the
+    scale of ``x``). The face's normal is the cross product of its up-down and
+    left-right axes; a frontal face's normal points at the camera (``-z``). Yaw is the
+    normal's angle in the horizontal plane, pitch its elevation; roll is the tilt of the
+    left-right axis in the image.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    across = p[list(_LEFT)].mean(axis=0) - p[list(_RIGHT)].mean(axis=0)
+    across /= np.linalg.norm(across)
+    down = p[_CHIN] - p[_FOREHEAD]
+    down -= across * float(down @ across)
+    down /= np.linalg.norm(down)
+    n = np.cross(down, across)
+    return HeadPose(
+        yaw_deg=math.degrees(math.atan2(n[0], -n[2])),
+        pitch_deg=math.degrees(math.atan2(n[1], math.hypot(n[0], n[2]))),
+        roll_deg=math.degrees(math.atan2(across[1], across[0])),
+    )
+
+
+def head_crop(person: PersonObservation) -> tuple[int, int, int] | None:
+    """The square ``(x0, y0, side)`` in frame pixels around a person's head keypoints
+    (None with fewer than two of them)."""
+    pts = np.asarray(person.keypoints_xy_px, dtype=np.float64)[list(_HEAD_KEYPOINTS)]
+    pts = pts[~np.isnan(pts).any(axis=1)]
+    if len(pts) < 2:
+        return None
+    cx, cy = pts.mean(axis=0)
+    side = max(_CROP_PER_EXTENT * float(np.ptp(pts, axis=0).max()), _MIN_CROP_PX)
+    cy += _CROP_DROP * side
+    return round(cx - side / 2), round(cy - side / 2), round(side)
+
+
+def cut_square(rgb: ImageArray, x0: int, y0: int, side: int) -> ImageArray:
+    """The ``side x side`` square at (x0, y0), zero-padded where it leaves the image."""
+    h, w = rgb.shape[:2]
+    out = np.zeros((side, side, 3), dtype=np.uint8)
+    sx0, sy0 = max(x0, 0), max(y0, 0)
+    sx1, sy1 = min(x0 + side, w), min(y0 + side, h)
+    if sx1 > sx0 and sy1 > sy0:
+        out[sy0 - y0 : sy1 - y0, sx0 - x0 : sx1 - x0] = rgb[sy0:sy1, sx0:sx1]
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class FaceMeshOptions(PluginOptions):
+    min_face_score: float = option(
+        0.3, "face detection threshold inside the head crop", min=0.0, max=1.0
+    )
+
+
+@HEAD_POSE_ESTIMATORS.register(
+    "facemesh", options=FaceMeshOptions, extra="mediapipe", requires=("mediapipe",)
+)
+class FaceMeshHeadPose:
+    """MediaPipe's face mesh on each head crop, one image at a time (no tracking state,
+    so crops of different people and sizes can follow each other)."""
+
+    name = "facemesh"
+    # Bumped whenever the same frames and keypoints would give other poses (the
+    # real-clip caches key on it: evaluation.realdata_keypoints).
+    revision = 1
+
+    def __init__(self, options: FaceMeshOptions | None = None) -> None:
+        o = options or FaceMeshOptions()
+        try:
+            from mediapipe.python.solutions import face_mesh
+        except ImportError as err:
+            raise MissingExtraError(
+                "the facemesh head-pose estimator", "mediapipe", "mediapipe==0.10.14"
+            ) from err
+        warnings.filterwarnings(
+            "ignore",
+            message=r"SymbolDatabase\.GetPrototype\(\) is deprecated",
+            category=UserWarning,
+        )
+        with quiet_native_logs():
+            self._mesh: Any = face_mesh.FaceMesh(
+                static_image_mode=True,
+                max_num_faces=1,
+                refine_landmarks=False,
+                min_detection_confidence=o.min_face_score,
+            )
+            self._mesh.process(np.zeros((64, 64, 3), dtype=np.uint8))  # starts TFLite quietly
+
+    def estimate(
+        self, rgb: ImageArray, people: tuple[PersonObservation, ...]
+    ) -> list[HeadPose | None]:
+        out: list[HeadPose | None] = []
+        for person in people:
+            box = head_crop(person)
+            if box is None:
+                out.append(None)
+                continue
+            side = box[2]
+            result = self._mesh.process(cut_square(rgb, *box))
+            if not result.multi_face_landmarks:
+                out.append(None)
+                continue
+            marks = result.multi_face_landmarks[0].landmark
+            pts = np.array([[m.x, m.y, m.z] for m in marks], dtype=np.float64) * side
+            out.append(head_pose_from_landmarks(pts))
+        return out
+
+    def close(self) -> None:
+        self._mesh.close()
+
+
+def create_estimator(name: str = "facemesh", /, **options: object) -> HeadPoseEstimator:
+    return HEAD_POSE_ESTIMATORS.create(name, **options)
+
+
+class WithHeadPose:
+    """A pose backend whose people carry ``head_pose`` from ``estimator``."""
+
+    def __init__(self, inner: Any, estimator: HeadPoseEstimator) -> None:
+        self.inner = inner
+        self.estimator = estimator
+        self.name = inner.name
+
+    def process(self, frame: Frame) -> FramePeople:
+        seen: FramePeople = self.inner.process(frame)
+        if not seen.people:
+            return seen
+        poses = self.estimator.estimate(frame.rgb, seen.people)
+        people = tuple(
+            dataclasses.replace(p, head_pose=hp) for p, hp in zip(seen.people, poses, strict=True)
+        )
+        return dataclasses.replace(seen, people=people)
+
+    def reset(self) -> None:
+        self.inner.reset()
+
+    def close(self) -> None:
+        self.inner.close()
+        self.estimator.close()
+
+
+def head_pose_table(
+    frames: Iterable[Frame], keypoints: pd.DataFrame, estimator: HeadPoseEstimator
+) -> pd.DataFrame:
+    """The stream for an existing keypoints table: ``frame, track_id`` and
+    :data:`HEAD_POSE_COLUMNS`, one row per keypoints row (the frames must be the ones
+    the keypoints were estimated on, at the same size)."""
+    by_frame = {fp.frame_index: fp for fp in observations_from_table(keypoints)}
+    rows: list[tuple[int, int, float, float, float]] = []
+    for frame in frames:
+        fp = by_frame.get(frame.index)
+        if fp is None or not fp.people:
+            continue
+        for person, hp in zip(fp.people, estimator.estimate(frame.rgb, fp.people), strict=True):
+            angles = (hp.yaw_deg, hp.pitch_deg, hp.roll_deg) if hp else (math.nan,) * 3
+            rows.append((frame.index, person.track_id, *angles))
+    out = pd.DataFrame(rows, columns=["frame", "track_id", *HEAD_POSE_COLUMNS])
+    return out.astype(
+        {"frame": "int64", "track_id": "int64", **dict.fromkeys(HEAD_POSE_COLUMNS, "float32")}
+    )
+
+
+def with_head_pose_columns(keypoints: pd.DataFrame, poses: pd.DataFrame) -> pd.DataFrame:
+    """``keypoints`` with the :data:`HEAD_POSE_COLUMNS` of ``poses`` (NaN where absent)."""
+    base = keypoints.drop(columns=[c for c in HEAD_POSE_COLUMNS if c in keypoints.columns])
+    merged = base.merge(poses, on=["frame", "track_id"], how="left", validate="one_to_one")
+    merged.attrs = dict(keypoints.attrs)
+    return merged
+
+
+__all__ = [
+    "HEAD_POSE_COLUMNS",
+    "HEAD_POSE_ESTIMATORS",
+    "FaceMeshHeadPose",
+    "FaceMeshOptions",
+    "HeadPoseEstimator",
+    "WithHeadPose",
+    "create_estimator",
+    "cut_square",
+    "head_crop",
+    "head_pose_from_landmarks",
+    "head_pose_table",
+    "with_head_pose_columns",
+]
