@@ -161,3 +161,112 @@ def test_sim_trained_boosting_fires_nothing_on_frontal_faces_and_head_rolls(
     # track, depending on the training run: docs/stage1.md, "Real footage".
     for clip in ("woman_frontal.mp4", "couple_head_tilts.gif"):
         assert score(realdata, real_keypoints, clip, "native", sim_detector).events == ()
+
+
+# -- with the head-pose stream (perception.head_pose: the face mesh on each head crop) --
+
+
+@pytest.fixture(scope="session")
+def posed_keypoints(realdata: Path) -> dict[tuple[str, str], pd.DataFrame]:
+    """The clips' keypoints with the head-pose columns; the poses are cached beside the
+    keypoints (a sidecar per clip and size), so the pose backend does not re-run."""
+    cache = _pose_cache()
+    native = sorted(c for c, s in CLIPS if s == "native")
+    return {
+        (c, "native"): clip_keypoints(realdata / c, "native", cache, head_pose="facemesh")
+        for c in native
+    }
+
+
+# webcam_man_turns.avi from 18 to 23.7 s: the look down (18.4-20.3 s), the return to the
+# camera (20.4-20.9 s), the chin-up (21.5-22.4 s) and the return from it (22.5-23.0 s).
+WEBCAM_PITCH_S = (18.0, 23.7)
+
+
+def _webcam_part(realdata: Path, span: tuple[float, float]) -> pd.DataFrame:
+    from readtheroom.evaluation.realdata_keypoints import clip_head_pose
+    from readtheroom.perception.head_pose import with_head_pose_columns
+
+    cache = _pose_cache()
+    cached = cache_path(realdata / WEBCAM, f"native_{span[0]:g}-{span[1]:g}s", "mediapipe", cache)
+    if not cached.is_file():
+        df = extract_keypoints(
+            ResizedVideo(realdata / WEBCAM, None), "mediapipe", start_s=span[0], end_s=span[1]
+        )
+        write_keypoints(cached, df)
+    kp = read_keypoints(cached)
+    return with_head_pose_columns(
+        kp, clip_head_pose(realdata / WEBCAM, None, kp, "facemesh", cached)
+    )
+
+
+def _webcam_labels(realdata: Path, span: tuple[float, float]) -> list[object]:
+    return [
+        lab
+        for lab in labels_by_clip(read_labels(realdata / "labels.csv"))[WEBCAM]
+        if lab.t_end_s > span[0] + 1.0 and lab.t_start_s < span[1]
+    ]
+
+
+def test_head_pose_hits_both_girls_turns_and_fires_only_on_the_left_girls_first_look_up(
+    realdata: Path, posed_keypoints: dict[tuple[str, str], pd.DataFrame]
+) -> None:
+    res = score(
+        realdata, posed_keypoints, "two_girls_turns.mp4", "native", load_detector("geometric")
+    )
+    assert res.turns == res.hits == 2, [(e.event.t_trigger_s, e.outcome) for e in res.events]
+    # The one false alarm by the labels: the first complete window (1.93 s) of the left
+    # girl, who looks down at her drawing until 0.7 s and up at the camera by 1.0 s (the
+    # frames show it; the labels call 0-2.5 s frontal). docs/stage1.md, "Real footage".
+    fa = [
+        (e.person, round(e.event.t_trigger_s, 2)) for e in res.events if e.outcome == "false_alarm"
+    ]
+    assert fa == [("left girl", 1.93)]
+
+
+@pytest.mark.parametrize("clip", ["woman_frontal.mp4", "couple_head_tilts.gif"])
+def test_head_pose_fires_nothing_on_frontal_faces_and_head_rolls(
+    realdata: Path, posed_keypoints: dict[tuple[str, str], pd.DataFrame], clip: str
+) -> None:
+    kp = posed_keypoints[(clip, "native")]
+    assert kp["head_yaw_deg"].notna().mean() > 0.95  # a face found on the head crops
+    assert score(realdata, posed_keypoints, clip, "native", load_detector("geometric")).events == ()
+
+
+@pytest.mark.parametrize("span", [WEBCAM_S, WEBCAM_PITCH_S], ids=["yaw", "pitch"])
+def test_head_pose_hits_the_webcam_mans_turns_and_returns(
+    realdata: Path, span: tuple[float, float]
+) -> None:
+    kp = _webcam_part(realdata, span)
+    res = score_clip(
+        kp,
+        _webcam_labels(realdata, span),  # type: ignore[arg-type]
+        load_detector("geometric"),
+        GateConfig(),
+        clip=WEBCAM,
+        size="native",
+        detector_name="geometric",
+    )
+    # yaw: 15.2-15.7 s and 17.2-17.7 s; pitch: back from the look down (20.4-20.9 s) and
+    # from the chin-up (22.5-23.0 s). The turns away, the look down and the chin-up fire
+    # nothing.
+    assert (res.turns, res.hits) == (2, 2), [(e.event.t_trigger_s, e.outcome) for e in res.events]
+    assert res.false_alarms == 0 and res.other_events == 0
+
+
+def test_streaming_gate_reads_the_head_pose_like_the_batch_path(
+    posed_keypoints: dict[tuple[str, str], pd.DataFrame],
+) -> None:
+    from readtheroom.formats.keypoints import observations_from_table
+    from readtheroom.stage1.gate import PreambleTrigger, detect_events
+
+    kp = posed_keypoints[("two_girls_turns.mp4", "native")]
+    det = load_detector("geometric")
+    batch = detect_events(kp, det, GateConfig())
+    gate = PreambleTrigger(det, GateConfig())
+    stream = [ev for fp in observations_from_table(kp) for ev in gate.update(fp)]
+    key = [(e.track_id, e.t_trigger_s, e.score) for e in batch]
+    assert sorted(key) == sorted((e.track_id, e.t_trigger_s, e.score) for e in stream)
+    # and the stream changed the events: without it the right girl's turn is missed
+    plain = detect_events(kp.drop(columns=["head_yaw_deg", "head_pitch_deg", "head_roll_deg"]), det)
+    assert len(plain) < len(batch)
