@@ -415,11 +415,13 @@ def load_detector(path: Path) -> Any:
 
 def _build_pose(config: EngineConfig, fps: float) -> PoseBackend:
     from readtheroom.perception import at_rate, at_working_size, create_backend
+    from readtheroom.perception.head_pose import with_default_head_pose
 
     options = dict(config.pose_options)
     if config.keypoints_path is not None:
         options.setdefault("path", config.keypoints_path)
     pose = at_working_size(create_backend(config.pose_backend, **options), config.pose_width_px)
+    pose = with_default_head_pose(pose, config.pose_backend)  # mediapipe: the face mesh
     return at_rate(pose, fps, config.pose_rate_fps)
 
 

@@ -41,6 +41,7 @@ def extract_keypoints(
     start_s: float | None = None,
     end_s: float | None = None,
     width_px: int | None = None,
+    head_pose: str | None = None,
     **options: Any,
 ) -> pd.DataFrame:
     """Keypoints of everyone in every frame of ``recording`` (``start_s..end_s``).
@@ -52,6 +53,8 @@ def extract_keypoints(
     (:mod:`.working_size`; None: the frames' own size); the keypoints are in the frames'
     pixels either way. Returns the table of :mod:`readtheroom.formats.keypoints` with
     ``attrs`` fps, width_px, height_px, source (the backend's name) and pose_width_px.
+    ``head_pose`` (an estimator of :mod:`.head_pose`, e.g. ``facemesh``) adds the
+    head-pose columns, estimated on the frames' own pixels.
     """
     if isinstance(backend, str):
         POSE_BACKENDS.factory(backend)  # an unknown name fails before the recording opens
@@ -77,6 +80,12 @@ def extract_keypoints(
             pose = backend
             pose.reset()
         pose = at_working_size(pose, width_px)
+        if head_pose is not None:
+            from .head_pose import WithHeadPose, create_estimator
+
+            pose = WithHeadPose(pose, create_estimator(head_pose))
+            # the estimator belongs to this call even when the backend was passed in
+            stack.callback(pose.estimator.close)
         total = _frame_total(rec, start_s, end_s)
         results: list[FramePeople] = []
         width = height = 0

@@ -181,8 +181,19 @@ class FaceMeshHeadPose:
         self._mesh.close()
 
 
+#: The head-pose estimator each pose backend gets by default (none: keypoints only).
+DEFAULT_ESTIMATORS = {"mediapipe": "facemesh"}
+
+
 def create_estimator(name: str = "facemesh", /, **options: object) -> HeadPoseEstimator:
     return HEAD_POSE_ESTIMATORS.create(name, **options)
+
+
+def with_default_head_pose(pose: Any, backend: str) -> Any:
+    """``pose`` with the head-pose stream of :data:`DEFAULT_ESTIMATORS` for ``backend``
+    (apply outside the working size, so the crops come from the frame's own pixels)."""
+    name = DEFAULT_ESTIMATORS.get(backend)
+    return pose if name is None else WithHeadPose(pose, create_estimator(name))
 
 
 class WithHeadPose:
@@ -241,6 +252,7 @@ def with_head_pose_columns(keypoints: pd.DataFrame, poses: pd.DataFrame) -> pd.D
 
 
 __all__ = [
+    "DEFAULT_ESTIMATORS",
     "HEAD_POSE_COLUMNS",
     "HEAD_POSE_ESTIMATORS",
     "FaceMeshHeadPose",
@@ -252,5 +264,6 @@ __all__ = [
     "head_crop",
     "head_pose_from_landmarks",
     "head_pose_table",
+    "with_default_head_pose",
     "with_head_pose_columns",
 ]
