@@ -179,9 +179,13 @@ def test_turn_features_come_from_the_head_pose_where_present() -> None:
     assert np.array_equal(window_features(_windows(sparse)), still, equal_nan=True)
 
 
-def test_a_close_up_without_shoulders_is_scaled_by_its_ears() -> None:
-    x = window_features(_windows(None, torso=np.nan)[:, :, :N_PX])
-    assert not np.isnan(x).all()
-    no_ears = _windows(None, torso=np.nan)[:, :, :N_PX]
+def test_a_close_up_without_shoulders_is_scaled_by_its_ears_with_the_stream() -> None:
+    frontal = np.full(30, 3.0)
+    x = window_features(_windows(frontal, torso=np.nan))
+    assert not np.isnan(x).any()
+    assert x[0, N_PAPER] == pytest.approx(3.0)
+    # without the stream such a window stays unscored, as before it existed
+    assert np.isnan(window_features(_windows(None, torso=np.nan))).all()
+    no_ears = _windows(frontal, torso=np.nan)
     no_ears[:, :, 5] = np.nan
     assert np.isnan(window_features(no_ears)).all()

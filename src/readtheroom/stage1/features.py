@@ -239,11 +239,11 @@ def window_features(
 
     With ``(n, W, 8)`` input (:func:`head_pixel_features`), the six length features are
     divided by the window's median torso length first; a window without any torso
-    length takes :data:`TORSO_PER_EAR` times its median ear separation (a close-up with
-    no shoulders), and one without either is invalid. With ``(n, W, 9)`` input the last
-    column is the head-pose stream's :func:`off_axis_deg` (NaN where absent): a window
-    with at least ``min_valid_frac`` of it measures its turn (the three ``head_yaw_*``
-    features) on it instead of on the ears' yaw estimate.
+    length is invalid. With ``(n, W, 9)`` input the last column is the head-pose
+    stream's :func:`off_axis_deg` (NaN where absent): a window with at least
+    ``min_valid_frac`` of it measures its turn (the three ``head_yaw_*`` features) on it
+    instead of on the ears' yaw estimate, and if it has no torso length (a close-up
+    without shoulders) it takes :data:`TORSO_PER_EAR` times its median ear separation.
 
     A feature with fewer than ``min_valid_frac`` valid samples in a window has NaN
     statistics (the classifier treats them as missing: a profile view hides one ear);
@@ -269,9 +269,12 @@ def window_features(
         no_torso = np.asarray(np.isnan(torso).all(axis=1), dtype=bool)
         # all-NaN rows give NaN: see below
         scale = _nanmedian_rows(torso) if np.isnan(torso).any() else np.median(torso, axis=1)
-        if no_torso.any():
-            ears = TORSO_PER_EAR * _nanmedian_rows(w[no_torso, :, 5])
-            scale[no_torso] = np.where(ears > 1.0, ears, np.nan)
+        # Only where the head-pose stream measures the turn: the simulator's windows
+        # without a torso (keypoint dropouts) stay unscored, as they were before it.
+        close_up = no_torso if pose is None else no_torso & ~np.isnan(pose[:, 0])
+        if pose is not None and close_up.any():
+            ears = TORSO_PER_EAR * _nanmedian_rows(w[close_up, :, 5])
+            scale[close_up] = np.where(ears > 1.0, ears, np.nan)
         no_scale = np.asarray(np.isnan(scale), dtype=bool)
         w = w[:, :, :N_HEAD].copy()
         w[:, :, :6] /= scale[:, None, None]
