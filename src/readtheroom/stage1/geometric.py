@@ -7,11 +7,14 @@ camera after turning toward it by at least ``turn_deg``, at least ``fast_turn_de
 that within a third of a second.
 
 A turn away ends less frontal than it started, and pitch (nods, looking down) and roll
-move the nose across the ear line, not along it, so none of them fires. Returning from
-a look down is not detected: from keypoints alone a look down and a look back up are the
-same motion seen from either end (features.view_features). The score is a logistic of
-the smallest margin of the three conditions (0.5 exactly at the thresholds), so the
-gate's threshold of 0.5 means "all three met".
+move the nose across the ear line, not along it, so none of them fires. From keypoints
+alone a return from a look down is not detected: a look down and a look back up are the
+same motion seen from either end (features.view_features). With the head-pose stream
+(perception.head_pose) the three features measure the face's angle from the camera
+instead (features.off_axis_deg), and a return from a look down or a chin-up is a turn
+toward the camera like any other; windows without the stream keep the ears' yaw. The
+score is a logistic of the smallest margin of the three conditions (0.5 exactly at the
+thresholds), so the gate's threshold of 0.5 means "all three met".
 """
 
 from __future__ import annotations
