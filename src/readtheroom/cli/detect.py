@@ -77,12 +77,14 @@ def run(args: argparse.Namespace) -> int:
     if keypoints is None:
         from readtheroom.cli.run import pose_width
         from readtheroom.perception import extract_keypoints
+        from readtheroom.perception.head_pose import DEFAULT_ESTIMATORS
 
         keypoints = extract_keypoints(
             args.recording,
             pose,
             progress=not args.no_progress,
             width_px=pose_width(args.pose_width),
+            head_pose=DEFAULT_ESTIMATORS.get(pose),  # mediapipe: the face mesh
         )
     config = GateConfig(
         fps=detector.fps,

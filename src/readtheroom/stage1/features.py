@@ -271,8 +271,8 @@ def window_features(
         scale = _nanmedian_rows(torso) if np.isnan(torso).any() else np.median(torso, axis=1)
         # Only where the head-pose stream measures the turn: the simulator's windows
         # without a torso (keypoint dropouts) stay unscored, as they were before it.
-        close_up = no_torso if pose is None else no_torso & ~np.isnan(pose[:, 0])
-        if pose is not None and close_up.any():
+        close_up = no_torso & ~np.isnan(pose[:, 0]) if pose is not None else no_torso & False
+        if close_up.any():
             ears = TORSO_PER_EAR * _nanmedian_rows(w[close_up, :, 5])
             scale[close_up] = np.where(ears > 1.0, ears, np.nan)
         no_scale = np.asarray(np.isnan(scale), dtype=bool)
