@@ -12,8 +12,8 @@ def register(sub: Any) -> None:
     parser: argparse.ArgumentParser = sub.add_parser(
         "realdata",
         help="Stage I on real labelled clips: hits on turns toward the camera, false alarms",
-        description="Runs pose estimation (cached per clip and size in --cache-dir) and the "
-        "gate on every labelled clip. Writes DIR/results.csv, summary.md, events.csv and "
+        description="Runs pose estimation and the head-pose stream (cached per clip and size "
+        "in --cache-dir) and the gate on every labelled clip. Writes DIR/results.csv, summary.md, events.csv and "
         "traces/*.png (per-window probability per person).",
     )
     parser.add_argument("clips", help="folder of the clips (and of labels.csv by default)")
