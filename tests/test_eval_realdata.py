@@ -138,6 +138,9 @@ def test_cli_bad_input_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture
         ]
     )
     assert code == 2 and "use 'native' or WIDTHxHEIGHT" in capsys.readouterr().err
+    code = main(["eval", "realdata", str(tmp_path), "--out", "o", "--head-pose", "nope"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "nope" in err[0] and "facemesh" in err[0], err
 
 
 def test_keypoint_cache_names_carry_the_backend_revision(tmp_path: Path) -> None:

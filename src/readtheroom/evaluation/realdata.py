@@ -307,6 +307,10 @@ def evaluate_realdata(
 
     for size in sizes:
         parse_size(size)  # a bad size fails before any pose estimation
+    if head_pose is not None:
+        from readtheroom.perception.head_pose import HEAD_POSE_ESTIMATORS
+
+        HEAD_POSE_ESTIMATORS.factory(head_pose)  # and so does an unknown estimator
     root = Path(clips_dir)
     if labels is None:
         rows = read_labels(root / "labels.csv")
