@@ -12,8 +12,8 @@ def register(sub: Any) -> None:
     parser: argparse.ArgumentParser = sub.add_parser(
         "realdata",
         help="Stage I on real labelled clips: hits on turns toward the camera, false alarms",
-        description="Runs pose estimation (cached per clip and size in --cache-dir) and the "
-        "gate on every labelled clip. Writes DIR/results.csv, summary.md, events.csv and "
+        description="Runs pose estimation and the head-pose stream (cached per clip and size "
+        "in --cache-dir) and the gate on every labelled clip. Writes DIR/results.csv, summary.md, events.csv and "
         "traces/*.png (per-window probability per person).",
     )
     parser.add_argument("clips", help="folder of the clips (and of labels.csv by default)")
@@ -37,6 +37,12 @@ def register(sub: Any) -> None:
         help="keypoints cache, one Parquet file per clip and size (default %(default)s)",
     )
     parser.add_argument("--backend", default="mediapipe", help="pose backend (default mediapipe)")
+    parser.add_argument(
+        "--head-pose",
+        default="facemesh",
+        help="head-pose estimator on each head crop, cached beside the keypoints "
+        "(default %(default)s; 'none': the keypoints' head yaw only)",
+    )
     parser.add_argument("--threshold", type=float, default=0.5, help="gaze probability threshold")
     parser.add_argument("--tolerance-s", type=float, default=0.5, help="label time tolerance")
     parser.set_defaults(func=run)
@@ -63,6 +69,7 @@ def run(args: argparse.Namespace) -> int:
         config=config,
         backend=args.backend,
         tolerance_s=args.tolerance_s,
+        head_pose=None if args.head_pose == "none" else args.head_pose,
     )
     written = write_realdata(result, labels, args.out, config, args.tolerance_s)
     print(result)
