@@ -17,6 +17,9 @@ log = logging.getLogger(__name__)
 J = TypeVar("J")
 R = TypeVar("R")
 
+#: What an executor is given: ``(key, job)`` pairs, a key naming its job in the outcomes.
+Jobs = Sequence[tuple[str, J]]
+
 
 @dataclass(frozen=True)
 class TaskResources:
@@ -53,10 +56,7 @@ class Executor(Protocol):
     distributed: bool
 
     def run(
-        self,
-        fn: Callable[[J], R],
-        jobs: Sequence[tuple[str, J]],
-        resources: TaskResources | None = None,
+        self, fn: Callable[[J], R], jobs: Jobs[J], resources: TaskResources | None = None
     ) -> Iterator[TaskOutcome[R]]: ...
 
     def close(self) -> None: ...

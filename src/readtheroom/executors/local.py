@@ -3,13 +3,14 @@ what ``run`` did before executors existed, and the default."""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import TypeVar
 
 from readtheroom.executors.base import (
     EXECUTORS,
     ExecutorOptions,
+    Jobs,
     TaskOutcome,
     TaskResources,
     run_task,
@@ -34,10 +35,7 @@ class LocalExecutor:
         self.options = options or LocalOptions()
 
     def run(
-        self,
-        fn: Callable[[J], R],
-        jobs: Sequence[tuple[str, J]],
-        resources: TaskResources | None = None,
+        self, fn: Callable[[J], R], jobs: Jobs[J], resources: TaskResources | None = None
     ) -> Iterator[TaskOutcome[R]]:
         with local_budget(self.options.vlm_requests_per_min):
             for key, job in jobs:

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
@@ -24,6 +24,7 @@ from readtheroom.errors import ConfigError, MissingExtraError
 from readtheroom.executors.base import (
     EXECUTORS,
     ExecutorOptions,
+    Jobs,
     TaskOutcome,
     TaskResources,
     run_task,
@@ -168,10 +169,7 @@ class RayExecutor:
         )
 
     def run(
-        self,
-        fn: Callable[[J], R],
-        jobs: Sequence[tuple[str, J]],
-        resources: TaskResources | None = None,
+        self, fn: Callable[[J], R], jobs: Jobs[J], resources: TaskResources | None = None
     ) -> Iterator[TaskOutcome[R]]:
         if not jobs:
             return
