@@ -4,10 +4,13 @@
 from __future__ import annotations
 
 import argparse
+import json
+import sys
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from readtheroom.executors import Executor
+    from readtheroom.executors import Executor, ResumedBatch
 
 EXECUTOR_OPTIONS = "_executor_options"
 RENAME = {
@@ -51,3 +54,26 @@ def requests_per_min(args: Any) -> float | None:
     options = chosen_options(args, EXECUTORS, args.executor, EXECUTOR_OPTIONS)
     rate = options.get("vlm_requests_per_min")
     return float(rate) if rate is not None else None
+
+
+def spec_identity(spec: str | Path) -> str:
+    """A detector (or model) as a resume stamp sees it: a file by where it is, its size
+    and mtime; a registered name by its name."""
+    from readtheroom.executors.resume import file_identity
+
+    path = Path(spec)
+    return json.dumps(file_identity(path), sort_keys=True) if path.is_file() else str(spec)
+
+
+def report_batch(command: str, batch: ResumedBatch, out: Path) -> None:
+    """What ran per recording: the summary line, each failure in one line on stderr
+    (``OUT/failures.json`` lists them too, empty when none failed)."""
+    from readtheroom.atomic import write_json
+
+    write_json(
+        out / "failures.json",
+        [{"recording": key, "error": why} for key, why in batch.failures.items()],
+    )
+    for key, why in batch.failures.items():
+        print(f"readtheroom {command}: {key}: error: {why}", file=sys.stderr)
+    print(batch.summary())

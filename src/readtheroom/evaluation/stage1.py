@@ -26,6 +26,8 @@ import pandas as pd
 
 from readtheroom.atomic import write_json, write_jsonl
 from readtheroom.errors import EvaluationError
+from readtheroom.executors import BatchFailedError, Executor, ResumedBatch, run_resumable
+from readtheroom.executors.resume import file_identity, stamp
 from readtheroom.formats.keypoints import read_keypoints
 from readtheroom.formats.manifest import Dataset, EpisodeEntry, read_dataset
 from readtheroom.records import PreambleEvent, TriggerKind
@@ -76,6 +78,11 @@ class _Tally:
     main_selected: int = 0
     correct_timing: int = 0
 
+    def add(self, row: dict[str, int]) -> None:
+        """Count one episode's row (``_score``) in."""
+        for k, v in row.items():
+            setattr(self, k, getattr(self, k) + v)
+
     def as_dict(self) -> dict[str, Any]:
         return {
             "calls": {
@@ -98,6 +105,8 @@ class Stage1Result:
     episodes: pd.DataFrame
     events: dict[str, list[PreambleEvent]] = field(default_factory=dict)
     preamble_distances_m: list[float] = field(default_factory=list)
+    #: what ran per episode: done now, resumed, failed (none, or there are no metrics)
+    recordings: ResumedBatch | None = None
 
     def table(self) -> pd.DataFrame:
         """Paper vs ours, one row per figure."""
@@ -160,8 +169,7 @@ def _score(
     episode: EpisodeEntry,
     spans: dict[int, list[tuple[float, float]]],
     tolerance_s: float,
-    tally: _Tally,
-) -> dict[str, Any]:
+) -> dict[str, int]:
     evs = list(events)
     interactants = {p.person_id for p in episode.people if p.interactant}
     main = episode.main_person
@@ -183,8 +191,6 @@ def _score(
         "main_selected": int(main is not None and main.person_id in cands),
         "correct_timing": len(timed),
     }
-    for k, v in row.items():
-        setattr(tally, k, getattr(tally, k) + v)
     return row
 
 
@@ -209,13 +215,74 @@ def preamble_distances(
     return out
 
 
+@dataclass(frozen=True)
+class EpisodeJob:
+    """One episode's share of the evaluation, as an executor ships it: the dataset's
+    manifest (the task reads the episode's keypoints and annotations itself), the
+    detector and the gate's config."""
+
+    dataset: Dataset
+    episode: EpisodeEntry
+    detector: Detector
+    config: GateConfig
+    tolerance_s: float
+
+
+def evaluate_episode(job: EpisodeJob) -> dict[str, Any]:
+    """Stage I and the distance-only baseline on one episode, scored against its
+    annotations: the events (as dicts), the every-2 s call count and both methods' rows
+    (module-level, so a remote executor can ship it)."""
+    ds, e, cfg = job.dataset, job.episode, job.config
+    kp = read_keypoints(ds.path(e, "keypoints"))
+    spans = _preamble_spans(load_annotations(ds, [e]))
+    ev_gate = detect_events(kp, job.detector, cfg, recording=e.episode_id)
+    ev_dist = distance_only_events(kp, cfg, recording=e.episode_id)
+    return {
+        "gate": [ev.to_dict() for ev in ev_gate],
+        "distance_only": [ev.to_dict() for ev in ev_dist],
+        "every_2s_calls": every_2s_calls(kp, cfg.window_s),
+        "gate_row": _score(ev_gate, e, spans, job.tolerance_s),
+        "distance_only_row": _score(ev_dist, e, spans, job.tolerance_s),
+    }
+
+
+def _episode_stamp(job: EpisodeJob, detector_id: str) -> str:
+    """What decides an episode's share: its files, the episode entry, the detector, the
+    config, the tolerance and the version."""
+    from dataclasses import asdict
+
+    from readtheroom import __version__
+
+    ds, e = job.dataset, job.episode
+    return stamp(
+        {
+            "version": __version__,
+            "detector": detector_id,
+            "config": asdict(job.config),
+            "tolerance_s": job.tolerance_s,
+            "episode": asdict(e),
+            "keypoints": file_identity(ds.path(e, "keypoints")),
+            "annotations": file_identity(ds.path(e, "annotations")),
+        }
+    )
+
+
 def evaluate_stage1(
     dataset: Dataset | str | os.PathLike[str],
     detector: Detector,
     config: GateConfig | None = None,
     split: str = "test",
     tolerance_s: float = 1.0,
+    *,
+    executor: Executor | None = None,
+    resume_dir: Path | None = None,
+    detector_id: str | None = None,
 ) -> Stage1Result:
+    """Every episode of ``split`` one task each on ``executor`` (default: here, one
+    after the other), then the metrics here. ``resume_dir`` keeps each episode's share
+    (a rerun with the same inputs skips it; ``detector_id`` names the detector in that
+    stamp, default its ``describe()``); a failed episode raises :class:`BatchFailedError`
+    once the others are done: the metrics need every one."""
     ds = dataset if isinstance(dataset, Dataset) else read_dataset(dataset)
     cfg = config or GateConfig(fps=detector.fps, window_s=detector.window_s)
     episodes = ds.split(split)
@@ -223,28 +290,37 @@ def evaluate_stage1(
         raise EvaluationError(
             f"{ds.root}: no episodes in split {split!r}; check the split fields of dataset.json"
         )
-    ann = load_annotations(ds, episodes)
+    ident = detector_id or detector.describe()
+    jobs = [EpisodeJob(ds, e, detector, cfg, tolerance_s) for e in episodes]
+    batch = run_resumable(
+        evaluate_episode,
+        [(j.episode.episode_id, j, _episode_stamp(j, ident)) for j in jobs],
+        resume_dir,
+        executor,
+    )
+    if batch.failures:
+        key, why = next(iter(batch.failures.items()))
+        raise BatchFailedError(
+            f"{ds.root}: {batch.summary('episodes')}, so no metrics; {key}: {why}", batch
+        )
     gate, dist = _Tally(), _Tally()
     every = 0
     rows: list[dict[str, Any]] = []
     events: dict[str, list[PreambleEvent]] = {"gate": [], "distance_only": []}
     for e in episodes:
-        kp = read_keypoints(ds.path(e, "keypoints"))
-        spans = _preamble_spans(ann[ann["episode_id"] == e.episode_id])
-        ev_gate = detect_events(kp, detector, cfg, recording=e.episode_id)
-        ev_dist = distance_only_events(kp, cfg, recording=e.episode_id)
-        calls = every_2s_calls(kp, cfg.window_s)
-        every += calls
-        events["gate"] += ev_gate
-        events["distance_only"] += ev_dist
-        r_g = _score(ev_gate, e, spans, tolerance_s, gate)
-        r_d = _score(ev_dist, e, spans, tolerance_s, dist)
+        got = batch.results[e.episode_id]
+        every += got["every_2s_calls"]
+        events["gate"] += [PreambleEvent.from_dict(d) for d in got["gate"]]
+        events["distance_only"] += [PreambleEvent.from_dict(d) for d in got["distance_only"]]
+        r_g, r_d = got["gate_row"], got["distance_only_row"]
+        gate.add(r_g)
+        dist.add(r_d)
         rows.append(
             {
                 "episode_id": e.episode_id,
                 "day": e.day,
                 "interactants": sum(p.interactant for p in e.people),
-                "every_2s_calls": calls,
+                "every_2s_calls": got["every_2s_calls"],
                 **{f"gate_{k}": v for k, v in r_g.items()},
                 **{f"distance_only_{k}": v for k, v in r_d.items()},
             }
@@ -276,6 +352,7 @@ def evaluate_stage1(
         episodes=pd.DataFrame(rows),
         events=events,
         preamble_distances_m=preamble_distances(ds, ds.episodes, load_annotations(ds, ds.episodes)),
+        recordings=batch,
     )
 
 

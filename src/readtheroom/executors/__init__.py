@@ -27,12 +27,15 @@ from readtheroom.executors.budget import (
     install_gate,
     local_budget,
 )
+from readtheroom.executors.resume import BatchFailedError, ResumedBatch, run_resumable
 
 __all__ = [
     "EXECUTORS",
+    "BatchFailedError",
     "Executor",
     "ExecutorOptions",
     "RequestGate",
+    "ResumedBatch",
     "TaskOutcome",
     "TaskResources",
     "TokenBudget",
@@ -40,5 +43,6 @@ __all__ = [
     "current_gate",
     "install_gate",
     "local_budget",
+    "run_resumable",
     "run_task",
 ]
