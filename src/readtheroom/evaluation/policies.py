@@ -14,6 +14,7 @@ its scoring), ``evaluation.calibration_report``, ``evaluation.replay_plots``.
 
 from __future__ import annotations
 
+import logging
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
@@ -47,6 +48,11 @@ from readtheroom.evaluation.replay import (
     score,
 )
 from readtheroom.evaluation.replay_plots import format_table, plot_rows
+from readtheroom.evaluation.stream_tasks import StreamsJob, episode_streams, people_of
+from readtheroom.executors import Executor, ResumedBatch, run_resumable
+from readtheroom.records import Action
+
+log = logging.getLogger(__name__)
 
 #: The name ``PersonDecision`` had here (kept for one release).
 Outcome = PersonDecision
@@ -101,6 +107,8 @@ class PolicyEvaluation:
     rows: list[PolicyRow]
     calibration: dict[str, Any]
     meta: dict[str, Any]
+    #: what ran per episode (train and test): done now, resumed, failed (left out)
+    recordings: ResumedBatch | None = None
 
     def __str__(self) -> str:
         c = self.calibration
@@ -129,12 +137,18 @@ def evaluate_dataset(
     costs: Costs | None = None,
     seed: int = 0,
     strategy: str = "consistency",
+    *,
+    executor: Executor | None = None,
+    resume_dir: Path | None = None,
+    detector_id: str | None = None,
 ) -> PolicyEvaluation:
-    """Fit on the train split, replay every policy x gate on the test split, write DIR."""
-    from readtheroom.evaluation.streams import build_streams
+    """Fit on the train split, replay every policy x gate on the test split, write DIR.
+    Each episode's streams are one task on ``executor`` (default: here, one after the
+    other); ``resume_dir`` keeps them (a rerun with the same inputs skips the episode;
+    ``detector_id`` names the detector there, default ``model_path``). A failed episode
+    is left out, as a bad one always was, and listed in ``recordings``."""
     from readtheroom.formats import read_dataset
     from readtheroom.stage1 import GateConfig, GazeShiftDetector
-    from readtheroom.stage2 import Reasoner, create_backend
 
     cost = costs or Costs()
     ds = read_dataset(dataset_dir)
@@ -145,10 +159,19 @@ def evaluate_dataset(
             f"train, {len(test_eps)} test); set 'split' in dataset.json"
         )
     detector = GazeShiftDetector.load(model_path)
-    reasoner = Reasoner(create_backend("heuristic"), strategy=strategy, seed=seed)
     cfg = GateConfig(fps=ds.fps)
-    train, sequences = build_streams(ds, train_eps, detector, reasoner, cfg)
-    test, _ = build_streams(ds, test_eps, detector, reasoner, cfg)
+    jobs = [StreamsJob(ds, e, detector, cfg, strategy, seed) for e in (*train_eps, *test_eps)]
+    ident = detector_id or str(model_path)
+    batch = run_resumable(
+        episode_streams,
+        [(j.episode.episode_id, j, j.stamp(ident)) for j in jobs],
+        resume_dir,
+        executor,
+    )
+    for key, why in batch.failures.items():
+        log.warning("eval policies: skipping episode %s: %s", key, why)
+    train, sequences = _streams(batch, train_eps)
+    test, _ = _streams(batch, test_eps)
     if not test:
         raise EvaluationError(
             f"{ds.root}: no test person was tracked within range; nothing to score"
@@ -171,8 +194,24 @@ def evaluate_dataset(
         "decision_model": fitted.model.to_dict(),
         "stage2": {"backend": "heuristic", "strategy": strategy, "seed": seed},
     }
-    result = PolicyEvaluation(rows, calibration, meta)
+    result = PolicyEvaluation(rows, calibration, meta, batch)
     if out is not None:
         write_outputs(out, rows, calibration, meta, frontier(test, fitted, cost))
         write_json(out / "decision_model.json", fitted.model.to_dict())
     return result
+
+
+def _streams(
+    batch: ResumedBatch, episodes: Sequence[Any]
+) -> tuple[list[PersonStream], list[list[tuple[bool, Action | None]]]]:
+    """The streams (and the transition fit's sequences) of ``episodes``, in their order,
+    from the batch's results (a failed episode has none)."""
+    streams, sequences = [], []
+    for e in episodes:
+        if e.episode_id not in batch.results:
+            continue
+        for stream, seq in people_of(batch.results[e.episode_id]):
+            streams.append(stream)
+            if len(seq) > 1:
+                sequences.append(seq)
+    return streams, sequences

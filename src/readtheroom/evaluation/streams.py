@@ -93,21 +93,14 @@ def build_streams(
     reasons from the :class:`ClipContext`, such as ``heuristic``) answers every tick's clip.
     A bad episode is logged and skipped.
     """
-    from readtheroom.formats import read_annotations, read_keypoints
-    from readtheroom.formats.annotations import merged_view
-    from readtheroom.stage1 import GateConfig, detect_events
+    from readtheroom.stage1 import GateConfig
 
     cfg = gate_config or GateConfig(fps=dataset.fps)
     streams: list[PersonStream] = []
     sequences: list[list[tuple[bool, Action | None]]] = []
     for ep in episodes:
         try:
-            kp = read_keypoints(dataset.path(ep, "keypoints"))
-            events = detect_events(kp, detector, cfg, recording=ep.episode_id)
-            ann = merged_view(read_annotations(dataset.path(ep, "annotations")))
-            got = asyncio.run(
-                _episode_streams(ep, kp, events, ann, reasoner, dataset.fps, cfg.far_m)
-            )
+            got = episode_people(dataset, ep, detector, reasoner, cfg)
         except ReadTheRoomError as err:  # a batch reports a bad item and goes on
             logger.warning("eval policies: skipping episode %s: %s", ep.episode_id, err)
             continue
@@ -116,6 +109,21 @@ def build_streams(
             if len(seq) > 1:
                 sequences.append(seq)
     return streams, sequences
+
+
+def episode_people(
+    dataset: Any, ep: Any, detector: Any, reasoner: Any, cfg: Any
+) -> list[tuple[PersonStream, list[tuple[bool, Action | None]]]]:
+    """One episode's person streams, each with its annotation sequence (a bad episode
+    raises: :func:`build_streams` skips it, a batch reports it)."""
+    from readtheroom.formats import read_annotations, read_keypoints
+    from readtheroom.formats.annotations import merged_view
+    from readtheroom.stage1 import detect_events
+
+    kp = read_keypoints(dataset.path(ep, "keypoints"))
+    events = detect_events(kp, detector, cfg, recording=ep.episode_id)
+    ann = merged_view(read_annotations(dataset.path(ep, "annotations")))
+    return asyncio.run(_episode_streams(ep, kp, events, ann, reasoner, dataset.fps, cfg.far_m))
 
 
 async def _episode_streams(
