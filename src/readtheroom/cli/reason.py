@@ -1,4 +1,5 @@
-"""``readtheroom reason``: Stage II over a file of Stage I events."""
+"""``readtheroom reason``: Stage II over a file of Stage I events, of one recording (here)
+or of several (a folder or a dataset: one task per recording, ``--executor``)."""
 
 from __future__ import annotations
 
@@ -19,17 +20,31 @@ def register(sub: Any) -> None:
         description="Writes OUT/clips/<event_id>.mp4 and OUT/calls.jsonl (one row per event).",
     )
     p.add_argument("events", help="Stage I events, JSON lines")
-    p.add_argument("--recording", required=True, help="the recording the events come from")
     p.add_argument(
-        "--keypoints", help="keypoints Parquet (default: beside the recording, else perception)"
+        "--recording",
+        required=True,
+        help="the recording the events come from; a folder of recordings or a dataset for "
+        "the events of several (grouped by their `recording`, OUT/<recording>/ each)",
+    )
+    p.add_argument(
+        "--keypoints",
+        help="keypoints Parquet (default: beside the recording, else perception); with "
+        "several recordings a folder of <recording>.parquet (`keypoints FOLDER --out DIR`)",
     )
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument(
         "--blur-bystanders", action="store_true", help="blur everyone's face but the focal person's"
     )
-    p.add_argument("--cache", help="response cache (default OUT/cache.sqlite)")
+    p.add_argument(
+        "--cache",
+        help="response cache (default OUT/cache.sqlite; OUT/responses/, a folder, with "
+        "--executor ray)",
+    )
     add_cache_mode_arguments(p)
     add_vlm_arguments(p, old_model_flag="--model")
+    from readtheroom.cli.executor import add_executor_arguments
+
+    add_executor_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -86,37 +101,83 @@ def add_vlm_arguments(p: argparse.ArgumentParser, *, old_model_flag: str | None 
 
 
 def run(args: argparse.Namespace) -> int:
-    import asyncio
-
+    from readtheroom.cli.executor import requests_per_min
     from readtheroom.cli.flags import chosen_options
     from readtheroom.errors import ConfigError
-    from readtheroom.perception import keypoints_for
-    from readtheroom.stage2 import VLM_BACKENDS, ResponseCache, build_reasoner
-    from readtheroom.stage2.event_file import read_events, reason_events
+    from readtheroom.executors import local_budget
+    from readtheroom.stage2 import VLM_BACKENDS
+    from readtheroom.stage2.event_file import read_events
+    from readtheroom.stage2.reason_many import recordings_under
 
     # the chosen backend's flags, checked before anything is read (the replay backend's
     # cache is wired by build_reasoner)
     options = chosen_options(args, VLM_BACKENDS, args.vlm, VLM_OPTIONS)
-    out = Path(args.out)
     events = read_events(args.events)
     if args.cache_mode != "use" and args.vlm == "replay":
         raise ConfigError("--vlm replay answers from the cache; drop --no-cache / --refresh-cache")
+    many = recordings_under(Path(args.recording), Path(args.keypoints) if args.keypoints else None)
+    if many is not None:
+        return _reason_many(args, events, many, options)
+    with local_budget(requests_per_min(args)):  # one recording runs here, any executor
+        return _reason_one(args, events, options)
+
+
+def _reason_many(
+    args: argparse.Namespace, events: Any, recordings: Any, options: dict[str, Any]
+) -> int:
+    from readtheroom.cli.executor import executor_from_args, report_batch
+    from readtheroom.stage2.reason_many import ReasonerSpec, reason_many
+
+    out = Path(args.out)
+    executor = executor_from_args(args)
+    default_cache = out / ("responses" if executor.distributed else "cache.sqlite")
+    spec = ReasonerSpec(
+        args.vlm,
+        options,
+        _reasoner_options(args),
+        None if args.cache_mode == "off" else Path(args.cache or default_cache),
+        reuse_cache=args.cache_mode == "use",
+        blur_bystanders=args.blur_bystanders,
+    )
+    try:
+        batch = reason_many(events, recordings, out, spec, executor=executor)
+    finally:
+        executor.close()
+    report_batch("reason", batch, out)
+    actions: dict[str, int] = {}
+    for got in batch.results.values():
+        for action, n in got["actions"].items():
+            actions[action] = actions.get(action, 0) + n
+    listed = ", ".join(f"{k} {v}" for k, v in sorted(actions.items())) or "none"
+    print(f"actions over the recordings' events: {listed} -> {out}/<recording>/calls.jsonl")
+    return 1 if batch.failures else 0
+
+
+def _reasoner_options(args: argparse.Namespace) -> dict[str, Any]:
+    return {
+        "strategy": args.strategy,
+        "prompts": args.prompts,
+        "k": args.k,
+        "temperature": args.temperature,
+        "eta": args.eta,
+        "seed": args.seed,
+    }
+
+
+def _reason_one(args: argparse.Namespace, events: Any, options: dict[str, Any]) -> int:
+    import asyncio
+
+    from readtheroom.perception import keypoints_for
+    from readtheroom.stage2 import ResponseCache, build_reasoner
+    from readtheroom.stage2.event_file import reason_events
+
+    out = Path(args.out)
     cache = (
         None
         if args.cache_mode == "off"
         else ResponseCache(args.cache or out / "cache.sqlite", reuse=args.cache_mode == "use")
     )
-    reasoner = build_reasoner(
-        args.vlm,
-        options,
-        cache,
-        strategy=args.strategy,
-        prompts=args.prompts,
-        k=args.k,
-        temperature=args.temperature,
-        eta=args.eta,
-        seed=args.seed,
-    )
+    reasoner = build_reasoner(args.vlm, options, cache, **_reasoner_options(args))
 
     async def go() -> Any:
         try:
