@@ -5,8 +5,9 @@ from __future__ import annotations
 import fcntl
 import os
 import shutil
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -63,3 +64,17 @@ def sim_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
         train_detector(out / "kp", grid="tiny", folds=3).detector.save(out / "model.skops")
 
     return built_once(tmp_path_factory, "sim_model", build) / "model.skops"
+
+
+@pytest.fixture(scope="session")
+def ray_instance() -> Iterator[Any]:
+    """One local Ray instance of 2 CPUs for the whole session (its start-up takes
+    seconds); the executors find it connected and leave it so. Skipped without the
+    ``ray`` extra."""
+    ray = pytest.importorskip("ray", reason="the ray extra: pip install 'readtheroom[ray]'")
+    from readtheroom.executors.ray_backend import connect
+
+    made = connect(num_cpus=2)
+    yield ray
+    if made:
+        ray.shutdown()

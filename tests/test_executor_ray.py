@@ -1,37 +1,31 @@
-"""``run --executor ray`` on a real local Ray instance (2 CPUs, started once for the
-module): the same decisions, events, calls, clips and metrics as ``--executor local``;
-a worker killed mid-run has its recording retried, and a rerun finds everything done,
-nothing lost, nothing duplicated (issue 20)."""
+"""``--executor ray`` on a real local Ray instance (2 CPUs, started once for the session:
+``ray_instance`` in conftest.py). ``run``: the same decisions, events, calls, clips and
+metrics as ``--executor local``; a worker killed mid-run has its recording retried, and
+a rerun finds everything done, nothing lost, nothing duplicated (issue 20). ``eval
+stage1``, ``eval policies`` and ``reason`` over several recordings: the same outputs as
+local, one task per recording, and a rerun resumes."""
 
 from __future__ import annotations
 
+import contextlib
+import io
+import json
 import os
 import signal
 import threading
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 from bench.run_compare import content as _content
+from bench.run_compare import differing, snapshot
 
 from readtheroom.cli.main import main
 from readtheroom.engine.outdir import LOCK
 from readtheroom.formats import read_dataset
 
 ray = pytest.importorskip("ray", reason="the ray extra: pip install 'readtheroom[ray]'")
-
-
-@pytest.fixture(scope="module")
-def ray_instance() -> Iterator[Any]:
-    """One local Ray instance for the module (its start-up takes seconds); the executor
-    finds it connected and leaves it so."""
-    from readtheroom.executors.ray_backend import connect
-
-    assert connect(num_cpus=2)
-    yield ray
-    ray.shutdown()
 
 
 def _argv(sim_bags: Path, sim_model: Path, out: Path, *extra: str) -> list[str]:
@@ -165,3 +159,84 @@ def test_the_request_budget_is_one_actor_for_the_cluster(ray_instance: Any) -> N
     ray.get(second.pause.remote(5.0))
     assert ray.get(first.reserve.remote(1)) > 4.0  # a Retry-After pauses every handle
     ray.kill(first)
+
+
+# --- eval stage1, eval policies and reason: one task per recording, the same outputs ---
+
+#: The response caches differ in kind on purpose (SQLite here, a folder of files on Ray).
+CACHES = ("cache.sqlite", "responses/")
+
+
+def _snapshot(out: Path) -> dict[str, Any]:
+    """Every output of a command (clock fields left out), its caches but not."""
+    return {k: v for k, v in snapshot(out).items() if not k.startswith(CACHES)}
+
+
+def _local_then_ray(argv: list[str], out: Path) -> tuple[dict[str, Any], dict[str, Any], str]:
+    """``argv`` with ``--executor local`` into ``out``, then with ``ray`` into the same
+    path (paths are written into some outputs): both snapshots and Ray's stdout."""
+    assert main([*argv, "--out", str(out)]) == 0
+    local = _snapshot(out)
+    out.rename(out.with_name(out.name + "-local"))
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        assert main([*argv, "--out", str(out), "--executor", "ray"]) == 0
+    return local, _snapshot(out), printed.getvalue()
+
+
+@pytest.fixture(scope="module")
+def stage1_on_ray(
+    ray_instance: Any, sim_bags: Path, sim_model: Path, tmp_path_factory: pytest.TempPathFactory
+) -> tuple[dict[str, Any], dict[str, Any], str, Path]:
+    out = tmp_path_factory.mktemp("stage1") / "ev"
+    argv = ["eval", "stage1", str(sim_bags), "--detector", str(sim_model)]
+    return (*_local_then_ray(argv, out), out)
+
+
+def test_eval_stage1_on_ray_matches_local_and_resumes(
+    stage1_on_ray: tuple[dict[str, Any], dict[str, Any], str, Path], sim_bags: Path, sim_model: Path
+) -> None:
+    local, on_ray, printed, out = stage1_on_ray
+    test = [e.episode_id for e in read_dataset(sim_bags).split("test")]
+    assert f"{len(test)} recordings ({len(test)} done, 0 resumed, 0 failed)" in printed
+    assert {"metrics.json", "episodes.csv", "events_gate.jsonl", "baselines.png"} <= set(local)
+    assert sorted(local) == sorted(on_ray) and differing(local, on_ray) == []
+    assert sorted(f"recordings/{e}.json" for e in test) == [
+        k for k in sorted(local) if k.startswith("recordings/")
+    ]
+    # A rerun finds every episode done; one whose result is gone is the only one run.
+    (out / "recordings" / f"{test[0]}.json").unlink()
+    printed_again = io.StringIO()
+    with contextlib.redirect_stdout(printed_again):
+        argv = ["eval", "stage1", str(sim_bags), "--detector", str(sim_model), "--out", str(out)]
+        assert main(argv) == 0
+    assert f"({1} done, {len(test) - 1} resumed, 0 failed)" in printed_again.getvalue()
+    assert differing(local, _snapshot(out)) == []
+
+
+def test_eval_policies_on_ray_matches_local(
+    ray_instance: Any, sim_bags: Path, sim_model: Path, tmp_path: Path
+) -> None:
+    argv = ["eval", "policies", str(sim_bags), "--detector", str(sim_model)]
+    local, on_ray, printed = _local_then_ray(argv, tmp_path / "policies")
+    episodes = read_dataset(sim_bags).split("train") + read_dataset(sim_bags).split("test")
+    assert f"{len(episodes)} recordings ({len(episodes)} done, 0 resumed, 0 failed)" in printed
+    assert {"policies.json", "calibration.json", "meta.json", "policies.png"} <= set(local)
+    assert sorted(local) == sorted(on_ray) and differing(local, on_ray) == []
+
+
+def test_reason_over_several_recordings_on_ray_matches_local(
+    stage1_on_ray: tuple[dict[str, Any], dict[str, Any], str, Path], sim_bags: Path, tmp_path: Path
+) -> None:
+    events = stage1_on_ray[3] / "events_gate.jsonl"
+    named = {json.loads(line)["recording"] for line in events.read_text().splitlines()}
+    assert len(named) >= 2  # two recordings' events at once on two CPUs
+    argv = ["reason", str(events), "--recording", str(sim_bags), "--vlm", "heuristic"]
+    local, on_ray, printed = _local_then_ray(argv, tmp_path / "reasoned")
+    assert f"{len(named)} recordings ({len(named)} done, 0 resumed, 0 failed)" in printed
+    assert sorted(k for k in local if k.endswith("/calls.jsonl")) == sorted(
+        f"{name}/calls.jsonl" for name in named
+    )
+    assert any(k.endswith(".mp4") for k in local)
+    assert sorted(local) == sorted(on_ray) and differing(local, on_ray) == []
+    assert any((tmp_path / "reasoned" / "responses").rglob("*.json"))  # the shared file cache
