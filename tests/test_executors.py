@@ -15,7 +15,7 @@ import pytest
 from readtheroom.cli.main import main
 from readtheroom.engine import EngineConfig
 from readtheroom.engine.run import run_many
-from readtheroom.errors import ConfigError, MissingExtraError, RecordingError
+from readtheroom.errors import ConfigError, FormatError, MissingExtraError, RecordingError
 from readtheroom.executors import EXECUTORS, TokenBudget, create_executor, install_gate
 from readtheroom.executors.base import run_task
 from readtheroom.executors.budget import LocalGate
@@ -224,3 +224,50 @@ def test_keypoints_over_a_folder_resumes_and_goes_past_a_bad_recording(
     other = ds.path(eps[1], "keypoints")  # other options: made again, not resumed
     assert main([*argv[:-1], f"path={other}", "--out", str(out), "--no-progress"]) == 0
     assert "(2 done, 0 resumed, 0 failed)" in capsys.readouterr().out
+
+
+def test_eval_stage1_lists_a_bad_episode_keeps_the_others_and_retries_it_alone(
+    tmp_path: Path, capsys
+) -> None:
+    """A broken keypoints file fails its episode only: no metrics (they need every
+    episode), one line per failure, OUT/failures.json; the rerun runs that one alone."""
+    from readtheroom.sim import simulate
+
+    ds = simulate(tmp_path / "ds", days=2, episodes=4, seed=3, keypoints_only=True)
+    test = [e.episode_id for e in ds.split("train")]  # the larger split of so few
+    assert len(test) >= 2
+    bad = ds.path(ds.episode(test[0]), "keypoints")
+    good = bad.read_bytes()
+    bad.write_bytes(b"not parquet")
+    out = tmp_path / "ev"
+    argv = ["eval", "stage1", str(ds.root), "--detector", "geometric", "--split", "train"]
+    argv += ["--out", str(out)]
+    assert main(argv) == 2
+    captured = capsys.readouterr()
+    n = len(test)
+    assert f"({n - 1} done, 0 resumed, 1 failed)" in captured.err  # the one-line error
+    assert f"readtheroom eval stage1: {test[0]}: error: " in captured.err
+    assert not (out / "metrics.json").exists()
+    assert [f["recording"] for f in json.loads((out / "failures.json").read_text())] == [test[0]]
+    assert sorted(p.stem for p in (out / "recordings").glob("*.json")) == sorted(test[1:])
+
+    bad.write_bytes(good)
+    assert main(argv) == 0
+    assert f"{n} recordings (1 done, {n - 1} resumed, 0 failed)" in capsys.readouterr().out
+    assert json.loads((out / "metrics.json").read_text())["episodes"] == n
+    assert json.loads((out / "failures.json").read_text()) == []
+
+
+def test_reason_refuses_events_of_a_recording_it_does_not_hold(sim_bags: Path, tmp_path) -> None:
+    from readtheroom.records import PreambleEvent, TriggerKind
+    from readtheroom.stage2.reason_many import group_events, recordings_under
+
+    held = recordings_under(sim_bags)
+    assert held is not None and len(held) >= 2
+    first = next(iter(held))
+    ev = PreambleEvent("x-p1-gaze", 1, TriggerKind.GAZE, 0.0, 2.0, 2.0, 0.9, recording="nope")
+    with pytest.raises(FormatError, match="'nope' that --recording does not hold"):
+        group_events([ev], held)
+    mine = PreambleEvent("y-p1-gaze", 1, TriggerKind.GAZE, 0.0, 2.0, 2.0, 0.9, recording=first)
+    assert group_events([mine], held) == {first: [mine]}
+    assert recordings_under(held[first][0]) is None  # one recording: reason runs it here
