@@ -271,3 +271,59 @@ def test_reason_refuses_events_of_a_recording_it_does_not_hold(sim_bags: Path, t
     mine = PreambleEvent("y-p1-gaze", 1, TriggerKind.GAZE, 0.0, 2.0, 2.0, 0.9, recording=first)
     assert group_events([mine], held) == {first: [mine]}
     assert recordings_under(held[first][0]) is None  # one recording: reason runs it here
+
+
+class _SlowRay:
+    """A stand-in for the ``ray`` module whose node misses Ray's 30 s wait ``misses``
+    times (each try costs 31 s of a fake clock) before it starts."""
+
+    def __init__(self, misses: int) -> None:
+        self.misses = misses
+        self.now = 0.0
+        self.inits = 0
+        self.shutdowns = 0
+        self.up = False
+
+    def is_initialized(self) -> bool:
+        return self.up
+
+    def init(self, **kwargs: object) -> None:
+        self.inits += 1
+        self.now += 31.0
+        if self.inits <= self.misses:
+            raise Exception("The current node timed out during startup. This could happen")
+        self.up = True
+
+    def shutdown(self) -> None:
+        self.shutdowns += 1
+        self.up = False
+
+
+@pytest.mark.parametrize(("misses", "tries"), [(0, 1), (2, 3)])
+def test_a_local_ray_start_is_tried_again_until_its_timeout(
+    monkeypatch, misses: int, tries: int
+) -> None:
+    from readtheroom.executors import ray_backend
+
+    fake = _SlowRay(misses)
+    monkeypatch.setattr(ray_backend, "_import_ray", lambda: fake)
+    assert ray_backend.connect(num_cpus=2, start_timeout_s=120.0, clock=lambda: fake.now)
+    assert fake.inits == tries and fake.up  # the happy path: one try, no wait
+
+
+def test_a_local_ray_that_never_starts_is_one_line_naming_the_flag(monkeypatch) -> None:
+    from readtheroom.executors import ray_backend
+
+    fake = _SlowRay(misses=99)
+    monkeypatch.setattr(ray_backend, "_import_ray", lambda: fake)
+    with pytest.raises(ConfigError) as err:
+        ray_backend.connect(start_timeout_s=60.0, clock=lambda: fake.now)
+    message = str(err.value)
+    assert "did not start in 60 s (2 tries; last: The current node timed out" in message
+    assert "--ray-start-timeout" in message and "\n" not in message
+    assert fake.shutdowns == 2 and not fake.up  # every try's processes stopped
+    fake = _SlowRay(misses=99)  # a cluster's address: one try, its own message
+    monkeypatch.setattr(ray_backend, "_import_ray", lambda: fake)
+    with pytest.raises(ConfigError, match="cannot reach HOST:6379"):
+        ray_backend.connect("HOST:6379", clock=lambda: fake.now)
+    assert fake.inits == 1

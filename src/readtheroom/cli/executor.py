@@ -17,6 +17,7 @@ RENAME = {
     "address": "--ray-address",
     "num_cpus": "--ray-cpus",
     "max_retries": "--ray-retries",
+    "start_timeout_s": "--ray-start-timeout",
     "vlm_requests_per_min": "--vlm-rpm",  # requests per minute, as providers write quotas
 }
 

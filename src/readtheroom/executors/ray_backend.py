@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any, TypeVar
@@ -38,7 +39,8 @@ R = TypeVar("R")
 
 NAMESPACE = "readtheroom"
 BUDGET_ACTOR = "readtheroom-vlm-budget"
-LOCAL_START_ATTEMPTS = 3
+#: How long a local instance may take to start, over all its tries (Ray gives each 30 s).
+START_TIMEOUT_S = 120.0
 AGENT_START_TIMEOUT_MS = 120_000
 
 
@@ -53,6 +55,12 @@ class RayOptions(ExecutorOptions):
         None, "CPUs of a local Ray instance (default: all of this machine's)", min=1
     )
     max_retries: int = option(3, "times a task whose worker died is run again", min=0)
+    start_timeout_s: float = option(
+        START_TIMEOUT_S,
+        "seconds a local Ray instance may take to start, over all its tries (Ray waits "
+        "30 s per try for its node; a loaded machine can miss that)",
+        min=1.0,
+    )
 
 
 class BudgetActor:
@@ -96,10 +104,21 @@ def ray_task(fn: Callable[[J], R], key: str, job: J, budget: Any | None) -> Task
         install_gate(previous)
 
 
-def connect(address: str | None = None, num_cpus: int | None = None) -> bool:
+def connect(
+    address: str | None = None,
+    num_cpus: int | None = None,
+    start_timeout_s: float = START_TIMEOUT_S,
+    *,
+    clock: Callable[[], float] = time.monotonic,
+) -> bool:
     """Connect this process to Ray: to the cluster at ``address``, or to a new local
     instance (``num_cpus``, default all); True when this call made the connection (and
-    so should end it), False when one was there already."""
+    so should end it), False when one was there already.
+
+    Ray's driver gives a new node a fixed 30 s to register (not configurable), which a
+    loaded machine can miss; the processes it started are stopped and the start tried
+    again until ``start_timeout_s`` has passed since the first try. A first try that
+    works costs nothing more. A cluster's address is tried once."""
     ray = _import_ray()
     if ray.is_initialized():
         return False
@@ -116,10 +135,10 @@ def connect(address: str | None = None, num_cpus: int | None = None) -> bool:
     else:
         kwargs["address"] = address
     where = address or "a local Ray instance"
-    # The driver too waits a fixed 30 s for a new node; a loaded machine can miss that,
-    # and the next try usually does not. A cluster's address is tried once.
-    attempts = LOCAL_START_ATTEMPTS if address is None else 1
-    for attempt in range(1, attempts + 1):
+    deadline = clock() + start_timeout_s
+    tries = 0
+    while True:
+        tries += 1
         try:
             ray.init(**kwargs)
             return True
@@ -127,14 +146,20 @@ def connect(address: str | None = None, num_cpus: int | None = None) -> bool:
             ray.shutdown()
             first = str(err).strip().splitlines()
             reason = first[0] if first else type(err).__name__
-            if attempt < attempts:
+            if address is None and clock() < deadline:
                 log.warning("%s did not start (%s); trying again", where, reason)
                 continue
+            if address is None:
+                raise ConfigError(
+                    f"--executor ray: a local Ray instance did not start in "
+                    f"{start_timeout_s:g} s ({tries} tries; last: {reason}); the machine may "
+                    "be loaded: raise --ray-start-timeout, or start one with `ray start "
+                    "--head` and pass --ray-address auto"
+                ) from err
             raise ConfigError(
-                f"--executor ray: cannot start or reach {where} ({reason}); "
-                "check --ray-address, or start a cluster with `ray start --head`"
+                f"--executor ray: cannot reach {where} ({reason}); check --ray-address, "
+                "or start a cluster with `ray start --head`"
             ) from err
-    return False  # pragma: no cover - the loop returns or raises
 
 
 def _import_ray() -> Any:
@@ -156,7 +181,7 @@ class RayExecutor:
         self._owns_connection = False
 
     def _connect(self) -> None:
-        made = connect(self.options.address, self.options.num_cpus)
+        made = connect(self.options.address, self.options.num_cpus, self.options.start_timeout_s)
         self._owns_connection = self._owns_connection or made
 
     def _budget(self) -> Any | None:
