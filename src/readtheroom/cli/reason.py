@@ -165,11 +165,8 @@ def _reasoner_options(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _reason_one(args: argparse.Namespace, events: Any, options: dict[str, Any]) -> int:
-    import asyncio
-
-    from readtheroom.perception import keypoints_for
     from readtheroom.stage2 import ResponseCache, build_reasoner
-    from readtheroom.stage2.event_file import reason_events
+    from readtheroom.stage2.reason_many import reason_recording_events
 
     out = Path(args.out)
     cache = (
@@ -178,27 +175,15 @@ def _reason_one(args: argparse.Namespace, events: Any, options: dict[str, Any]) 
         else ResponseCache(args.cache or out / "cache.sqlite", reuse=args.cache_mode == "use")
     )
     reasoner = build_reasoner(args.vlm, options, cache, **_reasoner_options(args))
-
-    async def go() -> Any:
-        try:
-            await reasoner.preflight()  # before perception: a wrong URL fails in seconds
-            keypoints = keypoints_for(args.recording, args.keypoints)
-            return await reason_events(
-                events,
-                args.recording,
-                keypoints,
-                reasoner,
-                out,
-                blur_bystanders=args.blur_bystanders,
-            )
-        finally:
-            await reasoner.backend.aclose()
-
-    try:
-        summary = asyncio.run(go())
-    finally:
-        if cache is not None:
-            cache.close()  # checkpoints SQLite's WAL now, not at garbage collection
+    summary = reason_recording_events(
+        reasoner,
+        cache,
+        events,
+        args.recording,
+        args.keypoints,
+        out,
+        blur_bystanders=args.blur_bystanders,
+    )
     actions = ", ".join(f"{k} {v}" for k, v in sorted(summary.actions.items())) or "none"
     print(
         f"reasoned {summary.done} event(s) ({actions}); skipped {summary.skipped} already done; "

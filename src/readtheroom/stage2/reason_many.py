@@ -15,6 +15,7 @@ event is a failed task: the rerun asks again for those events only.
 from __future__ import annotations
 
 import asyncio
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,6 +25,8 @@ from readtheroom.errors import ConfigError, FormatError, StageTwoError
 from readtheroom.executors import Executor, ResumedBatch, run_resumable
 from readtheroom.executors.resume import file_identity, stamp
 from readtheroom.records import PreambleEvent
+from readtheroom.stage2.cache import ReplyStore
+from readtheroom.stage2.event_file import ReasonSummary
 
 
 @dataclass(frozen=True)
@@ -53,36 +56,23 @@ def reason_recording(job: ReasonJob) -> dict[str, Any]:
     """Reason one recording's events into ``job.out_dir`` (module-level, so a remote
     executor can ship it); the summary as a dict. Failed events raise, after their rows
     are written: the batch lists the recording, a rerun retries those events."""
-    from readtheroom.perception import keypoints_for
+
     from readtheroom.stage2.cache import open_cache
-    from readtheroom.stage2.event_file import reason_events
     from readtheroom.stage2.reasoner import build_reasoner
 
     spec = job.spec
     cache = None if spec.cache_path is None else open_cache(spec.cache_path, reuse=spec.reuse_cache)
     reasoner = build_reasoner(spec.vlm, spec.backend_options, cache, **spec.reasoner_options)
     events = [PreambleEvent.from_dict(e) for e in job.events]
-
-    async def go() -> Any:
-        try:
-            await reasoner.preflight()
-            keypoints = keypoints_for(job.recording, job.keypoints)
-            return await reason_events(
-                events,
-                job.recording,
-                keypoints,
-                reasoner,
-                job.out_dir,
-                blur_bystanders=spec.blur_bystanders,
-            )
-        finally:
-            await reasoner.backend.aclose()
-
-    try:
-        summary = asyncio.run(go())
-    finally:
-        if cache is not None:
-            cache.close()
+    summary = reason_recording_events(
+        reasoner,
+        cache,
+        events,
+        job.recording,
+        job.keypoints,
+        job.out_dir,
+        blur_bystanders=spec.blur_bystanders,
+    )
     failed_vlm = summary.statuses.get("failed", 0)
     if summary.failed or failed_vlm:
         first = summary.failed[0][1] if summary.failed else "status 'failed' in calls.jsonl"
@@ -96,6 +86,39 @@ def reason_recording(job: ReasonJob) -> dict[str, Any]:
         "actions": summary.actions,
         "statuses": summary.statuses,
     }
+
+
+def reason_recording_events(
+    reasoner: Any,
+    cache: ReplyStore | None,
+    events: list[PreambleEvent],
+    recording: str | os.PathLike[str],
+    keypoints: str | os.PathLike[str] | None,
+    out_dir: str | os.PathLike[str],
+    *,
+    blur_bystanders: bool = False,
+) -> ReasonSummary:
+    """One recording's events through ``reasoner`` into ``out_dir`` (``reason_events``),
+    its backend checked first (a wrong URL fails in seconds, before any perception) and
+    closed after, and ``cache`` closed (SQLite checkpoints its WAL now)."""
+    from readtheroom.perception import keypoints_for
+    from readtheroom.stage2.event_file import reason_events
+
+    async def go() -> ReasonSummary:
+        try:
+            await reasoner.preflight()
+            table = keypoints_for(recording, keypoints)
+            return await reason_events(
+                events, recording, table, reasoner, out_dir, blur_bystanders=blur_bystanders
+            )
+        finally:
+            await reasoner.backend.aclose()
+
+    try:
+        return asyncio.run(go())
+    finally:
+        if cache is not None:
+            cache.close()
 
 
 def group_events(
