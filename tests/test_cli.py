@@ -45,7 +45,7 @@ def test_keypoints_help_names_the_registered_backends_and_their_options():
         assert plugin.name in text
         for spec in option_specs(plugin.options):
             assert spec.name in text, (plugin.name, spec.name)
-    assert f"(default: {DEFAULT_BACKEND})" in text
+    assert f"(default: {DEFAULT_BACKEND})" in " ".join(text.split())  # wherever it wraps
 
 
 @pytest.mark.parametrize("command", [("reason",), ("run",), ("ros2", "run")])
