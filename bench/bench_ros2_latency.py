@@ -45,8 +45,9 @@ def run_episode(bag: Path, keypoints: Path, out: Path, domain_id: int) -> dict[s
     from std_msgs.msg import String
 
     from readtheroom.engine.ros2.convert import stamp_s
-    from readtheroom.engine.ros2.node import NodeConfig, ReadTheRoomNode, init_context
+    from readtheroom.engine.ros2.node import NodeConfig, ReadTheRoomNode
     from readtheroom.engine.ros2.play import BagSource, play_bag
+    from readtheroom.engine.ros2.spin import init_context
     from readtheroom.engine.ros2.tuning import EngineFromParameters
 
     with BagSource(bag) as source:

@@ -147,8 +147,9 @@ def replay_into_node(
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import qos_profile_sensor_data
 
-    from readtheroom.engine.ros2.node import NodeConfig, ReadTheRoomNode, init_context
+    from readtheroom.engine.ros2.node import NodeConfig, ReadTheRoomNode
     from readtheroom.engine.ros2.play import BagPlayer, BagSource
+    from readtheroom.engine.ros2.spin import init_context
 
     context = init_context(domain_id, ["--ros-args", "--disable-external-lib-logs"])
     executor = SingleThreadedExecutor(context=context)
@@ -309,7 +310,8 @@ def test_node_without_depth_and_with_a_given_rate(tmp_path: Path, ros_isolated: 
 NODE_SCRIPT = """
 import json, sys
 import numpy as np
-from readtheroom.engine.ros2.node import NodeConfig, run_node
+from readtheroom.engine.ros2.node import NodeConfig
+from readtheroom.engine.ros2.spin import run_node
 from readtheroom.records import Action, Decision
 
 class CountingEngine:  # stand-in: one Probe per frame count milestone, a Leave when drained
@@ -429,7 +431,7 @@ def test_node_gives_the_offline_engines_decisions(
 def test_first_signal_asks_to_stop_and_a_second_abandons_the_drain() -> None:
     import signal
 
-    from readtheroom.engine.ros2.node import _Interrupts
+    from readtheroom.engine.ros2.spin import _Interrupts
 
     before = signal.getsignal(signal.SIGINT)
     interrupts = _Interrupts()

@@ -63,7 +63,7 @@ def ros(ros_isolated: int) -> Iterator[dict[str, Any]]:  # noqa: F811
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Image
 
-    from readtheroom.engine.ros2.node import init_context
+    from readtheroom.engine.ros2.spin import init_context
 
     context = init_context(ros_isolated, ["--ros-args", "--disable-external-lib-logs"])
     executor = SingleThreadedExecutor(context=context)
@@ -179,7 +179,7 @@ def test_lifecycle_configure_fails_on_a_bad_parameter(ros_isolated: int) -> None
     from rclpy.lifecycle import TransitionCallbackReturn
 
     from readtheroom.engine.ros2.lifecycle import ManagedReadTheRoom
-    from readtheroom.engine.ros2.node import init_context
+    from readtheroom.engine.ros2.spin import init_context
 
     context = init_context(
         ros_isolated, ["--ros-args", "--disable-external-lib-logs", "-p", "rgb_format:=png"]

@@ -58,7 +58,8 @@ class FakeEngine:
 @pytest.fixture
 def make_node(ros_isolated: int) -> Iterator[Any]:  # noqa: F811
     """``make_node(*ros_args, **flag_defaults)`` -> (node, factory); torn down after."""
-    from readtheroom.engine.ros2.node import ReadTheRoomNode, init_context
+    from readtheroom.engine.ros2.node import ReadTheRoomNode
+    from readtheroom.engine.ros2.spin import init_context
     from readtheroom.engine.ros2.tuning import EngineFromParameters
 
     made: list[tuple[Any, Any]] = []

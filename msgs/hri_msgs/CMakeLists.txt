@@ -10,6 +10,8 @@ include(${CMAKE_CURRENT_SOURCE_DIR}/../cmake/c_generators.cmake)
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/EngagementLevel.msg"
   "msg/IdsList.msg"
+  "msg/NormalizedPointOfInterest2D.msg"
+  "msg/Skeleton2D.msg"
   DEPENDENCIES std_msgs
 )
 

@@ -2,7 +2,7 @@
 <package format="3">
   <name>hri_msgs</name>
   <version>2.0.0</version>
-  <description>The subset of ROS4HRI's hri_msgs (REP-155) that readtheroom publishes.</description>
+  <description>The subset of ROS4HRI's hri_msgs (REP-155) that readtheroom publishes and reads.</description>
   <maintainer email="readtheroom@example.org">readtheroom</maintainer>
   <license>BSD-3-Clause</license>
 

@@ -159,8 +159,8 @@ def _check_flags(args: Any) -> None:
 def run_node(args: Any) -> int:
     _setup_ros(args)
     _check_flags(args)
-    from readtheroom.engine.ros2.node import run_node as spin
     from readtheroom.engine.ros2.settings import NodeConfig
+    from readtheroom.engine.ros2.spin import run_node as spin
     from readtheroom.engine.ros2.tuning import EngineFromParameters
 
     node_config = NodeConfig(

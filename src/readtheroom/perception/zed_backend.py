@@ -17,6 +17,7 @@ from __future__ import annotations
 import bisect
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -106,6 +107,37 @@ def people_from_zed(
     )
 
 
+def nearest_index(times_s: Sequence[float], t_s: float, max_dt_s: float) -> int | None:
+    """Index of the time in ``times_s`` (ascending) nearest ``t_s``; None when there is
+    none within ``max_dt_s``. Pairs a frame with a skeleton message by stamp."""
+    i = bisect.bisect_left(times_s, t_s)
+    best = min(
+        (j for j in (i - 1, i) if 0 <= j < len(times_s)),
+        key=lambda j: abs(times_s[j] - t_s),
+        default=None,
+    )
+    if best is None or abs(times_s[best] - t_s) > max_dt_s:
+        return None
+    return best
+
+
+def frame_people_from_zed(
+    msg: Any, frame: Frame, body_format: str | None, radius_px: float
+) -> FramePeople:
+    """A frame's people from the ``ObjectsStamped`` paired with it (None: nobody), the
+    frame's depth giving distances; the offline backend and the live node both use it."""
+    if msg is None:
+        return FramePeople(frame_index=frame.index, t_s=frame.t_s)
+    people = people_from_zed(
+        msg,
+        depth_m=frame.depth_m,
+        image_size=(frame.width_px, frame.height_px),
+        body_format=body_format,
+        radius_px=radius_px,
+    )
+    return FramePeople(frame_index=frame.index, t_s=frame.t_s, people=people)
+
+
 def _format_name(value: int) -> str:
     if 0 <= value < len(BODY_FORMATS):
         return BODY_FORMATS[value]
@@ -172,22 +204,9 @@ class ZedBackend:
         return str(topics[0])
 
     def process(self, frame: Frame) -> FramePeople:
-        i = bisect.bisect_left(self._times, frame.t_s)
-        best = min(
-            (j for j in (i - 1, i) if 0 <= j < len(self._times)),
-            key=lambda j: abs(self._times[j] - frame.t_s),
-            default=None,
-        )
-        if best is None or abs(self._times[best] - frame.t_s) > self.max_dt_s:
-            return FramePeople(frame_index=frame.index, t_s=frame.t_s)
-        people = people_from_zed(
-            self._msgs[best][1],
-            depth_m=frame.depth_m,
-            image_size=(frame.width_px, frame.height_px),
-            body_format=self.body_format,
-            radius_px=self.depth_radius_px,
-        )
-        return FramePeople(frame_index=frame.index, t_s=frame.t_s, people=people)
+        i = nearest_index(self._times, frame.t_s, self.max_dt_s)
+        msg = None if i is None else self._msgs[i][1]
+        return frame_people_from_zed(msg, frame, self.body_format, self.depth_radius_px)
 
     def reset(self) -> None:
         """The SDK fixed the ids; nothing to forget."""

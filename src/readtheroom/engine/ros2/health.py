@@ -6,7 +6,7 @@ a :class:`HealthReport`: the frame rate (frames processed per wall second, over 
 latency (median and 95th percentile of the answers' ``latency_s``) and error rate (a
 Stage II decision without an intent is the fallback after a failed call), and the frames
 lost (gaps in the camera's stamps, refused stamps, undecodable messages). The node turns
-the report into a diagnostic_msgs/DiagnosticStatus.
+the report into a diagnostic_msgs/DiagnosticArray (:meth:`HealthReport.diagnostic_array`).
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from __future__ import annotations
 import statistics
 from collections import deque
 from dataclasses import dataclass
+from typing import Any
 
 from readtheroom.records import Decision
 
@@ -68,6 +69,22 @@ class HealthReport:
             ("frames_refused", str(self.frames_refused)),
             ("bad_messages", str(self.bad_messages)),
         ]
+
+    def diagnostic_array(self, name: str, hardware_id: str, stamp: Any) -> Any:
+        """The report as one diagnostic_msgs/DiagnosticArray (imported here: this
+        module works without the ros2 extra)."""
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+        status = DiagnosticStatus(
+            level=bytes([self.level]),
+            name=name,
+            message=self.message,
+            hardware_id=hardware_id,
+            values=[KeyValue(key=k, value=v) for k, v in self.key_values()],
+        )
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = stamp
+        return msg
 
 
 def percentile(values: list[float], q: float) -> float:

@@ -10,12 +10,20 @@ what :func:`declare` returns is what the node runs with.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from typing import Any
 
 from readtheroom.engine.ros2.env import import_rclpy
-from readtheroom.engine.ros2.settings import ParamSpec
-from readtheroom.errors import ConfigError
+from readtheroom.engine.ros2.settings import (
+    NODE_PARAMS,
+    NodeConfig,
+    ParamSpec,
+    check_choices,
+    node_config_from,
+    node_values,
+    with_defaults,
+)
+from readtheroom.errors import ConfigError, ReadTheRoomError
 
 import_rclpy()
 
@@ -24,6 +32,7 @@ from rcl_interfaces.msg import (  # noqa: E402
     IntegerRange,
     ParameterDescriptor,
     ParameterType,
+    SetParametersResult,
 )
 from rclpy.exceptions import (  # noqa: E402
     InvalidParameterTypeException,
@@ -88,3 +97,45 @@ def declare(node: Any, specs: Iterable[ParamSpec]) -> dict[str, Any]:
 def _kind(spec: ParamSpec) -> str:
     accepts = spec.accepts()
     return spec.kind.__name__ + (f" ({accepts})" if accepts else "")
+
+
+class NodeParameters:
+    """The node's parameters (``base`` gives their defaults) and its engine factory's
+    (``factory.parameters``, if any) on one rclpy node: declared with the overrides
+    applied, checked, handed to ``factory.configure``; a run-time change of a
+    reconfigurable one goes to ``factory.retune(engine(), changes)``, which may refuse it.
+    ``values`` is what the node runs with, kept up to date."""
+
+    def __init__(
+        self, node: Any, factory: Any, base: NodeConfig, engine: Callable[[], Any]
+    ) -> None:
+        specs = (
+            *with_defaults(NODE_PARAMS, node_values(base)),
+            *getattr(factory, "parameters", ()),
+        )
+        self.values = declare(node, specs)
+        check_choices(specs, self.values)
+        self.config = node_config_from(self.values, base)
+        configure = getattr(factory, "configure", None)
+        if configure is not None:
+            configure(self.values)
+        self._retune = getattr(factory, "retune", None)
+        self._engine = engine
+        self._retunable = {s.name for s in specs if s.reconfigurable}
+        self._node = node
+        node.add_on_set_parameters_callback(self._on_set)
+
+    def _on_set(self, params: list[Any]) -> SetParametersResult:
+        # rclpy has checked types, ranges and read-only already; what is left is whether
+        # the new values make a valid config together (near_m < far_m, ...).
+        changes = {p.name: p.value for p in params if p.name in self._retunable}
+        if changes and self._retune is not None:
+            try:
+                self._retune(self._engine(), changes)
+            except ReadTheRoomError as err:
+                return SetParametersResult(successful=False, reason=str(err))
+        self.values.update({p.name: p.value for p in params})
+        return SetParametersResult(successful=True)
+
+    def detach(self) -> None:
+        self._node.remove_on_set_parameters_callback(self._on_set)

@@ -15,8 +15,9 @@
     trigger_topic: "/readtheroom/triggers"  # Stage I events as readtheroom_msgs/Trigger; '' for none
     hri_topics: true  # publish ROS4HRI /humans/persons/... (hri_msgs)
     zed_topic: ""  # zed_msgs/ObjectsStamped skeletons to use instead of pose on the images (the ZED wrapper's: /zed/zed_node/body_trk/skeletons); '' for none
-    fps: 0.0  # camera rate; 0 measures it from the first 8 stamps
     reliable: false  # subscribe RELIABLE, queue 100, instead of best effort, 5
+    keypoint_source: "auto"  # people from: pose (on the images), zed (zed_topic), hri (ROS4HRI /humans/bodies/<id>/skeleton2d); auto: zed if zed_topic is set, else pose
+    fps: 0.0  # camera rate; 0 measures it from the first 8 stamps
     max_wait_s: 0.3  # how long an RGB waits for its depth
     close_timeout_s: 120.0  # how long the drain waits for Stage II
     poll_hz: 10.0  # how often ready answers are collected

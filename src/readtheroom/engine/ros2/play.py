@@ -27,7 +27,7 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
 
-from readtheroom.engine.ros2.node import init_context  # noqa: E402
+from readtheroom.engine.ros2.spin import init_context  # noqa: E402
 from readtheroom.recordings import open_recording  # noqa: E402
 from readtheroom.recordings.bag import BagRecording  # noqa: E402
 

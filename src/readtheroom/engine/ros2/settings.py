@@ -66,6 +66,7 @@ class NodeConfig:
     trigger_topic: str = DEFAULT_TRIGGER_TOPIC
     hri_topics: bool = True
     zed_topic: str = ""
+    keypoint_source: str = "auto"
     fps: float | None = None
     fps_probe_frames: int = 8
     max_wait_s: float = 0.3
@@ -81,6 +82,15 @@ class NodeConfig:
         if self.rgb_compressed is not None:
             return self.rgb_compressed
         return self.rgb_topic.rstrip("/").endswith("/compressed")
+
+    @property
+    def keypoints(self) -> str:
+        """Where the people come from: ``pose`` (the engine's pose backend on the
+        images), ``zed`` (ObjectsStamped on ``zed_topic``) or ``hri`` (ROS4HRI bodies);
+        ``auto`` is ``zed`` when ``zed_topic`` is set, else ``pose``."""
+        if self.keypoint_source == "auto":
+            return "zed" if self.zed_topic else "pose"
+        return self.keypoint_source
 
 
 @dataclass(frozen=True)
@@ -118,6 +128,18 @@ def _spec(name: str, default: Scalar, description: str, **kw: Any) -> ParamSpec:
 # -- the node's own ---------------------------------------------------------------------
 _NODE = NodeConfig()
 RGB_FORMATS = ("auto", "compressed", "raw")
+KEYPOINT_SOURCES = ("auto", "pose", "zed", "hri")
+#: ROS4HRI (REP-155) body topics: the tracked list and, per body, <ns>/<id>/skeleton2d.
+HRI_BODIES_NS = "/humans/bodies"
+
+# The node's numeric settings: (name, default, description, min, max).
+_TIMING: tuple[tuple[str, Scalar, str, float, float], ...] = (
+    ("fps", 0.0, "camera rate; 0 measures it from the first 8 stamps", 0.0, 240.0),
+    ("max_wait_s", _NODE.max_wait_s, "how long an RGB waits for its depth", 0.0, 5.0),
+    ("close_timeout_s", _NODE.close_timeout_s, "how long the drain waits for Stage II", 0, 3600),
+    ("poll_hz", _NODE.poll_hz, "how often ready answers are collected", 0.0, 100.0),
+    ("diagnostics_hz", _NODE.diagnostics_hz, "/diagnostics rate; 0 for none", 0.0, 10.0),
+)
 
 NODE_PARAMS: tuple[ParamSpec, ...] = (
     _spec("rgb_topic", _NODE.rgb_topic, "camera topic (remappable with -r as well)"),
@@ -153,20 +175,15 @@ NODE_PARAMS: tuple[ParamSpec, ...] = (
         f"zed_msgs/ObjectsStamped skeletons to use instead of pose on the images "
         f"(the ZED wrapper's: {ZED_SKELETONS_TOPIC}); '' for none",
     ),
-    _spec("fps", 0.0, "camera rate; 0 measures it from the first 8 stamps", min=0.0, max=240.0),
     _spec("reliable", False, "subscribe RELIABLE, queue 100, instead of best effort, 5"),
-    _spec("max_wait_s", _NODE.max_wait_s, "how long an RGB waits for its depth", min=0.0, max=5.0),
     _spec(
-        "close_timeout_s",
-        _NODE.close_timeout_s,
-        "how long the drain waits for Stage II",
-        min=0.0,
-        max=3600.0,
+        "keypoint_source",
+        _NODE.keypoint_source,
+        "people from: pose (on the images), zed (zed_topic), hri (ROS4HRI "
+        f"{HRI_BODIES_NS}/<id>/skeleton2d); auto: zed if zed_topic is set, else pose",
+        choices=KEYPOINT_SOURCES,
     ),
-    _spec("poll_hz", _NODE.poll_hz, "how often ready answers are collected", min=0.0, max=100.0),
-    _spec(
-        "diagnostics_hz", _NODE.diagnostics_hz, "/diagnostics rate; 0 for none", min=0.0, max=10.0
-    ),
+    *(_spec(name, default, text, min=lo, max=hi) for name, default, text, lo, hi in _TIMING),
 )
 
 
@@ -190,6 +207,7 @@ def node_config_from(values: Mapping[str, Any], base: NodeConfig | None = None) 
         trigger_topic=values["trigger_topic"],
         hri_topics=bool(values["hri_topics"]),
         zed_topic=values["zed_topic"],
+        keypoint_source=values["keypoint_source"],
         fps=values["fps"] or None,
         reliable=reliable,
         queue_depth=depth,
@@ -221,6 +239,7 @@ def node_values(config: NodeConfig) -> dict[str, Scalar]:
         "trigger_topic": config.trigger_topic,
         "hri_topics": config.hri_topics,
         "zed_topic": config.zed_topic,
+        "keypoint_source": config.keypoint_source,
         "fps": config.fps or 0.0,
         "reliable": config.reliable,
         "max_wait_s": config.max_wait_s,

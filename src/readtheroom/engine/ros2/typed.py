@@ -19,6 +19,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from readtheroom.engine.ros2.settings import NodeConfig
 from readtheroom.records import Action, Decision, Intent, PreambleEvent
 
 logger = logging.getLogger(__name__)
@@ -183,6 +184,14 @@ class TypedOutputs:
             pub = self._person(decision.track_id, decision.t_s)
             pub.publish(engagement_message(types, decision.action, t0_s + decision.t_s))
 
+    def after_frame(self, engine: Any, t_s: float, t0_s: float) -> None:
+        """What a processed frame brings: the engine's new Stage I events, the persons
+        in view (``engine.events`` and ``engine.latest_people``, when it has them)."""
+        self.publish_triggers(getattr(engine, "events", None), t0_s)
+        people = getattr(engine, "latest_people", None)
+        if people is not None:
+            self.publish_tracked([p.track_id for p in people.people], t_s, t0_s)
+
     def publish_triggers(self, events: Any, t0_s: float) -> None:
         """The Stage I events not sent yet: ``events`` is the engine's (bounded, oldest
         first) record of them; the ones after the last sent go out."""
@@ -219,3 +228,25 @@ class TypedOutputs:
         pub = self._engagement[track_id][0]
         self._engagement[track_id] = (pub, t_s)
         return pub
+
+
+def typed_outputs(config: NodeConfig, create: Any, destroy: Any) -> TypedOutputs | None:
+    """The typed publishers ``config`` asks for; None when it asks for none or the
+    message packages are not built (the JSON topic stays)."""
+    cfg = config
+    if not any(
+        (cfg.typed_decision_topic, cfg.call_status_topic, cfg.trigger_topic, cfg.hri_topics)
+    ):
+        return None
+    types = typed_messages()
+    if types is None:
+        return None
+    return TypedOutputs(
+        types,
+        create,
+        destroy,
+        decision_topic=cfg.typed_decision_topic,
+        call_status_topic=cfg.call_status_topic,
+        trigger_topic=cfg.trigger_topic,
+        hri=cfg.hri_topics,
+    )

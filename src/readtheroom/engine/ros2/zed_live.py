@@ -4,7 +4,7 @@ The offline ``zed`` backend (:mod:`readtheroom.perception.zed_backend`) reads th
 skeletons from the bag; live, the node hands each received message to
 :meth:`LiveZedPose.add` and the engine asks :meth:`LiveZedPose.process` for a frame's
 people: the message whose stamp is nearest the frame's, within half a frame period, of
-those received so far, converted by the same ``people_from_zed``. A frame whose message
+those received so far, converted by the offline backend's ``frame_people_from_zed``. A frame whose message
 comes later than the frame itself (the ZED wrapper publishes skeletons after the image)
 gets it only if it arrived before the frame was processed: the depth pairing usually
 holds the frame long enough. No rclpy here.
@@ -12,11 +12,10 @@ holds the frame long enough. No rclpy here.
 
 from __future__ import annotations
 
-import bisect
 from collections import deque
 from typing import Any
 
-from readtheroom.perception.zed_backend import people_from_zed
+from readtheroom.perception.zed_backend import frame_people_from_zed, nearest_index
 from readtheroom.records import Frame, FramePeople
 
 
@@ -48,25 +47,13 @@ class LiveZedPose:
         self._msgs.append((stamp_s, msg))
 
     def process(self, frame: Frame) -> FramePeople:
-        empty = FramePeople(frame_index=frame.index, t_s=frame.t_s)
         if self.t0_s is None or not self._msgs:
-            return empty
-        want = self.t0_s + frame.t_s
+            return FramePeople(frame_index=frame.index, t_s=frame.t_s)
         stamps = [t for t, _ in self._msgs]
-        i = bisect.bisect_left(stamps, want)
-        near = [j for j in (i - 1, i) if 0 <= j < len(stamps)]
-        best = min(near, key=lambda j: abs(stamps[j] - want))
         # a little slack: stamps and t_s pass through float seconds on both sides
-        if abs(stamps[best] - want) > self.max_dt_s + 1e-6:
-            return empty
-        people = people_from_zed(
-            self._msgs[best][1],
-            depth_m=frame.depth_m,
-            image_size=(frame.width_px, frame.height_px),
-            body_format=self.body_format,
-            radius_px=self.depth_radius_px,
-        )
-        return FramePeople(frame_index=frame.index, t_s=frame.t_s, people=people)
+        i = nearest_index(stamps, self.t0_s + frame.t_s, self.max_dt_s + 1e-6)
+        msg = None if i is None else self._msgs[i][1]
+        return frame_people_from_zed(msg, frame, self.body_format, self.depth_radius_px)
 
     def reset(self) -> None:
         """The SDK fixed the ids; nothing to forget."""
