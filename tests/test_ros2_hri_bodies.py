@@ -19,11 +19,26 @@ from readtheroom.records import COCO17, KP, Frame
 W, H = 640, 480
 
 # The Skeleton2D point names, in message order (ros4hri/hri_msgs' constants).
-SKELETON2D_NAMES = (
-    "nose neck right_shoulder right_elbow right_wrist left_shoulder left_elbow left_wrist "
-    "right_hip right_knee right_ankle left_hip left_knee left_ankle left_eye right_eye "
-    "left_ear right_ear"
-).split()
+SKELETON2D_NAMES = [
+    "nose",
+    "neck",
+    "right_shoulder",
+    "right_elbow",
+    "right_wrist",
+    "left_shoulder",
+    "left_elbow",
+    "left_wrist",
+    "right_hip",
+    "right_knee",
+    "right_ankle",
+    "left_hip",
+    "left_knee",
+    "left_ankle",
+    "left_eye",
+    "right_eye",
+    "left_ear",
+    "right_ear",
+]
 
 
 def _points(xyc: np.ndarray) -> list[SimpleNamespace]:
@@ -38,7 +53,7 @@ def _skeleton(seed: int = 0) -> np.ndarray:
 
 def test_the_map_follows_the_point_names() -> None:
     assert len(SKELETON2D_NAMES) == SKELETON2D_POINTS
-    assert SKELETON2D_TO_COCO == tuple(SKELETON2D_NAMES.index(name) for name in COCO17)
+    assert tuple(SKELETON2D_NAMES.index(name) for name in COCO17) == SKELETON2D_TO_COCO
 
 
 def test_the_map_matches_the_generated_message_constants() -> None:

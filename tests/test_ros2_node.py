@@ -139,11 +139,15 @@ def replay_into_node(
     extra_topics: tuple[str, ...] = (),
     listen: Callable[[Any], None] | None = None,
     wait_for: Callable[[], bool] | None = None,
+    feeder: Any = None,
     **node_options: Any,
 ) -> dict:
     """Replay ``bag`` in lockstep into a ReadTheRoomNode; collect what it publishes.
     ``extra_topics`` are played too (the node's ``zed_topic``); ``listen(listener)`` adds
-    subscriptions to the listener node, and the replay ends once ``wait_for()`` holds."""
+    subscriptions to the listener node, and the replay ends once ``wait_for()`` holds.
+    ``feeder`` publishes what the bag lacks: ``attach(player_node, node)`` once, then
+    ``before(message, spin)`` before each bag message goes out (``spin(done, what,
+    timeout_s=10.0)`` spins until ``done()``), and ``matched()`` must hold before the replay starts."""
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import qos_profile_sensor_data
 
@@ -178,11 +182,16 @@ def replay_into_node(
             for n in (node.node, player_node, listener):
                 executor.add_node(n)
             player = BagPlayer(player_node, source.topics)
+            if feeder is not None:
+                feeder.attach(player_node, node)
             listened = {sub.topic_name for sub in listener.subscriptions}
 
             def discovered() -> bool:  # every topic the listener wants is matched
                 pubs = [p for p in node.node.publishers if p.topic_name in listened]
-                return player.matched() and all(p.get_subscription_count() > 0 for p in pubs)
+                fed = feeder is None or feeder.matched()
+                return (
+                    fed and player.matched() and all(p.get_subscription_count() > 0 for p in pubs)
+                )
 
             spin_until(executor, discovered, "discovery")
             stats = node.stats
@@ -196,6 +205,8 @@ def replay_into_node(
                     if "depth" in message.topic
                     else "twist"
                 )
+                if feeder is not None:
+                    feeder.before(message, lambda *a, **k: spin_until(executor, *a, **k))
                 before = getattr(stats, f"{role}_received")
                 player.publish(message)
                 spin_until(
