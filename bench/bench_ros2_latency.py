@@ -11,7 +11,9 @@ decision's "frame in" is the frame that made it possible: for the default Probe 
 person, the frame it is stamped with; for a Stage II decision, the frame that completed
 its clip (the engine launches Stage II then: ``decisions.layer.clip_complete``). The
 latency includes the clip's encoding and the VLM call for Stage II decisions. Decisions
-drained at the end (not live) are not counted.
+drained at the end (not live) are not counted. CPU per frame: the process's CPU time
+while the episode plays (node, player thread, listener, DDS, the Stage II loop) and the
+spinning thread's alone (the node's callbacks and the listener's), over frames processed.
 """
 
 from __future__ import annotations
@@ -95,6 +97,7 @@ def run_episode(bag: Path, keypoints: Path, out: Path, domain_id: int) -> dict[s
             done.set()
 
     player = threading.Thread(target=play, daemon=True)
+    cpu0_s, spin0_s = time.process_time(), time.thread_time()
     player.start()
     try:
         while not done.is_set():
@@ -103,6 +106,9 @@ def run_episode(bag: Path, keypoints: Path, out: Path, domain_id: int) -> dict[s
         while time.monotonic() < end:
             executor.spin_once(timeout_sec=0.05)
         live = list(decisions)
+        # this thread spins the node (decode, pose source, Stage I, publishing) and the
+        # listener; the process adds the player thread, DDS and the Stage II loop
+        cpu = {"process_s": time.process_time() - cpu0_s, "spin_s": time.thread_time() - spin0_s}
         node.finish()
     finally:
         executor.remove_node(node.node)
@@ -112,7 +118,8 @@ def run_episode(bag: Path, keypoints: Path, out: Path, domain_id: int) -> dict[s
         executor.shutdown()
         context.try_shutdown()
         player.join(timeout=10)
-    return latencies(frames, live, 1.0 / (node.stats.fps or FPS))
+    got = latencies(frames, live, 1.0 / (node.stats.fps or FPS))
+    return {**got, **cpu, "processed": node.stats.frames_processed}
 
 
 def latencies(
@@ -148,14 +155,18 @@ def main() -> None:
         simulate(root / "cafe", episodes=args.episodes, seed=args.seed, jobs=1)
         ds = read_dataset(root / "cafe")
         rows: list[dict[str, Any]] = []
-        frames = 0
-        recorded_s = 0.0
+        frames = processed = 0
+        recorded_s = cpu_process_s = cpu_spin_s = 0.0
+        load_start = os.getloadavg()
         for ep in ds.episodes:
             got = run_episode(
                 ds.path(ep, "bag"), ds.path(ep, "keypoints"), root / ep.episode_id, domain_id
             )
             rows += got["rows"]
             frames += got["frames"]
+            processed += got["processed"]
+            cpu_process_s += got["process_s"]
+            cpu_spin_s += got["spin_s"]
             recorded_s += ep.duration_s
     all_s = [r["s"] for r in rows]
     stage2 = [r["s"] for r in rows if r["stage2"]]
@@ -175,10 +186,14 @@ def main() -> None:
         json.dumps(
             {
                 "machine": machine(),
-                "load_avg": os.getloadavg(),
+                "load_avg_start": load_start,
+                "load_avg_end": os.getloadavg(),
                 "episodes": args.episodes,
                 "recorded_s": round(recorded_s, 1),
                 "frames_received": frames,
+                "frames_processed": processed,
+                "cpu_ms_per_frame_process": round(1000 * cpu_process_s / max(processed, 1), 2),
+                "cpu_ms_per_frame_spin_thread": round(1000 * cpu_spin_s / max(processed, 1), 2),
                 "all": summary(all_s),
                 "stage2": summary(stage2),
                 "default_probe": summary(probe),

@@ -47,15 +47,16 @@ def generate_launch_description() -> Any:
     give ``detector`` in yours) and ``lifecycle`` (``true``: a managed node)."""
     try:
         from launch import LaunchDescription
+        from launch.actions import DeclareLaunchArgument, ExecuteProcess
+        from launch.conditions import IfCondition, UnlessCondition
+        from launch.substitutions import LaunchConfiguration
     except ImportError as err:
+        # Also PyPI's own `launch` (0.1.3, 2017), an unrelated project with that name.
         raise ConfigError(
-            "this launch file needs ROS 2's `launch` package: source /opt/ros/<distro>/setup.bash "
-            "(or run the node directly: readtheroom ros2 run --ros-args --params-file FILE)"
+            f"this launch file needs ROS 2's `launch` package ({err}): source "
+            "/opt/ros/<distro>/setup.bash (or run the node directly: readtheroom ros2 run "
+            "--ros-args --params-file FILE)"
         ) from err
-    from launch.actions import DeclareLaunchArgument, ExecuteProcess
-    from launch.conditions import IfCondition, UnlessCondition
-    from launch.substitutions import LaunchConfiguration
-
     params = LaunchConfiguration("params_file")
     processes = [
         ExecuteProcess(
