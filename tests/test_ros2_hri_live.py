@@ -13,6 +13,7 @@ import pandas as pd
 import pytest
 from tests.test_ros2_node import (  # noqa: F401  (the fixtures)
     ROS_ERROR,
+    missing_messages,
     replay_into_node,
     ros_isolated,
     sim_episode,
@@ -20,12 +21,9 @@ from tests.test_ros2_node import (  # noqa: F401  (the fixtures)
 
 from readtheroom.records import COCO17, Decision
 
-try:
+MSGS_ERROR = missing_messages("hri_msgs/IdsList", "hri_msgs/Skeleton2D")
+if not MSGS_ERROR:
     from hri_msgs.msg import IdsList, NormalizedPointOfInterest2D, Skeleton2D
-
-    MSGS_ERROR = ""
-except ImportError as err:
-    MSGS_ERROR = f"hri_msgs (with Skeleton2D) not built ({err}); run `make msgs`"
 
 pytestmark = [
     pytest.mark.ros2,

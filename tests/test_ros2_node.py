@@ -36,6 +36,20 @@ pytestmark = [
     pytest.mark.skipif(bool(ROS_ERROR), reason=ROS_ERROR or "ok"),
 ]
 
+
+def missing_messages(*types: str) -> str:
+    """'' when every ``package/Type`` imports, else why not: a skip reason."""
+    import importlib
+
+    for msg_type in types:
+        package, name = msg_type.split("/")
+        try:
+            getattr(importlib.import_module(f"{package}.msg"), name)
+        except (ImportError, AttributeError) as err:
+            return f"message packages not built ({err}); run `make msgs`"
+    return ""
+
+
 FPS = 15.0
 N_FRAMES = 24
 W, H = 64, 48

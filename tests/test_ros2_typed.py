@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from tests.test_ros2_node import (  # noqa: F401  (ros_isolated: the fixture)
     ROS_ERROR,
+    missing_messages,
     replay_into_node,
     ros_isolated,
     spin_until,
@@ -28,14 +29,9 @@ from readtheroom.records import (
     TriggerKind,
 )
 
-try:
-    import hri_msgs.msg  # noqa: F401
-    import readtheroom_msgs.msg  # noqa: F401
-    import zed_msgs.msg  # noqa: F401
-
-    MSGS_ERROR = ""
-except ImportError as err:
-    MSGS_ERROR = f"message packages not built ({err}); run `make msgs`"
+MSGS_ERROR = missing_messages(
+    "hri_msgs/EngagementLevel", "readtheroom_msgs/Decision", "zed_msgs/ObjectsStamped"
+)
 
 pytestmark = [
     pytest.mark.ros2,

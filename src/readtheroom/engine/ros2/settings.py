@@ -187,6 +187,27 @@ NODE_PARAMS: tuple[ParamSpec, ...] = (
 )
 
 
+#: The node's parameters that are NodeConfig fields of the same name and value.
+_AS_IS = (
+    "rgb_topic",
+    "depth_topic",
+    "twist_topic",
+    "decision_topic",
+    "image_topic",
+    "typed_decision_topic",
+    "call_status_topic",
+    "trigger_topic",
+    "hri_topics",
+    "zed_topic",
+    "keypoint_source",
+    "reliable",
+    "max_wait_s",
+    "close_timeout_s",
+    "poll_hz",
+    "diagnostics_hz",
+)
+
+
 def node_config_from(values: Mapping[str, Any], base: NodeConfig | None = None) -> NodeConfig:
     """The node's parameters (by name) -> :class:`NodeConfig`; what no parameter sets
     (the queue depth while ``reliable`` is unchanged, the node name) comes from ``base``."""
@@ -196,56 +217,21 @@ def node_config_from(values: Mapping[str, Any], base: NodeConfig | None = None) 
     depth = base.queue_depth if reliable == base.reliable else 100 if reliable else 5
     return dataclasses.replace(
         base,
-        rgb_topic=values["rgb_topic"],
+        **{name: values[name] for name in _AS_IS},
         rgb_compressed=None if fmt == "auto" else fmt == "compressed",
-        depth_topic=values["depth_topic"],
-        twist_topic=values["twist_topic"],
-        decision_topic=values["decision_topic"],
-        image_topic=values["image_topic"],
-        typed_decision_topic=values["typed_decision_topic"],
-        call_status_topic=values["call_status_topic"],
-        trigger_topic=values["trigger_topic"],
-        hri_topics=bool(values["hri_topics"]),
-        zed_topic=values["zed_topic"],
-        keypoint_source=values["keypoint_source"],
         fps=values["fps"] or None,
-        reliable=reliable,
         queue_depth=depth,
-        max_wait_s=values["max_wait_s"],
-        close_timeout_s=values["close_timeout_s"],
-        poll_hz=values["poll_hz"],
-        diagnostics_hz=values["diagnostics_hz"],
     )
 
 
 def node_values(config: NodeConfig) -> dict[str, Scalar]:
     """:class:`NodeConfig` -> the node's parameter values (the declared defaults)."""
-    fmt = (
-        "auto"
-        if config.rgb_compressed is None
-        else "compressed"
-        if config.rgb_compressed
-        else "raw"
-    )
+    compressed = config.rgb_compressed
+    fmt = "auto" if compressed is None else "compressed" if compressed else "raw"
     return {
-        "rgb_topic": config.rgb_topic,
+        **{name: getattr(config, name) for name in _AS_IS},
         "rgb_format": fmt,
-        "depth_topic": config.depth_topic,
-        "twist_topic": config.twist_topic,
-        "decision_topic": config.decision_topic,
-        "image_topic": config.image_topic,
-        "typed_decision_topic": config.typed_decision_topic,
-        "call_status_topic": config.call_status_topic,
-        "trigger_topic": config.trigger_topic,
-        "hri_topics": config.hri_topics,
-        "zed_topic": config.zed_topic,
-        "keypoint_source": config.keypoint_source,
         "fps": config.fps or 0.0,
-        "reliable": config.reliable,
-        "max_wait_s": config.max_wait_s,
-        "close_timeout_s": config.close_timeout_s,
-        "poll_hz": config.poll_hz,
-        "diagnostics_hz": config.diagnostics_hz,
     }
 
 

@@ -142,33 +142,25 @@ FORGET_PERSON_S = 30.0
 
 
 class TypedOutputs:
-    """The typed publishers of one node: Decision and CallStatus on their topics, and
-    the ROS4HRI engagement and tracked-persons topics. ``node`` is the rclpy node;
-    ``create`` makes a publisher (the node's bookkeeping wrapper) and ``destroy`` drops one."""
+    """The typed publishers of one node: Decision, CallStatus and Trigger on the topics
+    ``config`` names ('' for none), and the ROS4HRI engagement and tracked-persons topics
+    (``hri_topics``). ``create(type, topic, depth)`` makes a publisher (the node's
+    bookkeeping wrapper) and ``destroy`` drops one."""
 
-    def __init__(
-        self,
-        types: TypedMessages,
-        create: Any,
-        destroy: Any,
-        *,
-        decision_topic: str,
-        call_status_topic: str,
-        trigger_topic: str = "",
-        hri: bool,
-        frame_id: str = "",
-    ) -> None:
+    def __init__(self, types: TypedMessages, create: Any, destroy: Any, config: NodeConfig) -> None:
         self.types = types
         self._create, self._destroy = create, destroy
-        self._frame_id = frame_id
-        self._decision = create(types.Decision, decision_topic, 100) if decision_topic else None
-        self._status = (
-            create(types.CallStatus, call_status_topic, 100) if call_status_topic else None
-        )
-        self._trigger = create(types.Trigger, trigger_topic, 100) if trigger_topic else None
+        self._frame_id = ""  # the decisions are about people, in no frame of their own
+
+        def maybe(msg_type: Any, topic: str) -> Any:
+            return create(msg_type, topic, 100) if topic else None
+
+        self._decision = maybe(types.Decision, config.typed_decision_topic)
+        self._status = maybe(types.CallStatus, config.call_status_topic)
+        self._trigger = maybe(types.Trigger, config.trigger_topic)
         self._last_event: str | None = None
-        self._hri = hri
-        self._tracked = create(types.IdsList, "/humans/persons/tracked", 10) if hri else None
+        self._hri = config.hri_topics
+        self._tracked = create(types.IdsList, "/humans/persons/tracked", 10) if self._hri else None
         self._engagement: dict[int, tuple[Any, float]] = {}  # track -> (publisher, last t_s)
         self._action: dict[int, Action] = {}  # track -> its latest decision
 
@@ -241,12 +233,4 @@ def typed_outputs(config: NodeConfig, create: Any, destroy: Any) -> TypedOutputs
     types = typed_messages()
     if types is None:
         return None
-    return TypedOutputs(
-        types,
-        create,
-        destroy,
-        decision_topic=cfg.typed_decision_topic,
-        call_status_topic=cfg.call_status_topic,
-        trigger_topic=cfg.trigger_topic,
-        hri=cfg.hri_topics,
-    )
+    return TypedOutputs(types, create, destroy, cfg)
