@@ -17,13 +17,12 @@ from pathlib import Path
 from typing import Any
 
 from readtheroom.engine.config import EngineConfig
-from readtheroom.engine.ros2.settings import (
+from readtheroom.engine.ros2.engine_params import (
     TRIGGER_RETUNABLE,
-    ParamSpec,
     engine_config_from,
     engine_param_specs,
-    with_defaults,
 )
+from readtheroom.engine.ros2.settings import ParamSpec, with_defaults
 from readtheroom.errors import ConfigError
 
 logger = logging.getLogger(__name__)
