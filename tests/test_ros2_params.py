@@ -140,6 +140,24 @@ def test_bad_parameter_values_are_one_line_errors(make_node: Any) -> None:
         make_node("-p", "detector:=''")
 
 
+def test_the_keypoint_source_is_a_parameter(make_node: Any) -> None:
+    from tests.test_ros2_node import missing_messages
+
+    from readtheroom.engine.ros2.hri_bodies import LiveHriBodies
+
+    node, _ = make_node()
+    assert node.config.keypoints == "pose" and node._live_pose is None
+    with pytest.raises(ConfigError, match=r"^keypoint_source zed: set zed_topic"):
+        make_node("-p", "keypoint_source:=zed")
+    with pytest.raises(ConfigError, match=r"keypoint_source='ros4hri': choose one of auto"):
+        make_node("-p", "keypoint_source:=ros4hri")
+    if missing_messages("hri_msgs/IdsList", "hri_msgs/Skeleton2D"):
+        return  # the ROS4HRI source needs the built messages (test_ros2_hri_live skips)
+    node, _ = make_node("-p", "keypoint_source:=hri")
+    assert isinstance(node._live_pose, LiveHriBodies)
+    assert "/humans/bodies/tracked" in {s.topic_name for s in node.node.subscriptions}
+
+
 def test_safe_parameters_change_while_the_node_runs(make_node: Any) -> None:
     from rclpy.parameter import Parameter
 
