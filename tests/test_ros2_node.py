@@ -36,6 +36,20 @@ pytestmark = [
     pytest.mark.skipif(bool(ROS_ERROR), reason=ROS_ERROR or "ok"),
 ]
 
+
+def missing_messages(*types: str) -> str:
+    """'' when every ``package/Type`` imports, else why not: a skip reason."""
+    import importlib
+
+    for msg_type in types:
+        package, name = msg_type.split("/")
+        try:
+            getattr(importlib.import_module(f"{package}.msg"), name)
+        except (ImportError, AttributeError) as err:
+            return f"message packages not built ({err}); run `make msgs`"
+    return ""
+
+
 FPS = 15.0
 N_FRAMES = 24
 W, H = 64, 48
@@ -139,16 +153,21 @@ def replay_into_node(
     extra_topics: tuple[str, ...] = (),
     listen: Callable[[Any], None] | None = None,
     wait_for: Callable[[], bool] | None = None,
+    feeder: Any = None,
     **node_options: Any,
 ) -> dict:
     """Replay ``bag`` in lockstep into a ReadTheRoomNode; collect what it publishes.
     ``extra_topics`` are played too (the node's ``zed_topic``); ``listen(listener)`` adds
-    subscriptions to the listener node, and the replay ends once ``wait_for()`` holds."""
+    subscriptions to the listener node, and the replay ends once ``wait_for()`` holds.
+    ``feeder`` publishes what the bag lacks: ``attach(player_node, node)`` once, then
+    ``before(message, spin)`` before each bag message goes out (``spin(done, what,
+    timeout_s=10.0)`` spins until ``done()``), and ``matched()`` must hold before the replay starts."""
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import qos_profile_sensor_data
 
-    from readtheroom.engine.ros2.node import NodeConfig, ReadTheRoomNode, init_context
+    from readtheroom.engine.ros2.node import NodeConfig, ReadTheRoomNode
     from readtheroom.engine.ros2.play import BagPlayer, BagSource
+    from readtheroom.engine.ros2.spin import init_context
 
     context = init_context(domain_id, ["--ros-args", "--disable-external-lib-logs"])
     executor = SingleThreadedExecutor(context=context)
@@ -177,11 +196,16 @@ def replay_into_node(
             for n in (node.node, player_node, listener):
                 executor.add_node(n)
             player = BagPlayer(player_node, source.topics)
+            if feeder is not None:
+                feeder.attach(player_node, node)
             listened = {sub.topic_name for sub in listener.subscriptions}
 
             def discovered() -> bool:  # every topic the listener wants is matched
                 pubs = [p for p in node.node.publishers if p.topic_name in listened]
-                return player.matched() and all(p.get_subscription_count() > 0 for p in pubs)
+                fed = feeder is None or feeder.matched()
+                return (
+                    fed and player.matched() and all(p.get_subscription_count() > 0 for p in pubs)
+                )
 
             spin_until(executor, discovered, "discovery")
             stats = node.stats
@@ -195,6 +219,8 @@ def replay_into_node(
                     if "depth" in message.topic
                     else "twist"
                 )
+                if feeder is not None:
+                    feeder.before(message, lambda *a, **k: spin_until(executor, *a, **k))
                 before = getattr(stats, f"{role}_received")
                 player.publish(message)
                 spin_until(
@@ -309,7 +335,8 @@ def test_node_without_depth_and_with_a_given_rate(tmp_path: Path, ros_isolated: 
 NODE_SCRIPT = """
 import json, sys
 import numpy as np
-from readtheroom.engine.ros2.node import NodeConfig, run_node
+from readtheroom.engine.ros2.node import NodeConfig
+from readtheroom.engine.ros2.spin import run_node
 from readtheroom.records import Action, Decision
 
 class CountingEngine:  # stand-in: one Probe per frame count milestone, a Leave when drained
@@ -429,7 +456,7 @@ def test_node_gives_the_offline_engines_decisions(
 def test_first_signal_asks_to_stop_and_a_second_abandons_the_drain() -> None:
     import signal
 
-    from readtheroom.engine.ros2.node import _Interrupts
+    from readtheroom.engine.ros2.spin import _Interrupts
 
     before = signal.getsignal(signal.SIGINT)
     interrupts = _Interrupts()

@@ -58,7 +58,8 @@ class FakeEngine:
 @pytest.fixture
 def make_node(ros_isolated: int) -> Iterator[Any]:  # noqa: F811
     """``make_node(*ros_args, **flag_defaults)`` -> (node, factory); torn down after."""
-    from readtheroom.engine.ros2.node import ReadTheRoomNode, init_context
+    from readtheroom.engine.ros2.node import ReadTheRoomNode
+    from readtheroom.engine.ros2.spin import init_context
     from readtheroom.engine.ros2.tuning import EngineFromParameters
 
     made: list[tuple[Any, Any]] = []
@@ -137,6 +138,24 @@ def test_bad_parameter_values_are_one_line_errors(make_node: Any) -> None:
         make_node("-p", "detector:=")  # not even YAML: rcl refuses it at init
     with pytest.raises(ConfigError, match=r"^no detector: pass --detector FILE or -p detector"):
         make_node("-p", "detector:=''")
+
+
+def test_the_keypoint_source_is_a_parameter(make_node: Any) -> None:
+    from tests.test_ros2_node import missing_messages
+
+    from readtheroom.engine.ros2.hri_bodies import LiveHriBodies
+
+    node, _ = make_node()
+    assert node.config.keypoints == "pose" and node._live_pose is None
+    with pytest.raises(ConfigError, match=r"^keypoint_source zed: set zed_topic"):
+        make_node("-p", "keypoint_source:=zed")
+    with pytest.raises(ConfigError, match=r"keypoint_source='ros4hri': choose one of auto"):
+        make_node("-p", "keypoint_source:=ros4hri")
+    if missing_messages("hri_msgs/IdsList", "hri_msgs/Skeleton2D"):
+        return  # the ROS4HRI source needs the built messages (test_ros2_hri_live skips)
+    node, _ = make_node("-p", "keypoint_source:=hri")
+    assert isinstance(node._live_pose, LiveHriBodies)
+    assert "/humans/bodies/tracked" in {s.topic_name for s in node.node.subscriptions}
 
 
 def test_safe_parameters_change_while_the_node_runs(make_node: Any) -> None:
