@@ -155,3 +155,20 @@ def test_keypoint_cache_names_carry_the_backend_revision(tmp_path: Path) -> None
     assert MediaPipeBackend.revision >= 2  # 2: one follower per head
     # a backend without a revision counts as revision 1
     assert ".precomputed-r1." in cache_path(clip, "640x360", "precomputed", tmp_path).name
+
+
+def test_keypoint_cache_names_follow_the_clip_content_not_its_mtime(tmp_path: Path) -> None:
+    """A clip copied into place again (new mtime, same bytes) keeps its cache; one byte
+    changed (same size) misses it."""
+    import os
+
+    from readtheroom.evaluation.realdata_keypoints import cache_path
+
+    clip = tmp_path / "clip.mp4"
+    clip.write_bytes(b"abcdefgh")
+    before = cache_path(clip, "native", "mediapipe", tmp_path)
+    st = clip.stat()
+    os.utime(clip, ns=(st.st_atime_ns + 10**10, st.st_mtime_ns + 10**10))
+    assert cache_path(clip, "native", "mediapipe", tmp_path) == before
+    clip.write_bytes(b"abcdefgX")
+    assert cache_path(clip, "native", "mediapipe", tmp_path) != before

@@ -40,8 +40,8 @@ CLIPS = {
 def _pose_cache() -> Path:
     """Where the real clips' keypoints are kept between runs: outside the checkout, so a
     clean clone (CI) does not pay minutes of pose estimation again. The file names carry
-    the clip's size and mtime and the backend's revision (``cache_path``), so a changed
-    clip or a fixed backend is estimated afresh. READTHEROOM_TEST_CACHE moves it."""
+    the clip's size and content hash and the backend's revision (``cache_path``), so a
+    changed clip or a fixed backend is estimated afresh. READTHEROOM_TEST_CACHE moves it."""
     root = os.environ.get("READTHEROOM_TEST_CACHE")
     base = Path(root) if root else Path.home() / ".cache" / "readtheroom" / "tests"
     folder = base / "stage1_realdata"

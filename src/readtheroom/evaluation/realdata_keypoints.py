@@ -3,7 +3,8 @@
 Pose estimation is the expensive part of a real-footage evaluation (seconds per second
 of 720p video on a laptop core), so each clip's keypoints are computed once per size
 and backend and kept as Parquet in a cache folder. The cache file's name carries the
-clip's name, size, byte length and modification time, so an edited clip is re-run.
+clip's name, size, byte length and the sha256 of its bytes (:func:`content_digest`), so
+an edited clip is re-run while a copied or re-mounted one (a new mtime) is not.
 
 Sizes: ``"native"`` (the file's own frames) or ``"WxH"``: each frame is resized to fit
 inside ``W x H`` with its aspect ratio kept (a 640x480 webcam clip at "640x360" becomes
@@ -13,6 +14,8 @@ head geometry every Stage I feature is made of.
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import logging
 import os
 import re
@@ -78,16 +81,34 @@ class ResizedVideo:
                 yield Frame(index=frame.index, t_s=frame.t_s, rgb=rgb)
 
 
+@functools.cache
+def _sha256(path: Path, size_bytes: int, mtime_ns: int) -> str:
+    # size and mtime only key the memo, so a file rewritten during the process is hashed
+    # again; the cache name itself depends on the bytes alone
+    digest = hashlib.sha256()
+    with path.open("rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def content_digest(video: Path) -> str:
+    """The sha256 of ``video``'s bytes (hashed once per process; the shared clips are a
+    few MB, milliseconds each). Size and mtime alone missed every cache when the clips
+    were copied into place again; the bytes are what the keypoints depend on."""
+    st = video.stat()
+    return _sha256(video.resolve(), st.st_size, st.st_mtime_ns)
+
+
 def cache_path(video: Path, size: str, backend: str, cache_dir: Path) -> Path:
-    """The cache file of ``video`` at ``size``: its name carries the clip's byte length
-    and modification time and the backend's ``revision`` (a fixed backend re-runs)."""
+    """The cache file of ``video`` at ``size``: its name carries the clip's byte length,
+    the start of its content's sha256 and the backend's ``revision`` (a fixed backend
+    re-runs)."""
     from readtheroom.perception.base import POSE_BACKENDS
 
-    st = video.stat()
     rev = getattr(POSE_BACKENDS.factory(backend), "revision", 1)
-    return (
-        cache_dir / f"{video.stem}.{size}.{backend}-r{rev}.{st.st_size}-{int(st.st_mtime)}.parquet"
-    )
+    key = f"{video.stat().st_size}-{content_digest(video)[:16]}"
+    return cache_dir / f"{video.stem}.{size}.{backend}-r{rev}.{key}.parquet"
 
 
 def clip_keypoints(
@@ -164,6 +185,7 @@ __all__ = [
     "cache_path",
     "clip_head_pose",
     "clip_keypoints",
+    "content_digest",
     "fitted_size",
     "head_pose_cache_path",
     "parse_size",
