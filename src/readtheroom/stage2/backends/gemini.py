@@ -14,37 +14,30 @@ order); the base URL from ``base_url`` or GOOGLE_GEMINI_BASE_URL, which the SDK 
 
 from __future__ import annotations
 
-import asyncio
 import logging
 import os
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from readtheroom.errors import BackendError, ConfigError
+from readtheroom.errors import ConfigError
 from readtheroom.options import option
 from readtheroom.stage2 import structured as schema
 from readtheroom.stage2.backends.base import (
     VLM_BACKENDS,
     MalformedReplyError,
     RemoteOptions,
-    RetryPolicy,
-    SchemaRefusedError,
     TransientError,
     VLMReply,
     VLMRequest,
     configuration_error,
-    gather_samples,
-    header_retry_after_s,
     read_api_key,
     split_usage,
-    with_retries,
 )
-from readtheroom.stage2.backends.preflight import SchemaSwitch, tiny_mp4, unreachable
+from readtheroom.stage2.backends.preflight import tiny_mp4, unreachable
+from readtheroom.stage2.backends.remote import RemoteBackend
 
 log = logging.getLogger(__name__)
-_RETRY_STATUS = {408, 429, 500, 502, 503, 504, 529}
 SAMPLE_MODES = ("concurrent", "candidates")
 
 
@@ -58,8 +51,9 @@ class GeminiOptions(RemoteOptions):
 
 
 @VLM_BACKENDS.register("gemini", options=GeminiOptions)
-class GeminiBackend:
+class GeminiBackend(RemoteBackend):
     name = "gemini"
+    retry_statuses = frozenset({408, 429, 500, 502, 503, 504, 529})
 
     def __init__(self, options: GeminiOptions | None = None) -> None:
         from google import genai
@@ -71,20 +65,11 @@ class GeminiBackend:
             raise ConfigError(
                 "gemini: no API key; set GEMINI_API_KEY (or GOOGLE_API_KEY) or pass --api-key-file"
             )
-        self._secret = key
-        self.model = o.model
+        super().__init__(o.model, key, o)
         self.sample_mode = o.sample_mode
         self.thinking_budget = o.thinking_budget
-        self.schema = SchemaSwitch(schema.check_mode(o.structured))
         self.base_url = o.base_url or os.environ.get("GOOGLE_GEMINI_BASE_URL") or "the Gemini API"
-        self.prices = o.prices_per_mtok
-        self.policy = RetryPolicy(
-            attempts=o.retries + 1,
-            initial_delay_s=o.retry_initial_delay_s,
-            max_retry_after_s=o.retry_after_max_s,
-        )
         self._types = types
-        self._limit = asyncio.Semaphore(o.max_concurrency)
         http = types.HttpOptions(timeout=int(o.timeout_s * 1000))
         if o.base_url:
             http.base_url = o.base_url
@@ -93,6 +78,10 @@ class GeminiBackend:
 
     def __repr__(self) -> str:  # never show the key
         return f"GeminiBackend(model={self.model!r}, sample_mode={self.sample_mode!r})"
+
+    @property
+    def batched_samples(self) -> bool:
+        return self.sample_mode == "candidates"
 
     @property
     def options_key(self) -> str:
@@ -131,59 +120,33 @@ class GeminiBackend:
             config.thinking_config = types.ThinkingConfig(thinking_budget=self.thinking_budget)
         return config
 
-    def _scrub(self, err: BaseException, limit: int | None = 300) -> str:
-        """The error's text without the key; ``limit=None`` in full (the quota id of a
-        429 sits deep in its details)."""
-        return str(err).replace(self._secret, "***")[:limit]
-
-    def _what(self, request: VLMRequest) -> str:
-        return f"gemini {self.model} ({request.purpose}, event {request.event_id})"
-
-    async def _once(self, request: VLMRequest, n: int) -> list[VLMReply]:
-        return await self.schema.run(
-            request.purpose in schema.STRUCTURED_PURPOSES,
-            lambda use: self._send(request, n, use),
-            self._what(request),
-        )
-
     async def _send(self, request: VLMRequest, n: int, structured: bool) -> list[VLMReply]:
         from google.genai import errors
 
         what = self._what(request)
 
         async def call() -> Any:
-            async with self._limit:
-                try:
-                    return await self._client.aio.models.generate_content(
-                        model=self.model,
-                        contents=self._contents(request),
-                        config=self._config(request, n, structured),
-                    )
-                except errors.APIError as err:
-                    fatal = configuration_error(
-                        err.code, f"gemini {self.model}", self._scrub(err, None)
-                    )
-                    if fatal is not None:
-                        raise fatal from err
-                    if err.code in _RETRY_STATUS:
-                        raise TransientError(
-                            f"HTTP {err.code}", header_retry_after_s(err.response)
-                        ) from err
-                    if structured and err.code in (400, 422):
-                        raise SchemaRefusedError(self._scrub(err)) from err
-                    raise BackendError(f"{what}: HTTP {err.code}: {self._scrub(err)}") from err
-                except Exception as err:
-                    # httpx / httpx2 transport errors: a timeout, a refused or dropped connection
-                    if any(
-                        n in type(err).__name__
-                        for n in ("Timeout", "Connect", "RemoteProtocol", "ReadError")
-                    ):
-                        raise TransientError(type(err).__name__) from err
-                    raise MalformedReplyError(f"{type(err).__name__}: {self._scrub(err)}") from err
+            try:
+                return await self._client.aio.models.generate_content(
+                    model=self.model,
+                    contents=self._contents(request),
+                    config=self._config(request, n, structured),
+                )
+            except errors.APIError as err:
+                detail = self._scrub(err, None)
+                raise self._status_error(
+                    err.code, err, detail, err.response, what, structured
+                ) from err
+            except Exception as err:
+                # httpx / httpx2 transport errors: a timeout, a refused or dropped connection
+                if any(
+                    n in type(err).__name__
+                    for n in ("Timeout", "Connect", "RemoteProtocol", "ReadError")
+                ):
+                    raise TransientError(type(err).__name__) from err
+                raise MalformedReplyError(f"{type(err).__name__}: {self._scrub(err)}") from err
 
-        t0 = time.perf_counter()
-        response = await with_retries(call, self.policy, what)
-        latency = time.perf_counter() - t0
+        response, latency = await self._timed(call, what)
         usage = response.usage_metadata
         tin = getattr(usage, "prompt_token_count", None)
         tout = getattr(usage, "candidates_token_count", None)
@@ -247,11 +210,3 @@ class GeminiBackend:
             ) from err
         except Exception as err:
             raise unreachable(who, err, self._scrub(err)) from err
-
-    async def generate(self, request: VLMRequest) -> list[VLMReply]:
-        return await gather_samples(
-            lambda n: self._once(request, n),
-            len(request.sample_indices),
-            self.sample_mode == "candidates",
-            f"gemini {self.model}",
-        )

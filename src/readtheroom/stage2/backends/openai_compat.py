@@ -14,10 +14,8 @@ A refused key (401, 403) or an unknown model (404) is a ConfigError that stops t
 
 from __future__ import annotations
 
-import asyncio
 import base64
 import json
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -25,28 +23,23 @@ from typing import Any
 import av
 import cv2
 
-from readtheroom.errors import BackendError, ConfigError
+from readtheroom.errors import ConfigError
 from readtheroom.options import option
 from readtheroom.stage2 import structured as schema
 from readtheroom.stage2.backends.base import (
     VLM_BACKENDS,
     MalformedReplyError,
     RemoteOptions,
-    RetryPolicy,
-    SchemaRefusedError,
     TransientError,
     VLMReply,
     VLMRequest,
     configuration_error,
-    gather_samples,
-    header_retry_after_s,
     read_api_key,
     split_usage,
-    with_retries,
 )
-from readtheroom.stage2.backends.preflight import SchemaSwitch, tiny_jpeg, tiny_mp4, unreachable
+from readtheroom.stage2.backends.preflight import tiny_jpeg, tiny_mp4, unreachable
+from readtheroom.stage2.backends.remote import RemoteBackend
 
-_RETRY_STATUS = {408, 409, 429, 500, 502, 503, 504}
 _NO_KEY = "not-needed"  # vLLM / Ollama accept any key; the SDK insists on one
 
 
@@ -86,29 +79,21 @@ class OpenAIOptions(RemoteOptions):
 
 
 @VLM_BACKENDS.register("openai", options=OpenAIOptions)
-class OpenAIBackend:
+class OpenAIBackend(RemoteBackend):
     name = "openai"
+    retry_statuses = frozenset({408, 409, 429, 500, 502, 503, 504})
 
     def __init__(self, options: OpenAIOptions | None = None) -> None:
         import openai
 
         o = options or OpenAIOptions()
         key = read_api_key(("OPENAI_API_KEY",), o.api_key_file) or _NO_KEY
-        self._secret = key
-        self.model = o.model
+        super().__init__(o.model, key, o)
         self.video_mode = o.video_mode
         self.n_mode = o.n_mode
         self.frames_fps = o.frames_fps
         self.max_frames = o.max_frames
         self.max_tokens = o.max_tokens
-        self.schema = SchemaSwitch(schema.check_mode(o.structured))
-        self.prices = o.prices_per_mtok
-        self.policy = RetryPolicy(
-            attempts=o.retries + 1,
-            initial_delay_s=o.retry_initial_delay_s,
-            max_retry_after_s=o.retry_after_max_s,
-        )
-        self._limit = asyncio.Semaphore(o.max_concurrency)
         self._client = openai.AsyncOpenAI(
             api_key=key, base_url=o.base_url, timeout=o.timeout_s, max_retries=0
         )
@@ -116,6 +101,10 @@ class OpenAIBackend:
 
     def __repr__(self) -> str:  # never show the key
         return f"OpenAIBackend(model={self.model!r}, video_mode={self.video_mode!r})"
+
+    @property
+    def batched_samples(self) -> bool:
+        return self.n_mode == "n"
 
     @property
     def options_key(self) -> str:
@@ -157,25 +146,12 @@ class OpenAIBackend:
         content.append({"type": "text", "text": request.prompt})
         return [{"role": "user", "content": content}]
 
-    def _scrub(self, err: BaseException) -> str:
-        return str(err).replace(self._secret, "***")[:300]
-
     def _detail(self, err: Any) -> str:
         """The whole error, body included, for telling fatal from transient: the SDK's
         message leaves out the body's ``code`` (``insufficient_quota``)."""
         body = getattr(err, "body", None)
         text = f"{err} {json.dumps(body, default=str)}" if body is not None else str(err)
         return text.replace(self._secret, "***")
-
-    def _what(self, request: VLMRequest) -> str:
-        return f"openai {self.model} ({request.purpose}, event {request.event_id})"
-
-    async def _once(self, request: VLMRequest, n: int) -> list[VLMReply]:
-        return await self.schema.run(
-            request.purpose in schema.STRUCTURED_PURPOSES,
-            lambda use: self._send(request, n, use),
-            self._what(request),
-        )
 
     async def _send(self, request: VLMRequest, n: int, structured: bool) -> list[VLMReply]:
         import openai
@@ -190,44 +166,29 @@ class OpenAIBackend:
             extra["response_format"] = schema.openai_response_format()
 
         async def call() -> Any:
-            async with self._limit:
-                try:
-                    reply = await self._client.chat.completions.create(
-                        model=self.model,
-                        messages=self._messages(request),  # type: ignore[arg-type]
-                        temperature=request.temperature,
-                        **extra,
-                    )
-                except openai.APIStatusError as err:
-                    fatal = configuration_error(
-                        err.status_code, f"openai {self.model}", self._detail(err)
-                    )
-                    if fatal is not None:
-                        raise fatal from err
-                    if err.status_code in _RETRY_STATUS:
-                        raise TransientError(
-                            f"HTTP {err.status_code}", header_retry_after_s(err.response)
-                        ) from err
-                    if structured and err.status_code in (400, 422):
-                        raise SchemaRefusedError(self._scrub(err)) from err
-                    raise BackendError(
-                        f"{what}: HTTP {err.status_code}: {self._scrub(err)}"
-                    ) from err
-                except (openai.APITimeoutError, openai.APIConnectionError) as err:
-                    raise TransientError(type(err).__name__) from err
-                except Exception as err:
-                    raise MalformedReplyError(f"{type(err).__name__}: {self._scrub(err)}") from err
-                if not isinstance(getattr(reply, "choices", None), list):
-                    # a 200 that is not JSON (an HTML page) comes back as text
-                    raise MalformedReplyError(
-                        "the reply is not a chat completion; is --base-url an "
-                        "OpenAI-compatible server?"
-                    )
-                return reply
+            try:
+                reply = await self._client.chat.completions.create(
+                    model=self.model,
+                    messages=self._messages(request),  # type: ignore[arg-type]
+                    temperature=request.temperature,
+                    **extra,
+                )
+            except openai.APIStatusError as err:
+                raise self._status_error(
+                    err.status_code, err, self._detail(err), err.response, what, structured
+                ) from err
+            except (openai.APITimeoutError, openai.APIConnectionError) as err:
+                raise TransientError(type(err).__name__) from err
+            except Exception as err:
+                raise MalformedReplyError(f"{type(err).__name__}: {self._scrub(err)}") from err
+            if not isinstance(getattr(reply, "choices", None), list):
+                # a 200 that is not JSON (an HTML page) comes back as text
+                raise MalformedReplyError(
+                    "the reply is not a chat completion; is --base-url an OpenAI-compatible server?"
+                )
+            return reply
 
-        t0 = time.perf_counter()
-        response = await with_retries(call, self.policy, what)
-        latency = time.perf_counter() - t0
+        response, latency = await self._timed(call, what)
         choices = response.choices
         texts = [(c.message.content or "") for c in choices[:n]]
         usage = getattr(response, "usage", None)
@@ -301,11 +262,3 @@ class OpenAIBackend:
             raise ConfigError(f"{who}: pre-flight request failed (HTTP {err.status_code})") from err
         except Exception as err:
             raise unreachable(who, err, self._scrub(err)) from err
-
-    async def generate(self, request: VLMRequest) -> list[VLMReply]:
-        return await gather_samples(
-            lambda n: self._once(request, n),
-            len(request.sample_indices),
-            self.n_mode == "n",
-            f"openai {self.model}",
-        )
