@@ -5,10 +5,15 @@ from __future__ import annotations
 import fcntl
 import os
 import shutil
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pytest
+
+if TYPE_CHECKING:
+    from readtheroom.records import Clip
+    from readtheroom.stage2.testing.loopback import FakeVLMServer
 
 REPO = Path(__file__).resolve().parents[1]
 REALDATA = REPO.parent / "shared" / "realdata"
@@ -63,3 +68,26 @@ def sim_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
         train_detector(out / "kp", grid="tiny", folds=3).detector.save(out / "model.skops")
 
     return built_once(tmp_path_factory, "sim_model", build) / "model.skops"
+
+
+@pytest.fixture(scope="module")
+def clip(tmp_path_factory: pytest.TempPathFactory) -> Clip:
+    """A 2 s clip of one synthetic person facing the camera, boxed: what the tests of
+    the VLM backends send (tests/loopback_vlm.py)."""
+    from readtheroom.stage2 import cut_clip
+    from readtheroom.stage2.testing.tracks import synthetic_event, synthetic_frames, synthetic_track
+
+    event = synthetic_event()
+    track = synthetic_track("facing", n_frames=30, t0_s=1.0, frame0=15)
+    frames = synthetic_frames(30, t0_s=1.0, size=(120, 160))
+    return cut_clip(frames, event, track, tmp_path_factory.mktemp("clip") / "ev1.mp4", fps=15.0)
+
+
+@pytest.fixture
+def server() -> Iterator[FakeVLMServer]:
+    """A FAKE loopback VLM server (real HTTP on 127.0.0.1) answering every request, for
+    one test; faults are queued on it (``fail_next``, ``fail_from``)."""
+    from readtheroom.stage2.testing.loopback import FakeVLMServer
+
+    with FakeVLMServer() as s:
+        yield s

@@ -20,7 +20,6 @@ sleeps much more than a second.
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -28,6 +27,7 @@ from typing import Any
 import av
 import pytest
 
+from loopback_vlm import use_key
 from readtheroom.atomic import read_jsonl
 from readtheroom.cli.main import main
 from readtheroom.formats.keypoints import write_keypoints
@@ -192,16 +192,7 @@ def recording(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 
 @pytest.fixture(autouse=True)
 def _keys(monkeypatch: pytest.MonkeyPatch) -> None:
-    for var in ("GOOGLE_API_KEY", "GOOGLE_GEMINI_BASE_URL", "OPENAI_BASE_URL"):
-        monkeypatch.delenv(var, raising=False)
-    monkeypatch.setenv("GEMINI_API_KEY", KEY)
-    monkeypatch.setenv("OPENAI_API_KEY", KEY)
-
-
-@pytest.fixture
-def server() -> Iterator[FakeVLMServer]:
-    with FakeVLMServer() as s:
-        yield s
+    use_key(monkeypatch, KEY)
 
 
 @dataclass(frozen=True)

@@ -6,12 +6,12 @@ from __future__ import annotations
 import base64
 import json
 import logging
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 
+from loopback_vlm import FAST, sdk_backend, use_key
 from readtheroom.errors import BackendError, ConfigError, StageTwoError
 from readtheroom.options import option_specs
 from readtheroom.records import Action, Clip, Intent, ReasoningStatus
@@ -21,51 +21,21 @@ from readtheroom.stage2 import (
     ResponseCache,
     VLMBackend,
     create_backend,
-    cut_clip,
     result_to_dict,
 )
 from readtheroom.stage2.testing.loopback import FakeVLMServer, Fault
-from readtheroom.stage2.testing.tracks import synthetic_event, synthetic_frames, synthetic_track
+from readtheroom.stage2.testing.tracks import synthetic_event, synthetic_track
 from registry_contract import (
     check_declares_its_name_and_options_once,
     check_options_are_refused_in_one_line,
 )
 
 SECRET = "sk-test-SECRET-4f7c1e"
-FAST = {"retry_initial_delay_s": 0.01}
-
-
-@pytest.fixture(scope="module")
-def clip(tmp_path_factory: pytest.TempPathFactory) -> Clip:
-    event = synthetic_event()
-    track = synthetic_track("facing", n_frames=30, t0_s=1.0, frame0=15)
-    frames = synthetic_frames(30, t0_s=1.0, size=(120, 160))
-    return cut_clip(frames, event, track, tmp_path_factory.mktemp("clip") / "ev1.mp4", fps=15.0)
-
-
-@pytest.fixture
-def server() -> Iterator[FakeVLMServer]:
-    with FakeVLMServer() as s:
-        yield s
 
 
 @pytest.fixture(autouse=True)
 def _keys(monkeypatch: pytest.MonkeyPatch) -> None:
-    for var in (
-        "GOOGLE_API_KEY",
-        "GEMINI_API_KEY",
-        "OPENAI_API_KEY",
-        "GOOGLE_GEMINI_BASE_URL",
-        "OPENAI_BASE_URL",
-    ):
-        monkeypatch.delenv(var, raising=False)
-    monkeypatch.setenv("GEMINI_API_KEY", SECRET)
-    monkeypatch.setenv("OPENAI_API_KEY", SECRET)
-
-
-def make(name: str, server: FakeVLMServer, **kw: Any) -> Any:
-    url = server.url if name == "gemini" else server.openai_base_url
-    return create_backend(name, base_url=url, **{**FAST, **kw})
+    use_key(monkeypatch, SECRET)
 
 
 def b64(data: str) -> bytes:
@@ -97,7 +67,7 @@ BACKENDS = ["gemini", "openai"]
 
 @pytest.mark.parametrize("name", BACKENDS)
 async def test_consistency_round_trip(name: str, server: FakeVLMServer, clip: Clip) -> None:
-    backend = make(name, server)
+    backend = sdk_backend(name, server)
     try:
         result = await Reasoner(backend, strategy="consistency", k=5).reason(clip)
     finally:
@@ -132,8 +102,8 @@ async def test_consistency_round_trip(name: str, server: FakeVLMServer, clip: Cl
 
 
 async def test_gemini_candidate_count_and_openai_n(server: FakeVLMServer, clip: Clip) -> None:
-    g = make("gemini", server, sample_mode="candidates")
-    o = make("openai", server, n_mode="n")
+    g = sdk_backend("gemini", server, sample_mode="candidates")
+    o = sdk_backend("openai", server, n_mode="n")
     try:
         rg = await Reasoner(g, k=5).reason(clip)
         ro = await Reasoner(o, k=5).reason(clip)
@@ -154,7 +124,7 @@ async def test_server_that_ignores_n_is_topped_up(
     name: str, option: dict[str, str], clip: Clip
 ) -> None:
     with FakeVLMServer(max_n=2) as server:
-        backend = make(name, server, **option)
+        backend = sdk_backend(name, server, **option)
         try:
             result = await Reasoner(backend, k=5).reason(clip)
         finally:
@@ -164,7 +134,7 @@ async def test_server_that_ignores_n_is_topped_up(
 
 
 async def test_openai_frames_mode_sends_jpeg_images(server: FakeVLMServer, clip: Clip) -> None:
-    backend = make("openai", server, video_mode="frames", frames_fps=2.0)
+    backend = sdk_backend("openai", server, video_mode="frames", frames_fps=2.0)
     try:
         await Reasoner(backend, strategy="single").reason(clip)
     finally:
@@ -183,7 +153,7 @@ async def test_retries_after_429_503_and_a_dropped_connection(
     name: str, server: FakeVLMServer, clip: Clip
 ) -> None:
     server.fail_next(Fault(status=429), Fault(status=503), Fault(drop=True))
-    backend = make(name, server)
+    backend = sdk_backend(name, server)
     try:
         result = await Reasoner(backend, strategy="single").reason(clip)
     finally:
@@ -197,12 +167,12 @@ async def test_timeout_is_retried_then_gives_up_to_probe(
     name: str, server: FakeVLMServer, clip: Clip
 ) -> None:
     server.fail_next(Fault(delay_s=1.5))
-    backend = make(name, server, timeout_s=0.4)
+    backend = sdk_backend(name, server, timeout_s=0.4)
     try:
         ok = await Reasoner(backend, strategy="single").reason(clip)
         assert ok.action is Action.APPROACH and server.count() == 3
         server.fail_next(*[Fault(delay_s=1.5)] * 2)
-        stubborn = make(name, server, timeout_s=0.4, retries=1)
+        stubborn = sdk_backend(name, server, timeout_s=0.4, retries=1)
         try:
             failed = await Reasoner(stubborn, strategy="single", temperature=0.5).reason(clip)
         finally:
@@ -221,7 +191,7 @@ async def test_malformed_body_one_retry_then_probe(
     name: str, server: FakeVLMServer, clip: Clip
 ) -> None:
     bad = Fault(body=b'{"candidates": [ {not json')
-    backend = make(name, server)
+    backend = sdk_backend(name, server)
     try:
         server.fail_next(bad)
         recovered = await Reasoner(backend, strategy="single").reason(clip)
@@ -241,7 +211,7 @@ async def test_unparseable_action_one_retry_then_probe(
     name: str, server: FakeVLMServer, clip: Clip
 ) -> None:
     garbage = "As an AI model I find this video very interesting!"
-    backend = make(name, server)
+    backend = sdk_backend(name, server)
     try:
         server.fail_next(Fault(), Fault(text=garbage))  # analysis fine, action garbage once
         recovered = await Reasoner(backend, strategy="single").reason(clip)
@@ -260,9 +230,9 @@ async def test_unparseable_analyses_are_retried_then_probe(
     server: FakeVLMServer, clip: Clip
 ) -> None:
     server = server
-    backend = make("gemini", server)
+    backend = sdk_backend("gemini", server)
     with FakeVLMServer(texts={"analysis": ["lorem ipsum dolor"]}) as bad:
-        backend = make("gemini", bad)
+        backend = sdk_backend("gemini", bad)
         try:
             result = await Reasoner(backend, k=3).reason(clip)
         finally:
@@ -274,7 +244,7 @@ async def test_unparseable_analyses_are_retried_then_probe(
 
 async def test_analyses_run_concurrently(clip: Clip) -> None:
     with FakeVLMServer(delay_s=0.5) as server:
-        backend = make("gemini", server)
+        backend = sdk_backend("gemini", server)
         try:
             await Reasoner(backend, k=5).reason(clip)
         finally:
@@ -289,7 +259,7 @@ async def test_cache_second_run_makes_no_call(
     name: str, server: FakeVLMServer, clip: Clip, tmp_path: Path
 ) -> None:
     cache = ResponseCache(tmp_path / "cache.sqlite")
-    backend = make(name, server)
+    backend = sdk_backend(name, server)
     try:
         first = await Reasoner(backend, cache=cache).reason(clip)
         n = server.count()
@@ -306,7 +276,7 @@ async def test_cache_second_run_makes_no_call(
 
 async def test_replay_answers_from_cache(server: FakeVLMServer, clip: Clip, tmp_path: Path) -> None:
     cache = ResponseCache(tmp_path / "cache.sqlite")
-    backend = make("gemini", server)
+    backend = sdk_backend("gemini", server)
     try:
         first = await Reasoner(backend, cache=cache, strategy="critique").reason(clip)
     finally:
@@ -347,8 +317,8 @@ async def test_api_keys_never_leak(
     monkeypatch.delenv("GEMINI_API_KEY")
     cache = ResponseCache(tmp_path / "cache.sqlite")
     server.fail_next(Fault(status=429))
-    gemini = make("gemini", server, api_key_file=key_file)
-    openai = make("openai", server)
+    gemini = sdk_backend("gemini", server, api_key_file=key_file)
+    openai = sdk_backend("openai", server)
     try:
         rows = [
             result_to_dict(await Reasoner(b, cache=cache).reason(clip)) for b in (gemini, openai)

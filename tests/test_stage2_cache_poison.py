@@ -5,17 +5,17 @@ real openai SDK and the FAKE loopback server. Also ``--no-cache`` / ``--refresh-
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 
+from loopback_vlm import use_key
 from readtheroom.engine.config import EngineConfig
 from readtheroom.engine.engine import build_reasoner
 from readtheroom.errors import ConfigError
 from readtheroom.records import Action, Clip
-from readtheroom.stage2 import Reasoner, ResponseCache, create_backend, cut_clip
+from readtheroom.stage2 import Reasoner, ResponseCache, create_backend
 from readtheroom.stage2.testing.loopback import FakeVLMServer, Fault
 from readtheroom.stage2.testing.tracks import synthetic_event, synthetic_frames, synthetic_track
 
@@ -35,24 +35,9 @@ NULL_CONTENT = Fault(
 UNREADABLE = Fault(text="I am sorry, I cannot help with that.")
 
 
-@pytest.fixture(scope="module")
-def clip(tmp_path_factory: pytest.TempPathFactory) -> Clip:
-    event = synthetic_event()
-    track = synthetic_track("facing", n_frames=30, t0_s=1.0, frame0=15)
-    frames = synthetic_frames(30, t0_s=1.0, size=(120, 160))
-    return cut_clip(frames, event, track, tmp_path_factory.mktemp("clip") / "ev1.mp4", fps=15.0)
-
-
 @pytest.fixture(autouse=True)
 def _key(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv("OPENAI_API_KEY", "test-key")
-    monkeypatch.delenv("OPENAI_BASE_URL", raising=False)
-
-
-@pytest.fixture
-def healthy() -> Iterator[FakeVLMServer]:
-    with FakeVLMServer() as s:
-        yield s
+    use_key(monkeypatch, "test-key")
 
 
 async def reason(server: FakeVLMServer, cache: ResponseCache, clip: Clip) -> Any:
@@ -65,7 +50,7 @@ async def reason(server: FakeVLMServer, cache: ResponseCache, clip: Clip) -> Any
 
 @pytest.mark.parametrize("fault", [NO_CHOICES, NULL_CONTENT, UNREADABLE], ids=str)
 async def test_a_broken_server_does_not_poison_the_cache(
-    fault: Fault, healthy: FakeVLMServer, clip: Clip, tmp_path: Path
+    fault: Fault, server: FakeVLMServer, clip: Clip, tmp_path: Path
 ) -> None:
     path = tmp_path / "cache.sqlite"
     with FakeVLMServer() as broken:
@@ -76,27 +61,27 @@ async def test_a_broken_server_does_not_poison_the_cache(
             assert len(cache) == 0  # nothing stored as an answer
             assert cache.failures() == broken.count()  # each bad reply recorded apart
     with ResponseCache(path) as cache:
-        second = await reason(healthy, cache, clip)
-    assert healthy.count("analysis") == 3  # asked again, not answered from the cache
+        second = await reason(server, cache, clip)
+    assert server.count("analysis") == 3  # asked again, not answered from the cache
     assert second.action is Action.APPROACH
     assert not any(c.cached for c in second.calls)
 
 
 async def test_answers_are_still_cached_and_refresh_asks_again(
-    healthy: FakeVLMServer, clip: Clip, tmp_path: Path
+    server: FakeVLMServer, clip: Clip, tmp_path: Path
 ) -> None:
     path = tmp_path / "cache.sqlite"
     with ResponseCache(path) as cache:
-        await reason(healthy, cache, clip)
-    sent = healthy.count()
+        await reason(server, cache, clip)
+    sent = server.count()
     with ResponseCache(path) as cache:
-        again = await reason(healthy, cache, clip)
-    assert healthy.count() == sent  # a healthy run's answers are reused
+        again = await reason(server, cache, clip)
+    assert server.count() == sent  # a healthy run's answers are reused
     assert all(c.cached for c in again.calls)
     with ResponseCache(path, reuse=False) as cache:
-        refreshed = await reason(healthy, cache, clip)
+        refreshed = await reason(server, cache, clip)
         assert len(cache) == sent  # overwritten in place, not added
-    assert healthy.count() == 2 * sent
+    assert server.count() == 2 * sent
     assert not any(c.cached for c in refreshed.calls)
 
 
@@ -134,7 +119,7 @@ class FakeRecording:
 
 
 async def test_reason_retries_a_failed_event_on_resume(
-    healthy: FakeVLMServer, tmp_path: Path
+    server: FakeVLMServer, tmp_path: Path
 ) -> None:
     from readtheroom.stage2.event_file import reason_events
 
@@ -142,10 +127,10 @@ async def test_reason_retries_a_failed_event_on_resume(
     keypoints = synthetic_track("facing", n_frames=120)
     out = tmp_path / "out"
 
-    async def run_against(server: FakeVLMServer) -> Any:
+    async def run_against(target: FakeVLMServer) -> Any:
         with ResponseCache(out / "cache.sqlite") as cache:
             backend = create_backend(
-                "openai", base_url=server.openai_base_url, structured="off", retries=0
+                "openai", base_url=target.openai_base_url, structured="off", retries=0
             )
             reasoner = Reasoner(backend, strategy="single", cache=cache)
             try:
@@ -164,9 +149,9 @@ async def test_reason_retries_a_failed_event_on_resume(
         down.fail_next(*[Fault(status=500)] * 20)
         first = await run_against(down)
     assert first.statuses == {"failed": 1}
-    second = await run_against(healthy)
+    second = await run_against(server)
     assert second.skipped == 0 and second.statuses == {"answered": 1}  # asked again
     rows = [json.loads(line) for line in (out / "calls.jsonl").read_text().splitlines()]
     assert [(r["event"]["event_id"], r["status"]) for r in rows] == [("e1", "answered")]
-    third = await run_against(healthy)
+    third = await run_against(server)
     assert third.skipped == 1 and third.done == 0  # an answered event is done

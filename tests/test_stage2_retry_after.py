@@ -3,45 +3,28 @@ server asks (seconds or an HTTP-date), never longer than ``retry_after_max_s``."
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from email.utils import formatdate
 from typing import Any
 
 import pytest
 
+from loopback_vlm import sdk_backend, use_key
 from readtheroom.records import Action, Clip
-from readtheroom.stage2 import Reasoner, create_backend, cut_clip
+from readtheroom.stage2 import Reasoner
 from readtheroom.stage2.backends.base import RetryPolicy, retry_after_s
 from readtheroom.stage2.testing.loopback import FakeVLMServer, Fault
-from readtheroom.stage2.testing.tracks import synthetic_event, synthetic_frames, synthetic_track
 
 BACKENDS = ("gemini", "openai")
 
 
-@pytest.fixture(scope="module")
-def clip(tmp_path_factory: pytest.TempPathFactory) -> Clip:
-    event = synthetic_event()
-    track = synthetic_track("facing", n_frames=30, t0_s=1.0, frame0=15)
-    frames = synthetic_frames(30, t0_s=1.0, size=(120, 160))
-    return cut_clip(frames, event, track, tmp_path_factory.mktemp("clip") / "ev1.mp4", fps=15.0)
-
-
-@pytest.fixture
-def server(monkeypatch: pytest.MonkeyPatch) -> Iterator[FakeVLMServer]:
-    monkeypatch.setenv("GEMINI_API_KEY", "test-key")
-    monkeypatch.setenv("OPENAI_API_KEY", "test-key")
-    with FakeVLMServer() as s:
-        yield s
-
-
-def make(name: str, server: FakeVLMServer, **kw: Any) -> Any:
-    url = server.url if name == "gemini" else server.openai_base_url
-    # a backoff far shorter than any Retry-After below, so only the header explains a wait
-    return create_backend(name, base_url=url, retry_initial_delay_s=0.01, **kw)
+@pytest.fixture(autouse=True)
+def _keys(monkeypatch: pytest.MonkeyPatch) -> None:
+    use_key(monkeypatch, "test-key")
 
 
 async def gap_after_fault(name: str, server: FakeVLMServer, clip: Clip, **kw: Any) -> float:
-    backend = make(name, server, **kw)
+    # a backoff far shorter than any Retry-After below, so only the header explains a wait
+    backend = sdk_backend(name, server, **kw)
     try:
         result = await Reasoner(backend, strategy="single").reason(clip)
     finally:

@@ -13,12 +13,13 @@ from typing import Any
 import pytest
 from bench.bench_reader import CORPUS, load_corpus
 
+from loopback_vlm import sdk_backend, use_key
 from readtheroom.errors import ConfigError
 from readtheroom.records import Action, Clip, Intent, ReasoningStatus
-from readtheroom.stage2 import Reasoner, create_backend, cut_clip
+from readtheroom.stage2 import Reasoner
 from readtheroom.stage2.structured import render
 from readtheroom.stage2.testing.loopback import FakeVLMServer, Fault
-from readtheroom.stage2.testing.tracks import synthetic_event, synthetic_frames, synthetic_track
+from readtheroom.stage2.testing.tracks import synthetic_event, synthetic_track
 
 BACKENDS = ["gemini", "openai"]
 KEY = "sk-test-structured"
@@ -47,23 +48,7 @@ JSON = [
 
 @pytest.fixture(autouse=True)
 def _keys(monkeypatch: pytest.MonkeyPatch) -> None:
-    for var in ("GOOGLE_API_KEY", "GOOGLE_GEMINI_BASE_URL", "OPENAI_BASE_URL"):
-        monkeypatch.delenv(var, raising=False)
-    monkeypatch.setenv("GEMINI_API_KEY", KEY)
-    monkeypatch.setenv("OPENAI_API_KEY", KEY)
-
-
-@pytest.fixture(scope="module")
-def clip(tmp_path_factory: pytest.TempPathFactory) -> Clip:
-    event = synthetic_event()
-    track = synthetic_track("facing", n_frames=30, t0_s=1.0, frame0=15)
-    frames = synthetic_frames(30, t0_s=1.0, size=(120, 160))
-    return cut_clip(frames, event, track, tmp_path_factory.mktemp("clip") / "ev1.mp4", fps=15.0)
-
-
-def _make(name: str, server: FakeVLMServer, **kw: Any) -> Any:
-    url = server.url if name == "gemini" else server.openai_base_url
-    return create_backend(name, base_url=url, retry_initial_delay_s=0.01, **kw)
+    use_key(monkeypatch, KEY)
 
 
 def _asked_schema(req: Any) -> bool:
@@ -85,7 +70,7 @@ def _expected(text: str) -> Intent:
 @pytest.mark.parametrize("mode", ["on", "off"])
 async def test_every_analysis_intent_is_read_right(name: str, mode: str, clip: Clip) -> None:
     with FakeVLMServer(texts={"analysis": PROSE}, structured_texts={"analysis": JSON}) as server:
-        backend = _make(name, server, structured=mode)
+        backend = sdk_backend(name, server, structured=mode)
         try:
             result = await Reasoner(backend, strategy="critique").reason(clip)
         finally:
@@ -105,7 +90,7 @@ async def test_every_analysis_intent_is_read_right(name: str, mode: str, clip: C
 @pytest.mark.parametrize("name", BACKENDS)
 async def test_auto_probes_once_and_falls_back_to_text(name: str, clip: Clip) -> None:
     with FakeVLMServer(texts={"analysis": PROSE}, structured=False) as server:
-        backend = _make(name, server)  # structured="auto" is the default
+        backend = sdk_backend(name, server)  # structured="auto" is the default
         try:
             await backend.preflight()
             result = await Reasoner(backend, strategy="consistency").reason(clip)
@@ -121,7 +106,7 @@ async def test_auto_probes_once_and_falls_back_to_text(name: str, clip: Clip) ->
 @pytest.mark.parametrize("name", BACKENDS)
 async def test_on_against_a_server_without_schemas_is_a_config_error(name: str, clip: Clip) -> None:
     with FakeVLMServer(structured=False) as server:
-        backend = _make(name, server, structured="on")
+        backend = sdk_backend(name, server, structured="on")
         try:
             with pytest.raises(ConfigError, match="--structured auto or off"):
                 await Reasoner(backend, strategy="single").reason(clip)
@@ -138,14 +123,14 @@ async def test_preflight_names_the_fault(name: str) -> None:
     ]
     for server_kw, backend_kw, message in cases:
         with FakeVLMServer(**server_kw) as server:
-            backend = _make(name, server, **backend_kw)
+            backend = sdk_backend(name, server, **backend_kw)
             try:
                 with pytest.raises(ConfigError, match=message):
                     await backend.preflight()
             finally:
                 await backend.aclose()
     with FakeVLMServer(models=("served-model",)) as server:
-        backend = _make(name, server, model="served-model")
+        backend = sdk_backend(name, server, model="served-model")
         try:
             await backend.preflight()  # all well: no error
         finally:
@@ -155,7 +140,7 @@ async def test_preflight_names_the_fault(name: str) -> None:
 @pytest.mark.parametrize("name", BACKENDS)
 async def test_a_refused_key_mid_run_stops_the_run(name: str, clip: Clip) -> None:
     with FakeVLMServer(api_key="other-key") as server:
-        backend = _make(name, server)
+        backend = sdk_backend(name, server)
         try:
             with pytest.raises(ConfigError, match="credentials"):
                 await Reasoner(backend, strategy="single").reason(clip)
