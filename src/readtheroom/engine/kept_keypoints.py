@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from readtheroom.formats.keypoints import (
+    KEYPOINTS_FILE,
     read_keypoints_metadata,
     table_from_observations,
     write_keypoints,
@@ -24,7 +25,6 @@ from readtheroom.records import FramePeople
 
 log = logging.getLogger(__name__)
 
-KEYPOINTS = "keypoints.parquet"
 #: The fields of a run's fingerprint (``outdir.fingerprint``) that decide its keypoints.
 POSE_FIELDS = ("pose", "pose_options", "pose_width_px", "pose_fps")
 
@@ -41,7 +41,7 @@ def pose_made_by(fingerprint: dict[str, Any]) -> dict[str, Any]:
 
 def reusable_keypoints(folder: Path, made_by: dict[str, Any]) -> Path | None:
     """``folder``'s keypoints file if the same recording and pose settings made it."""
-    path = folder / KEYPOINTS
+    path = folder / KEYPOINTS_FILE
     if not path.is_file():
         return None
     if read_keypoints_metadata(path).get("made_by") != made_by:
@@ -60,7 +60,7 @@ def keep_keypoints(
     height_px: int,
 ) -> Path:
     """Write what pose found in every frame as ``folder/keypoints.parquet``."""
-    path = folder / KEYPOINTS
+    path = folder / KEYPOINTS_FILE
     metadata = {
         "fps": fps,
         "width_px": width_px,

@@ -26,6 +26,7 @@ from datetime import UTC, date, datetime
 from pathlib import Path
 
 from readtheroom.errors import FormatError, RecordingError
+from readtheroom.formats.keypoints import KEYPOINTS_FILE
 from readtheroom.formats.manifest import MANIFEST, Dataset, EpisodeEntry
 
 log = logging.getLogger(__name__)
@@ -242,7 +243,7 @@ def keypoints_path(rel: str) -> str:
 def _sidecars(root: Path, rel: str) -> dict[str, str]:
     files: dict[str, str] = {}
     kp = keypoints_path(rel)
-    nested = (Path(rel).parent / "keypoints.parquet").as_posix()  # the simulator's layout
+    nested = (Path(rel).parent / KEYPOINTS_FILE).as_posix()  # the simulator's layout
     for cand in (kp, nested):
         if (root / cand).is_file():
             files["keypoints"] = cand

@@ -38,6 +38,10 @@ from readtheroom.atomic import atomic_open
 from readtheroom.errors import FormatError
 from readtheroom.records import COCO17, FramePeople, PersonObservation
 
+#: The keypoints file of a folder that holds one recording's outputs, so no recording
+#: stem prefixes its name: what a run keeps in a recording's folder (engine.kept_keypoints,
+#: found again by the review page) and the simulator's file in each episode folder.
+KEYPOINTS_FILE = "keypoints.parquet"
 ID_COLUMNS = ("frame", "t_s", "track_id")
 BBOX_COLUMNS = ("bbox_x1", "bbox_y1", "bbox_x2", "bbox_y2")
 KP_XY_COLUMNS = tuple(c for name in COCO17 for c in (f"{name}_x", f"{name}_y"))

@@ -16,18 +16,15 @@ from typing import Any
 import numpy as np
 
 from readtheroom.errors import FormatError
-from readtheroom.formats.keypoints import read_keypoints, read_keypoints_metadata
+from readtheroom.formats.keypoints import KEYPOINTS_FILE, read_keypoints, read_keypoints_metadata
 
 log = logging.getLogger(__name__)
-
-#: the file name a run keeps its keypoints under (``engine.kept_keypoints.KEYPOINTS``)
-KEPT_KEYPOINTS = "keypoints.parquet"
 
 
 def kept_keypoints(run_root: Path) -> dict[Path, Path]:
     """The recordings a run's pose went over (resolved paths) -> the keypoints it kept."""
     found: dict[Path, Path] = {}
-    for path in sorted(run_root.rglob(KEPT_KEYPOINTS)):
+    for path in sorted(run_root.rglob(KEYPOINTS_FILE)):
         made_by = read_keypoints_metadata(path).get("made_by")
         recording = made_by.get("recording") if isinstance(made_by, dict) else None
         source = recording.get("path") if isinstance(recording, dict) else None
