@@ -26,7 +26,8 @@ from readtheroom.sim.scenario import FPS, PersonPlan
 from readtheroom.sim.timeline import CAMERA_HEIGHT_M, PersonEvents, Timeline
 
 DEG = math.pi / 180.0
-MAX_HEAD_REL = 85 * DEG
+MAX_HEAD_REL = 85 * DEG  # the neck's yaw range; beyond it the trunk turns with the head
+MIN_FIXATION_S = 0.2  # a glance rests on the robot at least this long before going back
 Target = Callable[[], np.ndarray]  # -> (T,) world yaw
 
 
@@ -172,10 +173,16 @@ def build_motion(
         speed = float(np.exp(rng.uniform(*prof.gaze_speed_log_dps)))
         gaze = _Segment(tg, to_robot, pitch_robot, speed, 1.0)
         segs.append(gaze)
+        _compose(segs, t)  # sets gaze.dur_s: later moves do not change where it starts
+        arrived = tg + gaze.dur_s
         hold = float(rng.uniform(0.3, 1.2))  # the paper's glance: 0.7 s between the two peaks
+        # A glance fixes the robot before the head goes back: the return never starts
+        # before the turn has arrived (a return at tg + hold alone cut 1 s turns short,
+        # ending them 20-50 deg from the camera).
+        back_earliest = max(tg + hold, arrived + MIN_FIXATION_S)
         tc = ev.t_cue_s if np.isfinite(cue_t) else t[-1] + 1
         if plan.intent == "donot":
-            back = min(tg + hold, tc - 0.1)
+            back = min(back_earliest, tc - 0.1)
             if back > tg + 0.3:
                 segs.append(_Segment(back, home.yaw, base_pitch, float(rng.uniform(70, 200))))
             if np.isfinite(cue_t) and plan.cue == "look-away":
@@ -183,12 +190,13 @@ def build_motion(
                 segs.append(_Segment(tc, away, -0.05, float(rng.uniform(80, 200))))
             elif np.isfinite(cue_t):
                 segs.append(_Segment(tc, home.yaw, base_pitch - 0.08, 90.0))
-        elif rng.random() < 0.3 and tc - tg > 1.6:
+        elif rng.random() < 0.3 and tc - back_earliest > 1.0:
             # a first glance, back to the activity, then the sustained look
-            back = tg + min(hold, tc - tg - 1.0)
+            back = back_earliest
             segs.append(_Segment(back, home.yaw, base_pitch, float(rng.uniform(80, 200))))
             segs.append(_Segment(max(back + 0.5, tc - 0.8), to_robot, pitch_robot, 150.0))
     yaw, pitch = _compose(segs, t)
+    body = _trunk_following(yaw, body)
     t_turn = gaze.t0_s + 0.5 * gaze.dur_s if gaze is not None else math.nan
     # some people fidget more than others (the real clips: 1-2.5x from person to person)
     busy = np.where(np.abs(_wrap(yaw - to_robot)) < 0.25, 0.4, 1.0) * _fidget(rng)
@@ -236,6 +244,20 @@ def _with_hard_negatives(
     if not pre:
         return segs
     return [s for s in segs if s.t0_s < pre[0].t0_s - 0.3] + [seg(m) for m in pre]
+
+
+def _trunk_following(head_yaw: np.ndarray, body: np.ndarray) -> np.ndarray:
+    """The torso turned by as much as a head move goes beyond the neck's range.
+
+    Someone who glances at a robot behind their shoulder (a walker passing it, a seated
+    companion facing away) turns the trunk too; a neck that stopped at its limit left
+    those gaze shifts 20-95 deg short of the camera. Both arrays are continuous in time
+    (not wrapped), so the head's path relative to the torso is too: taken from the
+    first frame's branch, its part beyond +-MAX_HEAD_REL is the trunk's turn.
+    """
+    rel = head_yaw - body
+    rel = rel - 2 * np.pi * np.round(rel[0] / (2 * np.pi))
+    return np.asarray(body + rel - np.clip(rel, -MAX_HEAD_REL, MAX_HEAD_REL))
 
 
 def _fidget(rng: np.random.Generator) -> float:
