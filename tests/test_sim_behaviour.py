@@ -6,11 +6,12 @@ import math
 
 import numpy as np
 import pytest
+from tests.sim_glances import REAL_TURN_ENDS_DEG, glance_ends_deg
 
 from readtheroom.errors import ConfigError
 from readtheroom.records import KP
 from readtheroom.sim import SimConfig, plan_dataset, simulate_episode
-from readtheroom.sim.behaviour import minimum_jerk
+from readtheroom.sim.behaviour import MAX_HEAD_REL, minimum_jerk, trunk_following
 from readtheroom.sim.body import FX_PX
 
 
@@ -60,6 +61,28 @@ def test_gaze_shifts_are_fast_turns_toward_the_robot(episodes: list) -> None:  #
     assert len(peaks_a) > 15
     assert np.median(peaks_a) > 40  # small turns (pitch-dominated) have low yaw rates
     assert peaks_a.max() < 320
+
+
+def test_glances_at_the_robot_end_facing_its_camera(episodes: list) -> None:  # type: ignore[type-arg]
+    """A gaze shift toward the robot ends as frontal as the real turns toward the camera
+    (bench/pose_noise_real.json), also for people with the robot behind their shoulder:
+    a neck stopped at its limit, or a return started before the turn arrived, left a
+    quarter of them 30-70 deg away (session 5: p75 23.8 deg, p90 48.2 deg)."""
+    ends, behind = glance_ends_deg(episodes)
+    assert len(ends) > 30 and behind >= 5
+    assert max(ends) <= max(REAL_TURN_ENDS_DEG), sorted(ends)[-5:]
+    assert np.median(ends) <= np.median(REAL_TURN_ENDS_DEG)
+
+
+def test_the_trunk_turns_when_the_head_runs_out_of_neck() -> None:
+    body = np.zeros(40)
+    head = np.radians(np.linspace(0.0, 200.0, 40))  # a path past the back, unwrapped
+    trunk = trunk_following(head, body)
+    assert np.allclose(trunk[head <= MAX_HEAD_REL], 0.0)
+    assert np.allclose(head - trunk, np.minimum(head, MAX_HEAD_REL))
+    assert np.abs(np.diff(trunk)).max() < np.radians(6)  # no jump at 180 deg
+    # the head's yaw on another branch (2 pi away, the same directions): the same turn
+    assert np.allclose(trunk_following(head + 2 * np.pi, body), trunk)
 
 
 def test_hard_negative_head_turns_exist(episodes: list) -> None:  # type: ignore[type-arg]

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import pytest
 from bench.bench_pose_noise import HEAD, measure_episodes
+from tests.sim_glances import REAL_TURN_ENDS_DEG, glance_ends_deg
 
 from readtheroom.errors import ConfigError
 from readtheroom.records import KP
@@ -123,6 +124,15 @@ def _preamble_at(sim: Any, person_id: int, t_s: float) -> set[str]:
     a = sim.annotations
     rows = a[(a["person_id"] == person_id) & (a["t_start_s"] <= t_s) & (a["t_end_s"] > t_s)]
     return set(rows["preamble"])
+
+
+def test_hard_glances_end_facing_the_camera(hard: list[Any]) -> None:
+    """As frontal at their end as the real turns toward the camera (the paper profile:
+    tests/test_sim_behaviour.py), slow turns included."""
+    ends, behind = glance_ends_deg(hard)
+    assert len(ends) > 20 and behind >= 3
+    assert max(ends) <= max(REAL_TURN_ENDS_DEG), sorted(ends)[-5:]
+    assert np.median(ends) <= np.median(REAL_TURN_ENDS_DEG)
 
 
 def test_turn_away_is_negative_turn_toward_is_positive(hard: list[Any]) -> None:

@@ -196,7 +196,7 @@ def build_motion(
             segs.append(_Segment(back, home.yaw, base_pitch, float(rng.uniform(80, 200))))
             segs.append(_Segment(max(back + 0.5, tc - 0.8), to_robot, pitch_robot, 150.0))
     yaw, pitch = _compose(segs, t)
-    body = _trunk_following(yaw, body)
+    body = trunk_following(yaw, body)
     t_turn = gaze.t0_s + 0.5 * gaze.dur_s if gaze is not None else math.nan
     # some people fidget more than others (the real clips: 1-2.5x from person to person)
     busy = np.where(np.abs(_wrap(yaw - to_robot)) < 0.25, 0.4, 1.0) * _fidget(rng)
@@ -246,7 +246,7 @@ def _with_hard_negatives(
     return [s for s in segs if s.t0_s < pre[0].t0_s - 0.3] + [seg(m) for m in pre]
 
 
-def _trunk_following(head_yaw: np.ndarray, body: np.ndarray) -> np.ndarray:
+def trunk_following(head_yaw: np.ndarray, body: np.ndarray) -> np.ndarray:
     """The torso turned by as much as a head move goes beyond the neck's range.
 
     Someone who glances at a robot behind their shoulder (a walker passing it, a seated
