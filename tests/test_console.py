@@ -38,7 +38,7 @@ def test_a_toml_config_sets_flags_and_the_command_line_wins(tmp_path: Path) -> N
         'no-progress = true\nstrategy = "critique"\n'
     )
     args = _parse(["run", "rec.mp4", "--config", str(cfg), "--k", "4"])
-    # --detector and --out are required: the file meets that
+    # --out is required: the file meets that
     assert args.detector == Path("geometric") and args.out == Path("from-file")
     assert args.k == 4  # the flag overrides the file
     assert args.vlm_model == "m1" and args.no_progress is True and args.strategy == "critique"

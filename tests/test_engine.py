@@ -196,6 +196,17 @@ def test_cli_run_writes_the_run_directory(sim_bags, sim_model, tmp_path, capsys)
     assert "api_key" not in (out / "calls.jsonl").read_text().lower()
 
 
+def test_cli_run_without_a_detector_uses_the_geometric_one(sim_bags, tmp_path, capsys):
+    """The default of `run` (docs/stage1.md, "Default"): training-free, no model file."""
+    ds, episodes = _episodes(sim_bags)
+    ep = episodes[0]
+    out = tmp_path / "run"
+    argv = ["run", str(ds.path(ep, "bag")), "--keypoints", str(ds.path(ep, "keypoints"))]
+    assert main([*argv, "--out", str(out), "--no-progress"]) == 0
+    assert capsys.readouterr().out.startswith("detector: geometric (training-free)")
+    assert json.loads((out / "summary.json").read_text())["frames"] > 0
+
+
 def test_cli_run_bad_path_is_one_line(tmp_path, sim_model, capsys):
     code = main(
         [

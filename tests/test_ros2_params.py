@@ -196,7 +196,7 @@ def test_ros_args_are_split_off_before_argparse() -> None:
         ["ros2", "run", "--vlm", "heuristic", "--eta", "0.2", "--ros-args", "-p", "k:=3",
          "--params-file", "p.yaml", "-r", "/a:=/b"]
     )  # fmt: skip
-    assert args.detector is None  # a params file may name it
+    assert str(args.detector) == "geometric"  # the default; a params file may name another
     assert _ros_args(args) == [
         "--ros-args",
         "-p",
@@ -207,4 +207,5 @@ def test_ros_args_are_split_off_before_argparse() -> None:
         "/a:=/b",
     ]
     defaults = parameter_defaults(args)
+    assert defaults["detector"] == "geometric"
     assert defaults["eta"] == 0.2 and defaults["vlm"] == "heuristic" and "pose" not in defaults

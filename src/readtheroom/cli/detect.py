@@ -24,9 +24,11 @@ def register(sub: Any) -> None:
         description="Without --keypoints, runs perception (the --pose backend) first.",
     )
     parser.add_argument("recording", help="bag or video")
+    from readtheroom.stage1.detectors import DEFAULT_DETECTOR
+
     add_detector_argument(
         parser,
-        default="geometric",
+        default=DEFAULT_DETECTOR,
         help="detector: a file from `readtheroom train`, or a registered name (default "
         "%(default)s: training-free, the better one on real footage; docs/stage1.md)",
     )

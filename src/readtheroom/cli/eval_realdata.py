@@ -44,10 +44,10 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from readtheroom.evaluation.realdata import evaluate_realdata, read_labels, write_realdata
-    from readtheroom.stage1 import GateConfig, load_detector
+    from readtheroom.stage1 import DEFAULT_DETECTOR, GateConfig, load_detector
 
     detectors = {}
-    for spec in args.detector or ["geometric"]:
+    for spec in args.detector or [DEFAULT_DETECTOR]:
         name, _, target = spec.rpartition("=") if "=" in spec else ("", "", spec)
         det = load_detector(target)
         detectors[name or Path(target).stem] = det

@@ -34,7 +34,7 @@ def register(sub: Any) -> None:
         "`--ros-args -p name:=value`, `--params-file FILE` and `-r from:=to` remaps "
         "go last and win over the flags.",
     )
-    add_engine_arguments(run, detector_required=False)  # a params file may name it
+    add_engine_arguments(run)  # a params file or -p detector:= overrides --detector
     run.add_argument(
         "--rgb-topic",
         default=DEFAULT_RGB_TOPIC,

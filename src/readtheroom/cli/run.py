@@ -82,11 +82,17 @@ def add_pose_fps_argument(parser: argparse.ArgumentParser | Any) -> None:
     )
 
 
-def add_engine_arguments(
-    parser: argparse.ArgumentParser, *, detector_required: bool = True
-) -> None:
+def add_engine_arguments(parser: argparse.ArgumentParser) -> None:
     """Options shared by ``run`` and ``ros2 run``."""
-    add_detector_argument(parser, required=detector_required)
+    from readtheroom.stage1.detectors import DEFAULT_DETECTOR
+
+    add_detector_argument(
+        parser,
+        default=DEFAULT_DETECTOR,
+        help="gaze-shift detector: a registered name (default %(default)s: training-free, "
+        "the better one on real footage; docs/stage1.md) or a file from `readtheroom "
+        "train` (.skops)",
+    )
     pose = parser.add_mutually_exclusive_group()
     add_pose_argument(pose, default=None)
     pose.add_argument("--keypoints", type=Path, default=None, help="precomputed keypoints Parquet")

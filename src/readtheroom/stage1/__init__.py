@@ -7,6 +7,7 @@ Public API::
     TriggerConfig, PreambleTrigger         # thresholds; streaming trigger (update/reset/scores)
     GateConfig, PreambleGate               # their names before (deprecated aliases)
     DETECTORS, load_detector               # detectors by name (geometric) or file
+    DEFAULT_DETECTOR                       # the one run, ros2 run and detect use unnamed
     detect_events, score_frames            # batch: same events as streaming
     build_training_set, train_detector     # windows from annotations; grid search
     distance_only_events, every_2s_calls   # the paper's baselines
@@ -16,7 +17,7 @@ from readtheroom.stage1.baselines import distance_only_events, every_2s_calls
 from readtheroom.stage1.config import GateConfig, TriggerConfig
 from readtheroom.stage1.dataset import TrainingSet, build_training_set
 from readtheroom.stage1.detector import GazeShiftDetector
-from readtheroom.stage1.detectors import DETECTORS, Detector, load_detector
+from readtheroom.stage1.detectors import DEFAULT_DETECTOR, DETECTORS, Detector, load_detector
 from readtheroom.stage1.features import (
     FEATURE_NAMES,
     FEATURE_VERSION,
@@ -30,6 +31,7 @@ from readtheroom.stage1.gate import PreambleGate, PreambleTrigger, detect_events
 from readtheroom.stage1.training import TrainResult, train_detector
 
 __all__ = [
+    "DEFAULT_DETECTOR",
     "DETECTORS",
     "FEATURE_NAMES",
     "FEATURE_VERSION",

@@ -28,6 +28,11 @@ class Detector(Protocol):
 
 DETECTORS: Registry[Any] = Registry("Stage I detector")
 
+#: The detector of ``run``, ``ros2 run``, ``detect`` and ``eval realdata`` when none is
+#: named: training-free, it meets the paper's Stage I targets on the simulator and is
+#: the better one on real footage (docs/stage1.md, "Default").
+DEFAULT_DETECTOR = "geometric"
+
 
 def load_detector(spec: str) -> Detector:
     """A registered detector by name, else a detector file."""
@@ -43,4 +48,4 @@ def load_detector(spec: str) -> Detector:
 # no scikit-learn); trained ones are files.
 from readtheroom.stage1 import geometric as _geometric  # noqa: E402, F401
 
-__all__ = ["DETECTORS", "Detector", "load_detector"]
+__all__ = ["DEFAULT_DETECTOR", "DETECTORS", "Detector", "load_detector"]

@@ -43,8 +43,8 @@ def node_command(
 
 
 def generate_launch_description() -> Any:
-    """Arguments ``params_file`` (default: the sample, every parameter at its default;
-    give ``detector`` in yours) and ``lifecycle`` (``true``: a managed node)."""
+    """Arguments ``params_file`` (default: the sample, every parameter at its default,
+    the ``geometric`` detector) and ``lifecycle`` (``true``: a managed node)."""
     try:
         from launch import LaunchDescription
     except ImportError as err:

@@ -22,7 +22,7 @@
     poll_hz: 10.0  # how often ready answers are collected
     diagnostics_hz: 1.0  # /diagnostics rate; 0 for none
     out: ""  # folder for clips/ and decisions.jsonl; '' for none
-    # detector: model.skops  # gaze-shift detector: a .skops file or a registered name (required)
+    detector: "geometric"  # gaze-shift detector: a registered name or a .skops file
     pose: "mediapipe"  # pose backend
     keypoints: ""  # precomputed keypoints Parquet (replaces pose); '' for none
     pose_width: 640  # width pose runs at, px, aspect kept (0: the frame's own size)

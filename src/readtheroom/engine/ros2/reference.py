@@ -62,7 +62,7 @@ def _yaml_value(value: Any) -> str:
 
 def sample_yaml(specs: Sequence[ParamSpec] | None = None) -> str:
     """A params file with every parameter that has a default, at its default, nested by
-    the dots in the names. ``detector`` is commented out: it has no default to give."""
+    the dots in the names."""
     lines = [
         "# readtheroom's ROS parameters at their defaults (generated from the declarations:",
         "# python -m readtheroom.engine.ros2.reference yaml). Keep the lines you change:",
@@ -85,10 +85,7 @@ def sample_yaml(specs: Sequence[ParamSpec] | None = None) -> str:
             opened.append(part)
         indent = "    " + "  " * len(path)
         comment = f"  # {s.description}"
-        if s.name == "detector":
-            lines.append(f"{indent}# {leaf}: model.skops{comment} (required)")
-        else:
-            lines.append(f"{indent}{leaf}: {_yaml_value(s.default)}{comment}")
+        lines.append(f"{indent}{leaf}: {_yaml_value(s.default)}{comment}")
     return "\n".join(lines) + "\n"
 
 

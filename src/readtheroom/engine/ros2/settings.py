@@ -283,13 +283,17 @@ def engine_param_specs() -> tuple[ParamSpec, ...]:
     from readtheroom.decisions import GATES, POLICIES
     from readtheroom.engine.config import CACHE_MODES
     from readtheroom.perception import DEFAULT_BACKEND, POSE_BACKENDS
-    from readtheroom.stage1 import TriggerConfig
+    from readtheroom.stage1 import DEFAULT_DETECTOR, TriggerConfig
     from readtheroom.stage2 import STRATEGIES, VLM_BACKENDS
 
     base = EngineConfig(model_path=Path())
     specs = [
         _spec("out", "", "folder for clips/ and decisions.jsonl; '' for none"),
-        _spec("detector", "", "gaze-shift detector: a .skops file or a registered name"),
+        _spec(
+            "detector",
+            DEFAULT_DETECTOR,
+            "gaze-shift detector: a registered name or a .skops file",
+        ),
         _spec("pose", DEFAULT_BACKEND, "pose backend", choices=_registry_names(POSE_BACKENDS)),
         _spec("keypoints", "", "precomputed keypoints Parquet (replaces pose); '' for none"),
         _spec(
