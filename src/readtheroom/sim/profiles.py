@@ -16,50 +16,36 @@ from readtheroom.errors import ConfigError
 
 @dataclass(frozen=True, slots=True)
 class Profile:
+    """A simulator profile; the defaults are the ``paper`` calibration, so a profile
+    names only how it differs from it."""
+
     name: str
     # --- the pose estimator (sim/noise.py); jitter in fractions of the apparent head
     # width (body: of the shoulder width)
-    face_jitter: float
-    ear_jitter: float
-    body_jitter: float
-    hip_jitter_gain: float  # the hips' jitter over the rest of the body's
-    occluded_ear_gain: float  # extra ear jitter, times the ear's self-occlusion (0-1)
+    face_jitter: float = 0.0025
+    ear_jitter: float = 0.0035
+    body_jitter: float = 0.003
+    hip_jitter_gain: float = 1.0  # the hips' jitter over the rest of the body's
+    occluded_ear_gain: float = 1.5  # extra ear jitter, times the ear's self-occlusion (0-1)
     # True: confidence falls as a keypoint turns away and hidden ears drop out (the
     # paper's ViTPose); False: every keypoint reported with about 0.999 (mediapipe)
-    confidence_tracks_occlusion: bool
-    head_dropout: float  # per-frame start of a head keypoint dropout
-    jump_scale: float  # times the paper's rate of spurious keypoint jumps
-    mirror_per_s: float  # whole-skeleton left/right swaps per second of back view
-    birth_offset: float  # head jump at a track's start, fraction of the shoulder width
-    lost_per_s: float  # the person lost for 0.2-0.8 s (occluded by a passer-by)
-    hidden_hips: float  # share of seated people whose hips are behind a table
+    confidence_tracks_occlusion: bool = True
+    head_dropout: float = 0.003  # per-frame start of a head keypoint dropout
+    jump_scale: float = 1.0  # times the paper's rate of spurious keypoint jumps
+    mirror_per_s: float = 0.0  # whole-skeleton left/right swaps per second of back view
+    birth_offset: float = 0.0  # head jump at a track's start, fraction of the shoulder width
+    lost_per_s: float = 0.0  # the person lost for 0.2-0.8 s (occluded by a passer-by)
+    hidden_hips: float = 0.0  # share of seated people whose hips are behind a table
     # --- behaviour (sim/behaviour.py)
     # how far the torso faces from the robot, times the paper's 20-97 deg beyond 20 deg
     # (the head turn of a gaze shift is about that far)
-    facing_scale: float
-    # gaze-shift peak speed, log-uniform between exp() of these (deg/s)
-    gaze_speed_log_dps: tuple[float, float]
-    hard_negatives: bool  # sim/hard_negatives.py
+    facing_scale: float = 1.0
+    # gaze-shift peak speed, log-uniform between exp() of these (deg/s): 60-220 deg/s
+    gaze_speed_log_dps: tuple[float, float] = (4.09, 5.39)
+    hard_negatives: bool = False  # sim/hard_negatives.py
 
 
-PAPER = Profile(
-    name="paper",
-    face_jitter=0.0025,
-    ear_jitter=0.0035,
-    body_jitter=0.003,
-    hip_jitter_gain=1.0,
-    occluded_ear_gain=1.5,
-    confidence_tracks_occlusion=True,
-    head_dropout=0.003,
-    jump_scale=1.0,
-    mirror_per_s=0.0,
-    birth_offset=0.0,
-    lost_per_s=0.0,
-    hidden_hips=0.0,
-    facing_scale=1.0,
-    gaze_speed_log_dps=(4.09, 5.39),  # 60-220 deg/s
-    hard_negatives=False,
-)
+PAPER = Profile(name="paper")
 
 # Measured on the nine real clips (mediapipe 0.10.14; bench/pose_noise_real.json):
 # - still frontal heads move 0.0037-0.0049 torso lengths per 15 fps step (median), ears
