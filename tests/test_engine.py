@@ -145,6 +145,29 @@ def test_ring_stays_bounded():
     assert [f.index for f in window] == list(range(984, 999))  # [start, end)
 
 
+def test_the_ring_keeps_frames_as_i420_at_half_the_bytes():
+    from readtheroom.engine.ring import PackedFrame, pack, unpack
+
+    rng = np.random.default_rng(0)
+    # smooth colour (what a camera sees), so 4:2:0 loses next to nothing
+    y, x = np.mgrid[0:540, 0:960]
+    rgb = np.stack([x * 255 // 959, y * 255 // 539, (x + y) * 255 // 1498], axis=-1)
+    rgb = (rgb + rng.integers(-3, 4, rgb.shape)).clip(0, 255).astype(np.uint8)
+    depth = np.ones((540, 960), np.float32)
+    packed = pack(Frame(index=7, t_s=0.5, rgb=rgb, depth_m=depth))
+    assert isinstance(packed, PackedFrame) and packed.depth_m is None
+    assert packed.i420.nbytes * 2 == rgb.nbytes
+    assert (packed.width_px, packed.height_px, packed.index, packed.t_s) == (960, 540, 7, 0.5)
+    back = unpack(packed)
+    assert back.rgb.shape == rgb.shape and back.rgb.dtype == np.uint8
+    err = np.abs(back.rgb.astype(int) - rgb.astype(int))
+    assert err.mean() < 2.5 and np.percentile(err, 99) <= 8, (err.mean(), np.percentile(err, 99))
+    # I420 needs even sides: an odd-sized frame stays RGB (without its depth)
+    odd = pack(Frame(index=0, t_s=0.0, rgb=rgb[:539], depth_m=depth[:539]))
+    assert not isinstance(odd, PackedFrame) and odd.depth_m is None
+    assert unpack(odd).rgb is odd.rgb
+
+
 def test_batch_reports_a_bad_recording_and_goes_on(sim_bags, sim_model, tmp_path):
     ds, episodes = _episodes(sim_bags)
     ep = episodes[0]

@@ -29,7 +29,7 @@ import pandas as pd
 from readtheroom.decisions.layer import DecisionLayer, clip_complete, load_decision_model
 from readtheroom.engine.config import EngineConfig
 from readtheroom.engine.live_clip import LiveClip
-from readtheroom.engine.ring import FrameRing
+from readtheroom.engine.ring import FrameRing, pack
 from readtheroom.engine.worker import BackgroundLoop
 from readtheroom.errors import ConfigError
 from readtheroom.formats.keypoints import table_from_observations
@@ -155,7 +155,7 @@ class Engine:
     # -- the frame loop -------------------------------------------------------------
     def process_frame(self, frame: Frame, people: FramePeople | None = None) -> list[Decision]:
         t0 = time.perf_counter()
-        kept = self._clip_frame(frame)
+        kept = pack(self._clip_frame(frame))  # clips get the ring's pixels, whichever way
         self.ring.push(kept)
         if people is None:
             people = self.pose.process(frame)
@@ -262,8 +262,8 @@ class Engine:
 
     def _clip_frame(self, frame: Frame) -> Frame:
         """The frame as the ring keeps it: at the clips' size (at most CLIP_MAX_SIDE_PX
-        on its long side) and without depth, which no clip shows. A 1280x720 stream's
-        ring then holds 56% of the bytes, with nothing the clips lose."""
+        on its long side) and without depth, which no clip shows; the ring packs it as
+        I420 (``ring.pack``). A 1280x720 stream's ring then holds 28% of the bytes."""
         h, w = frame.rgb.shape[:2]
         scale = min(1.0, CLIP_MAX_SIDE_PX / max(h, w))
         if scale == 1.0:

@@ -13,8 +13,9 @@ import queue
 import threading
 from pathlib import Path
 
+from readtheroom.engine.ring import RingFrame, unpack
 from readtheroom.formats.keypoints import row_of
-from readtheroom.records import Clip, Frame, FramePeople, PersonObservation, PreambleEvent
+from readtheroom.records import Clip, FramePeople, PersonObservation, PreambleEvent
 from readtheroom.stage2.clips import ClipEncoder
 from readtheroom.stage2.context import in_clip
 
@@ -43,7 +44,9 @@ class LiveClip:
         self.threshold = threshold
         self.blur_bystanders = blur_bystanders
         self.future: concurrent.futures.Future[Clip] = concurrent.futures.Future()
-        self._queue: queue.SimpleQueue[tuple[Frame, FramePeople, bool] | None] = queue.SimpleQueue()
+        self._queue: queue.SimpleQueue[tuple[RingFrame, FramePeople, bool] | None] = (
+            queue.SimpleQueue()
+        )
         self._encoder = ClipEncoder(
             out_path, event, fps=fps, blur_bystanders=blur_bystanders, preset=preset
         )
@@ -52,7 +55,7 @@ class LiveClip:
         )
         self._thread.start()
 
-    def feed(self, frame: Frame, people: FramePeople, p_gaze: float) -> None:
+    def feed(self, frame: RingFrame, people: FramePeople, p_gaze: float) -> None:
         """Hand over one frame if it lies in the clip (cheap: the work is on the thread)."""
         if in_clip(frame.t_s, self.start_s, self.end_s, self.fps):
             self._queue.put((frame, people, p_gaze >= self.threshold))
@@ -72,7 +75,7 @@ class LiveClip:
                     else []
                 )
                 row = None if focal is None else self._row(focal)
-                self._encoder.add(frame, row, others, flagged)
+                self._encoder.add(unpack(frame), row, others, flagged)  # on this thread
             self.future.set_result(self._encoder.close())
         except BaseException as err:  # handed to whoever awaits the clip
             self._encoder.abort()
