@@ -4,6 +4,7 @@ labels, the person -> track mapping, hits and false alarms, the CLI's bad-input 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -152,3 +153,51 @@ def test_keypoint_cache_names_carry_the_backend_revision(tmp_path: Path) -> None
     assert MediaPipeBackend.revision >= 2  # 2: one follower per head
     # a backend without a revision counts as revision 1
     assert ".precomputed-r1." in cache_path(clip, "640x360", "precomputed", tmp_path).name
+
+
+def _small_video(path: Path, size: tuple[int, int] = (128, 72), frames: int = 3) -> Path:
+    import av
+
+    with av.open(str(path), "w") as out:
+        stream = out.add_stream("libx264", rate=10)
+        stream.width, stream.height, stream.pix_fmt = size[0], size[1], "yuv420p"
+        for i in range(frames):
+            img = np.full((size[1], size[0], 3), 40 * i, np.uint8)
+            out.mux(stream.encode(av.VideoFrame.from_ndarray(img, format="rgb24")))
+        out.mux(stream.encode())
+    return path
+
+
+def test_pose_width_reaches_pose_and_names_the_cache_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """`eval realdata --pose-width` runs pose as `run` does; a width the frames do not
+    exceed is their own size (and its cache file)."""
+    import readtheroom.perception
+    from readtheroom.evaluation.realdata_keypoints import clip_keypoints
+    from readtheroom.formats.keypoints import empty_table
+
+    seen: list[tuple[int, int | None]] = []
+
+    def spy(source: Any, backend: str, *, width_px: int | None = None) -> pd.DataFrame:
+        seen.append((source.width_px, width_px))
+        return empty_table()
+
+    monkeypatch.setattr(readtheroom.perception, "extract_keypoints", spy)
+    video = _small_video(tmp_path / "clip.mp4")
+    cache = tmp_path / "cache"
+    clip_keypoints(video, "native", cache, "mediapipe", pose_width_px=64)
+    clip_keypoints(video, "native", cache, "mediapipe", pose_width_px=128)  # not narrower
+    clip_keypoints(video, "64x36", cache, "mediapipe", pose_width_px=64)  # already 64 wide
+    clip_keypoints(video, "native", cache, "mediapipe", pose_width_px=64)  # cached now
+    assert seen == [(128, 64), (128, None), (64, None)]
+    names = sorted(p.name.split(".mediapipe-")[0] for p in cache.iterdir())
+    assert names == ["clip.64x36", "clip.native", "clip.native.pose64"]
+
+
+def test_cli_pose_width_is_checked(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / "labels.csv").write_text("clip,person,t_start_s,t_end_s,event\n")
+    argv = ["eval", "realdata", str(tmp_path), "--out", str(tmp_path / "o"), "--pose-width", "8"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--pose-width 8: use at least 16 px" in err[0]

@@ -37,15 +37,20 @@ def register(sub: Any) -> None:
         help="keypoints cache, one Parquet file per clip and size (default %(default)s)",
     )
     parser.add_argument("--backend", default="mediapipe", help="pose backend (default mediapipe)")
+    from readtheroom.cli.run import add_pose_width_argument
+
+    add_pose_width_argument(parser)
     parser.add_argument("--threshold", type=float, default=0.5, help="gaze probability threshold")
     parser.add_argument("--tolerance-s", type=float, default=0.5, help="label time tolerance")
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from readtheroom.cli.run import pose_width
     from readtheroom.evaluation.realdata import evaluate_realdata, read_labels, write_realdata
     from readtheroom.stage1 import GateConfig, load_detector
 
+    width = pose_width(args.pose_width)  # a bad flag fails before anything is read
     detectors = {}
     for spec in args.detector or ["geometric"]:
         name, _, target = spec.rpartition("=") if "=" in spec else ("", "", spec)
@@ -63,6 +68,7 @@ def run(args: argparse.Namespace) -> int:
         config=config,
         backend=args.backend,
         tolerance_s=args.tolerance_s,
+        pose_width_px=width,
     )
     written = write_realdata(result, labels, args.out, config, args.tolerance_s)
     print(result)

@@ -295,11 +295,13 @@ def evaluate_realdata(
     config: GateConfig | None = None,
     backend: str = "mediapipe",
     tolerance_s: float = 0.5,
+    pose_width_px: int | None = None,
 ) -> RealdataResult:
     """Every labelled clip of ``clips_dir`` at every size, for every detector.
 
     ``labels`` defaults to ``clips_dir/labels.csv``. Keypoints are cached per clip and
-    size in ``cache_dir`` (pose estimation runs once; None: no cache).
+    size in ``cache_dir`` (pose estimation runs once; None: no cache). ``pose_width_px``
+    is the working width pose runs at (as ``run --pose-width``; None: each size's own).
     """
     from readtheroom.evaluation.realdata_keypoints import clip_keypoints, parse_size
 
@@ -322,7 +324,7 @@ def evaluate_realdata(
     results: list[ClipResult] = []
     for size in sizes:
         for clip, clip_labels in by_clip.items():
-            kp = clip_keypoints(root / clip, size, cache_dir, backend)
+            kp = clip_keypoints(root / clip, size, cache_dir, backend, pose_width_px)
             for name, det in detectors.items():
                 results.append(
                     score_clip(

@@ -76,15 +76,20 @@ class ResizedVideo:
                 yield Frame(index=frame.index, t_s=frame.t_s, rgb=rgb)
 
 
-def cache_path(video: Path, size: str, backend: str, cache_dir: Path) -> Path:
+def cache_path(
+    video: Path, size: str, backend: str, cache_dir: Path, pose_width_px: int | None = None
+) -> Path:
     """The cache file of ``video`` at ``size``: its name carries the clip's byte length
-    and modification time and the backend's ``revision`` (a fixed backend re-runs)."""
+    and modification time, the backend's ``revision`` (a fixed backend re-runs) and the
+    working width pose ran at (``pose_width_px``; None: the frames' own size)."""
     from readtheroom.perception.base import POSE_BACKENDS
 
     st = video.stat()
     rev = getattr(POSE_BACKENDS.factory(backend), "revision", 1)
+    width = "" if pose_width_px is None else f".pose{pose_width_px}"
     return (
-        cache_dir / f"{video.stem}.{size}.{backend}-r{rev}.{st.st_size}-{int(st.st_mtime)}.parquet"
+        cache_dir
+        / f"{video.stem}.{size}{width}.{backend}-r{rev}.{st.st_size}-{int(st.st_mtime)}.parquet"
     )
 
 
@@ -93,17 +98,31 @@ def clip_keypoints(
     size: str = NATIVE,
     cache_dir: str | os.PathLike[str] | None = None,
     backend: str = "mediapipe",
+    pose_width_px: int | None = None,
 ) -> pd.DataFrame:
-    """Keypoints of ``video`` at ``size``; read from ``cache_dir`` when computed before."""
+    """Keypoints of ``video`` at ``size``; read from ``cache_dir`` when computed before.
+
+    ``pose_width_px``: pose runs on the frames scaled to this width (as ``run`` does,
+    ``perception.working_size``), the keypoints in the frames' pixels; None, or a width
+    the frames do not exceed, is the frames' own size (and shares its cache file).
+    """
     from readtheroom.perception import extract_keypoints
 
     path = Path(video)
     box = parse_size(size)
-    cached = cache_path(path, size, backend, Path(cache_dir)) if cache_dir is not None else None
+    source = ResizedVideo(path, box)
+    if pose_width_px is not None and pose_width_px >= source.width_px:
+        pose_width_px = None  # pose would see the very same pixels
+    cached = (
+        cache_path(path, size, backend, Path(cache_dir), pose_width_px)
+        if cache_dir is not None
+        else None
+    )
     if cached is not None and cached.is_file():
         return read_keypoints(cached)
-    log.info("pose estimation on %s at %s (%s)", path.name, size, backend)
-    df = extract_keypoints(ResizedVideo(path, box), backend)
+    at = size if pose_width_px is None else f"{size}, pose at {pose_width_px} px wide"
+    log.info("pose estimation on %s at %s (%s)", path.name, at, backend)
+    df = extract_keypoints(source, backend, width_px=pose_width_px)
     if cached is not None:
         cached.parent.mkdir(parents=True, exist_ok=True)
         write_keypoints(cached, df)
