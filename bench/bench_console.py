@@ -30,15 +30,29 @@ REPO = Path(__file__).resolve().parents[1]
 CLIP = REPO.parent / "shared" / "realdata" / "two_girls_turns.mp4"
 
 _CHILD = """
-import json, resource, sys, time
+import json, os, resource, sys, time
 t0 = time.perf_counter()
 from readtheroom.cli.main import main
+import readtheroom.engine.engine as engine
+# the frame loop's CPU (all threads: decoding, pose, clips) from its first frame to its
+# last: what must stay under 2 s per video second for real time on 2 cores
+cpu = lambda: sum(os.times()[:2])
+span = []
+process_frame = engine.Engine.process_frame
+def timed(self, *a, **k):
+    if not span:
+        span.append(cpu())
+    out = process_frame(self, *a, **k)
+    span[1:] = [cpu()]
+    return out
+engine.Engine.process_frame = timed
 code = main({argv!r})
 wall = time.perf_counter() - t0
 use = resource.getrusage(resource.RUSAGE_SELF)
 hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM:')][0].split()[1]
 print('__BENCH__' + json.dumps({{'code': code, 'wall_s': wall,
-    'cpu_s': use.ru_utime + use.ru_stime, 'peak_rss_mb': int(hwm) / 1024}}))
+    'cpu_s': use.ru_utime + use.ru_stime, 'peak_rss_mb': int(hwm) / 1024,
+    'loop_cpu_s': span[-1] - span[0] if span else 0.0}}))
 """
 
 
@@ -95,17 +109,20 @@ def bench_run(clip: Path, repeats: int, tmp: Path, extra: list[str]) -> None:
         rows.append(r)
         print(
             f"  run {i}: exit {r['code']}, {r['wall_s']:.1f} s wall ({r['process_wall_s']:.1f} s "
-            f"process), {r['cpu_s']:.1f} s CPU, frame loop {r['speed_x']:.2f}x real time, "
-            f"peak RSS {r['peak_rss_mb']:.0f} MB, load {r['load']}",
+            f"process), {r['cpu_s']:.1f} s CPU ({r['loop_cpu_s']:.1f} s in the frame loop), "
+            f"frame loop {r['speed_x']:.2f}x real time, peak RSS {r['peak_rss_mb']:.0f} MB, "
+            f"load {r['load']}",
             flush=True,
         )
     duration = rows[0]["duration_s"]
-    med = {k: statistics.median(r[k] for r in rows) for k in ("wall_s", "cpu_s", "speed_x")}
+    keys = ("wall_s", "cpu_s", "loop_cpu_s", "speed_x")
+    med = {k: statistics.median(r[k] for r in rows) for k in keys}
     print(
         f"run {clip.name} ({duration:.1f} s) {' '.join(extra)}: median {med['wall_s']:.1f} s wall "
         f"= {duration / med['wall_s']:.2f}x real time for the whole command, frame loop "
-        f"{med['speed_x']:.2f}x; {med['cpu_s']:.1f} s CPU; peak RSS "
-        f"{max(r['peak_rss_mb'] for r in rows):.0f} MB",
+        f"{med['speed_x']:.2f}x; {med['cpu_s']:.1f} s CPU, {med['loop_cpu_s']:.1f} s of it in "
+        f"the frame loop = {med['loop_cpu_s'] / duration:.2f} CPU-s per video second (real "
+        f"time on 2 idle cores needs < 2); peak RSS {max(r['peak_rss_mb'] for r in rows):.0f} MB",
         flush=True,
     )
 
