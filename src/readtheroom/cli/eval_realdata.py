@@ -43,15 +43,22 @@ def register(sub: Any) -> None:
         help="head-pose estimator on each head crop, cached beside the keypoints "
         "(default %(default)s; 'none': the keypoints' head yaw only)",
     )
+    from readtheroom.cli.run import add_pose_width_argument
+
+    # 0: pose sees each size's own pixels, so "native" measures the detector on the
+    # camera's resolution; `--pose-width 640` measures what `run` sees by default
+    add_pose_width_argument(parser, default=0)
     parser.add_argument("--threshold", type=float, default=0.5, help="gaze probability threshold")
     parser.add_argument("--tolerance-s", type=float, default=0.5, help="label time tolerance")
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from readtheroom.cli.run import pose_width
     from readtheroom.evaluation.realdata import evaluate_realdata, read_labels, write_realdata
     from readtheroom.stage1 import DEFAULT_DETECTOR, GateConfig, load_detector
 
+    width = pose_width(args.pose_width)  # a bad flag fails before anything is read
     detectors = {}
     for spec in args.detector or [DEFAULT_DETECTOR]:
         name, _, target = spec.rpartition("=") if "=" in spec else ("", "", spec)
@@ -70,6 +77,7 @@ def run(args: argparse.Namespace) -> int:
         backend=args.backend,
         tolerance_s=args.tolerance_s,
         head_pose=None if args.head_pose == "none" else args.head_pose,
+        pose_width_px=width,
     )
     written = write_realdata(result, labels, args.out, config, args.tolerance_s)
     print(result)

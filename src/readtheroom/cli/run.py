@@ -58,16 +58,21 @@ def add_pose_argument(parser: argparse.ArgumentParser | Any, *, default: str | N
     )
 
 
-def add_pose_width_argument(parser: argparse.ArgumentParser | Any) -> None:
+def add_pose_width_argument(
+    parser: argparse.ArgumentParser | Any, default: int | None = None
+) -> None:
+    """``--pose-width``; ``default`` None is the engine's working width (640 px)."""
     from readtheroom.perception import DEFAULT_POSE_WIDTH_PX
 
+    width = DEFAULT_POSE_WIDTH_PX if default is None else default
+    what = "the detector's 640x360" if width == DEFAULT_POSE_WIDTH_PX else "the frame's own size"
     parser.add_argument(
         "--pose-width",
         type=int,
-        default=DEFAULT_POSE_WIDTH_PX,
+        default=width,
         metavar="PX",
         help="width pose runs at, aspect kept, never enlarged; keypoints stay in the frame's "
-        "pixels (default: %(default)s px, the detector's 640x360; 0: the frame's own size)",
+        f"pixels (default: %(default)s px, {what}; 0: the frame's own size)",
     )
 
 

@@ -296,12 +296,15 @@ def evaluate_realdata(
     backend: str = "mediapipe",
     tolerance_s: float = 0.5,
     head_pose: str | None = "facemesh",
+    pose_width_px: int | None = None,
 ) -> RealdataResult:
     """Every labelled clip of ``clips_dir`` at every size, for every detector.
 
     ``labels`` defaults to ``clips_dir/labels.csv``. Keypoints are cached per clip and
     size in ``cache_dir`` (pose estimation runs once; None: no cache), and so is the
     ``head_pose`` stream (perception.head_pose; None: keypoints only).
+    ``pose_width_px`` is the working width pose runs at (as ``run --pose-width``;
+    None: each size's own).
     """
     from readtheroom.evaluation.realdata_keypoints import clip_keypoints, parse_size
 
@@ -328,7 +331,9 @@ def evaluate_realdata(
     results: list[ClipResult] = []
     for size in sizes:
         for clip, clip_labels in by_clip.items():
-            kp = clip_keypoints(root / clip, size, cache_dir, backend, head_pose)
+            kp = clip_keypoints(
+                root / clip, size, cache_dir, backend, head_pose, pose_width_px=pose_width_px
+            )
             for name, det in detectors.items():
                 results.append(
                     score_clip(
