@@ -74,17 +74,25 @@ def run(args: argparse.Namespace) -> int:
         has_distance=None if keypoints is None else bool(keypoints["distance_m"].notna().any()),
     )
     print(line, file=sys.stderr)
+    from readtheroom.perception.head_pose import default_estimator
+    from readtheroom.stage1.detectors import head_pose_mismatch
+
+    with_head_pose = (
+        default_estimator(pose) is not None if keypoints is None else has_head_pose(keypoints)
+    )
+    mismatch = head_pose_mismatch(detector, with_head_pose)
+    if mismatch:
+        print(f"readtheroom detect: {mismatch}", file=sys.stderr)
     if keypoints is None:
         from readtheroom.cli.run import pose_width
         from readtheroom.perception import extract_keypoints
-        from readtheroom.perception.head_pose import DEFAULT_ESTIMATORS
 
         keypoints = extract_keypoints(
             args.recording,
             pose,
             progress=not args.no_progress,
             width_px=pose_width(args.pose_width),
-            head_pose=DEFAULT_ESTIMATORS.get(pose),  # mediapipe: the face mesh
+            head_pose=default_estimator(pose),  # mediapipe: the face mesh
         )
     config = GateConfig(
         fps=detector.fps,
@@ -109,3 +117,11 @@ def run(args: argparse.Namespace) -> int:
             f"  {e.t_trigger_s:7.2f} s  person {e.track_id:<3} {e.kind.value:<8} score {e.score:.2f}"
         )
     return 0
+
+
+def has_head_pose(keypoints: Any) -> bool:
+    """Whether a keypoints table carries the head-pose stream (any row with a yaw)."""
+    from readtheroom.formats.keypoints import HEAD_POSE_COLUMNS
+
+    col = HEAD_POSE_COLUMNS[0]
+    return col in keypoints.columns and bool(keypoints[col].notna().any())

@@ -48,6 +48,7 @@ def register(sub: Any) -> None:
     add_pose_argument(parser, default=DEFAULT_BACKEND)
     add_deprecated_alias(parser, "--backend", "--pose", "pose")
     add_pose_width_argument(parser)
+    add_head_pose_argument(parser)
     parser.add_argument(
         "--out", help="output .parquet path (required for one recording); a folder for many"
     )
@@ -73,6 +74,29 @@ def register(sub: Any) -> None:
     parser.set_defaults(func=run)
 
 
+def add_head_pose_argument(parser: argparse.ArgumentParser) -> None:
+    """``--head-pose NAME|none`` (eval realdata's flag name), the default being the one
+    ``run`` and ``detect`` use for the pose backend (perception.head_pose)."""
+    from readtheroom.perception.head_pose import DEFAULT_ESTIMATORS, HEAD_POSE_ESTIMATORS
+
+    defaults = ", ".join(f"{pose}: {est}" for pose, est in DEFAULT_ESTIMATORS.items())
+    parser.add_argument(
+        "--head-pose",
+        choices=[*(p.name for p in HEAD_POSE_ESTIMATORS), "none"],
+        default=None,
+        help="head-pose stream on each head crop (yaw/pitch/roll columns); default: the one "
+        f"run and detect add for the pose backend ({defaults}; none for the others)",
+    )
+
+
+def head_pose_of(args: argparse.Namespace) -> str | None:
+    from readtheroom.perception.head_pose import default_estimator
+
+    if args.head_pose is None:
+        return default_estimator(args.pose)
+    return None if args.head_pose == "none" else str(args.head_pose)
+
+
 def run(args: argparse.Namespace) -> int:
     from readtheroom.cli.flags import parse_key_values
     from readtheroom.cli.run import pose_width
@@ -80,11 +104,12 @@ def run(args: argparse.Namespace) -> int:
     from readtheroom.formats import write_keypoints
     from readtheroom.formats.manifest import MANIFEST
     from readtheroom.perception import POSE_BACKENDS, extract_keypoints
+    from readtheroom.perception.head_pose import estimator_identity
 
     options = parse_key_values(args.option, POSE_BACKENDS, args.pose, "--option")
     # many recordings: the working width travels with the backend's options (and is part
     # of what made each file, so a changed --pose-width remakes them)
-    each = {**options, "width_px": pose_width(args.pose_width)}
+    each = {**options, "width_px": pose_width(args.pose_width), "head_pose": head_pose_of(args)}
     if args.out is None and (Path(args.recording) / MANIFEST).is_file():
         return _dataset(args, each)
     many = _many(Path(args.recording))
@@ -101,6 +126,7 @@ def run(args: argparse.Namespace) -> int:
         start_s=args.start,
         end_s=args.end,
         width_px=pose_width(args.pose_width),
+        head_pose=each["head_pose"],
         **options,
     )
     meta = {
@@ -109,14 +135,26 @@ def run(args: argparse.Namespace) -> int:
         "height_px": df.attrs.get("height_px"),
         "source": args.pose,
         "pose_width_px": df.attrs.get("pose_width_px"),
+        "head_pose": estimator_identity(each["head_pose"]),
     }
     write_keypoints(args.out, df, metadata=meta)
     tracks = df["track_id"].nunique() if len(df) else 0
     print(
         f"{args.out}: {len(df)} rows, {tracks} track(s), {df.attrs.get('frames', 0)} frames "
-        f"({args.pose})"
+        f"({args.pose}{head_pose_note(df, each['head_pose'])})"
     )
     return 0
+
+
+def head_pose_note(df: Any, estimator: str | None) -> str:
+    """``, head pose facemesh on 80% of rows``: how much of the table carries the stream."""
+    from readtheroom.formats.keypoints import HEAD_POSE_COLUMNS
+
+    if estimator is None:
+        return ", no head pose"
+    col = HEAD_POSE_COLUMNS[0]
+    found = int(df[col].notna().sum()) if col in df.columns else 0
+    return f", head pose {estimator} on {found}/{len(df)} rows"
 
 
 def _dataset(args: argparse.Namespace, options: dict[str, Any]) -> int:

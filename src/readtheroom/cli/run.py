@@ -214,7 +214,9 @@ def run(args: Any) -> int:
     executor = executor_from_args(args)  # a missing extra too
     from readtheroom.engine.engine import load_detector
 
-    print(f"detector: {load_detector(config.model_path).describe()}")  # loaded once, cached
+    detector = load_detector(config.model_path)  # loaded once, cached
+    print(f"detector: {detector.describe()}")
+    warn_head_pose_mismatch(detector, config)
     split = None if args.split == "all" else args.split
     items = plan_items(args.recording, config, split=split, use_dataset_keypoints=args.pose is None)
 
@@ -323,3 +325,21 @@ def format_counts(counts: Any) -> str:
     if not isinstance(counts, dict):
         return str(counts)
     return ", ".join(f"{k} {v}" for k, v in counts.items()) or "none"
+
+
+def warn_head_pose_mismatch(detector: Any, config: Any) -> None:
+    """One stderr line when the detector's training keypoints and this run's differ in
+    the head-pose stream (stage1.detectors.head_pose_mismatch)."""
+    from readtheroom.perception.head_pose import default_estimator
+    from readtheroom.stage1.detectors import head_pose_mismatch
+
+    if config.keypoints_path is not None:
+        from readtheroom.cli.detect import has_head_pose
+        from readtheroom.formats import read_keypoints
+
+        with_head_pose = has_head_pose(read_keypoints(config.keypoints_path))
+    else:
+        with_head_pose = default_estimator(config.pose_backend) is not None
+    mismatch = head_pose_mismatch(detector, with_head_pose)
+    if mismatch:
+        print(f"readtheroom run: {mismatch}", file=sys.stderr)

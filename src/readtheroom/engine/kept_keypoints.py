@@ -4,7 +4,7 @@ Pose is most of a run's time; the detector, the VLM or the policy change far mor
 than the recording or the pose backend. So a recording's run folder keeps what pose
 found as ``keypoints.parquet`` (docs/formats.md), its metadata holding ``made_by``: the
 recording's identity (path, size, mtime) and the pose settings (backend, options,
-working width). A later run into the same folder whose ``made_by`` is the same replays
+working width, head-pose estimator and its revision). A later run into the same folder whose ``made_by`` is the same replays
 the file instead of running pose again (``--force`` removes the outputs, not this file).
 """
 
@@ -20,6 +20,7 @@ from readtheroom.formats.keypoints import (
     table_from_observations,
     write_keypoints,
 )
+from readtheroom.perception.head_pose import default_estimator, estimator_identity
 from readtheroom.records import FramePeople
 
 log = logging.getLogger(__name__)
@@ -36,6 +37,8 @@ def pose_made_by(fingerprint: dict[str, Any]) -> dict[str, Any]:
         "recording": fingerprint.get("inputs", {}).get("recording"),
         **{name: config.get(name) for name in POSE_FIELDS},
         "grid_fps": config.get("trigger", {}).get("fps"),  # pose_fps None follows it
+        # the stream the engine adds for the backend (a new estimator revision re-runs it)
+        "head_pose": estimator_identity(default_estimator(str(config.get("pose")))),
     }
 
 

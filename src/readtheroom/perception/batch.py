@@ -56,6 +56,7 @@ class KeypointsBatch:
 def made_by(recording: Path, pose: str, options: dict[str, Any]) -> str:
     """The hash of what decides a recording's keypoints file."""
     from readtheroom import __version__
+    from readtheroom.perception.head_pose import estimator_identity
 
     files = (
         sorted(p for p in recording.rglob("*") if p.is_file())
@@ -67,6 +68,8 @@ def made_by(recording: Path, pose: str, options: dict[str, Any]) -> str:
         "version": __version__,
         "pose": pose,
         "options": options,
+        # a fixed estimator (its revision bumped) makes the head-pose columns again
+        "head_pose": estimator_identity(options.get("head_pose")),
         "recording": str(recording.resolve()),
         "size_bytes": sum(s.st_size for s in stats),
         "mtime_ns": max((s.st_mtime_ns for s in stats), default=0),
@@ -92,6 +95,7 @@ def keypoints_job(job: KeypointsJob) -> KeypointsDone:
     """Run one :class:`KeypointsJob` (module-level, so a remote executor can ship it)."""
     from readtheroom.formats import write_keypoints
     from readtheroom.perception.extract import extract_keypoints
+    from readtheroom.perception.head_pose import estimator_identity
 
     df = extract_keypoints(job.recording, job.pose, **job.options)
     meta = {
@@ -99,6 +103,7 @@ def keypoints_job(job: KeypointsJob) -> KeypointsDone:
         "width_px": df.attrs.get("width_px"),
         "height_px": df.attrs.get("height_px"),
         "source": job.pose,
+        "head_pose": estimator_identity(job.options.get("head_pose")),
         "made_by": job.made_by,
     }
     write_keypoints(job.out, df, metadata=meta)

@@ -17,6 +17,7 @@ from readtheroom.formats import read_dataset, write_keypoints
 from readtheroom.formats.discover import keypoints_path
 
 from .extract import extract_keypoints
+from .head_pose import estimator_identity
 
 log = logging.getLogger(__name__)
 
@@ -39,7 +40,8 @@ def dataset_keypoints(
     **options: Any,
 ) -> list[EpisodeKeypoints]:
     """Run ``backend`` over each episode's recording that has no keypoints yet (every one
-    with ``force``) and record the files in ``dataset.json``."""
+    with ``force``) and record the files in ``dataset.json`` (``options`` go to
+    :func:`extract_keypoints`, ``head_pose`` among them)."""
     dataset = read_dataset(root)
     done: list[EpisodeKeypoints] = []
     for i, episode in enumerate(dataset.episodes):
@@ -54,7 +56,10 @@ def dataset_keypoints(
             continue
         df = extract_keypoints(dataset.path(episode, "bag"), backend, progress=progress, **options)
         meta = {k: df.attrs.get(k) for k in ("fps", "width_px", "height_px")}
-        write_keypoints(dataset.root / rel, df, metadata={**meta, "source": backend})
+        head_pose = estimator_identity(options.get("head_pose"))
+        write_keypoints(
+            dataset.root / rel, df, metadata={**meta, "source": backend, "head_pose": head_pose}
+        )
         episodes = list(dataset.episodes)
         episodes[i] = dataclasses.replace(episode, files={**episode.files, "keypoints": rel})
         dataset = dataclasses.replace(dataset, episodes=tuple(episodes))

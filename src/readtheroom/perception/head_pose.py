@@ -185,14 +185,32 @@ class FaceMeshHeadPose:
 DEFAULT_ESTIMATORS = {"mediapipe": "facemesh"}
 
 
+def default_estimator(backend: str) -> str | None:
+    """The head-pose estimator a ``backend``'s keypoints get unless told otherwise: the
+    one rule shared by ``run``, ``detect`` and ``keypoints``, so a detector trained on a
+    user's keypoints sees the features it will see at run time."""
+    return DEFAULT_ESTIMATORS.get(backend)
+
+
+def estimator_identity(name: str | None) -> dict[str, Any] | None:
+    """What a keypoints file's head-pose columns depend on: the estimator and its
+    ``revision`` (None: no stream)."""
+    if name is None:
+        return None
+    return {
+        "estimator": name,
+        "revision": getattr(HEAD_POSE_ESTIMATORS.factory(name), "revision", 1),
+    }
+
+
 def create_estimator(name: str = "facemesh", /, **options: object) -> HeadPoseEstimator:
     return HEAD_POSE_ESTIMATORS.create(name, **options)
 
 
 def with_default_head_pose(pose: Any, backend: str) -> Any:
-    """``pose`` with the head-pose stream of :data:`DEFAULT_ESTIMATORS` for ``backend``
+    """``pose`` with the head-pose stream of :func:`default_estimator` for ``backend``
     (apply outside the working size, so the crops come from the frame's own pixels)."""
-    name = DEFAULT_ESTIMATORS.get(backend)
+    name = default_estimator(backend)
     return pose if name is None else WithHeadPose(pose, create_estimator(name))
 
 
@@ -261,6 +279,8 @@ __all__ = [
     "WithHeadPose",
     "create_estimator",
     "cut_square",
+    "default_estimator",
+    "estimator_identity",
     "head_crop",
     "head_pose_from_landmarks",
     "head_pose_table",

@@ -23,7 +23,7 @@ import pandas as pd
 
 from readtheroom.errors import StageOneError
 from readtheroom.formats.annotations import merged_view, read_annotations
-from readtheroom.formats.keypoints import read_keypoints
+from readtheroom.formats.keypoints import HEAD_POSE_COLUMNS, read_keypoints
 from readtheroom.formats.manifest import Dataset, EpisodeEntry, read_dataset
 from readtheroom.stage1.config import GateConfig
 from readtheroom.stage1.features import F64, N_FEATURES
@@ -89,6 +89,25 @@ def episode_windows(
     path = dataset.path(episode, "keypoints")
     df = read_keypoints(path)
     return {tw.track_id: tw for tw in track_windows(df, config, str(path))}
+
+
+def head_pose_rows(dataset: Dataset, episodes: Collection[EpisodeEntry]) -> tuple[int, int]:
+    """``(rows with a head pose, rows)`` over the keypoints files of ``episodes``: whether
+    a detector trained on them saw the head-pose stream (perception.head_pose). Reads one
+    column, not the tables."""
+    import pyarrow.parquet as pq
+
+    col = HEAD_POSE_COLUMNS[0]
+    with_pose = total = 0
+    for e in episodes:
+        if "keypoints" not in e.files:
+            continue
+        path = dataset.path(e, "keypoints")
+        total += pq.read_metadata(path).num_rows
+        if col in pq.read_schema(path).names:
+            yaw = pq.read_table(path, columns=[col]).column(0).to_numpy(zero_copy_only=False)
+            with_pose += int(np.count_nonzero(~np.isnan(yaw.astype(np.float64))))
+    return with_pose, total
 
 
 def build_training_set(

@@ -265,11 +265,13 @@ class GazeShiftDetector(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
         )
         extra = meta.get("extra_negatives")
         paper = " (the paper's 21 features only)" if self.paper_features else ""
+        share = meta.get("head_pose_fraction")
         return (
             f"gradient boosting, feature version {meta.get('feature_version', FEATURE_VERSION)}"
             f"{paper}, "
             f"trained on {what or 'unrecorded data'}"
             + (f", {extra} extra negatives per positive" if extra is not None else "")
+            + ("" if share is None else f", head pose on {share:.0%} of its keypoint rows")
         )
 
     # -- persistence ---------------------------------------------------------------
@@ -291,7 +293,7 @@ class GazeShiftDetector(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
         trained = {
             k: v
             for k, v in getattr(self, "metadata_", {}).items()
-            if k in ("trained_on", "extra_negatives")
+            if k in ("trained_on", "extra_negatives", "head_pose_fraction")
         }
         payload = {
             "metadata": {**trained, **self.metadata(), **(extra or {})},

@@ -39,8 +39,29 @@ def load_detector(spec: str) -> Detector:
     return GazeShiftDetector.load(spec)
 
 
+def head_pose_mismatch(detector: Detector, with_head_pose: bool) -> str | None:
+    """One line when ``detector`` was trained on keypoints with the head-pose stream and
+    a run's keypoints have none, or the reverse (None: they agree, or the detector is
+    training-free or its file does not say). Its turn features then measure another
+    angle than the one it learned (docs/stage1.md, "the head-pose stream")."""
+    share = getattr(detector, "metadata_", {}).get("head_pose_fraction")
+    if share is None or (share > 0) == with_head_pose:
+        return None
+    if with_head_pose:
+        return (
+            "warning: the detector was trained on keypoints without the head-pose stream "
+            "and this run adds it (face-mesh turns, not ear yaw); retrain it on keypoints "
+            "from `readtheroom keypoints`, which add the same stream"
+        )
+    return (
+        f"warning: the detector was trained with the head-pose stream on {share:.0%} of its "
+        "keypoint rows and this run's keypoints have none; use the pose backend it was "
+        "trained with (mediapipe adds the face mesh) or retrain it on these keypoints"
+    )
+
+
 # The training-free detectors register themselves as their module is imported (light:
 # no scikit-learn); trained ones are files.
 from readtheroom.stage1 import geometric as _geometric  # noqa: E402, F401
 
-__all__ = ["DETECTORS", "Detector", "load_detector"]
+__all__ = ["DETECTORS", "Detector", "head_pose_mismatch", "load_detector"]

@@ -18,7 +18,7 @@ from sklearn.model_selection import GridSearchCV, StratifiedKFold
 from readtheroom.errors import StageOneError
 from readtheroom.formats.manifest import Dataset, read_dataset
 from readtheroom.stage1.config import GateConfig
-from readtheroom.stage1.dataset import TrainingSet, build_training_set
+from readtheroom.stage1.dataset import TrainingSet, build_training_set, head_pose_rows
 from readtheroom.stage1.detector import GazeShiftDetector
 from readtheroom.stage1.detectors import Detector
 
@@ -128,7 +128,8 @@ def train_detector(
     Several datasets (simulated and real recordings, each with its own manifest) are
     pooled: each keeps its own day split (``train_days``/``test_days`` apply to every
     one of them), so no day of any dataset is both trained and tested on.
-    ``metrics["trained_on"]`` records each dataset's path, episodes, days and windows.
+    ``metrics["trained_on"]`` records each dataset's path, episodes, days and windows,
+    and the keypoint rows with a head pose; ``metrics["head_pose_fraction"]`` pools them.
     """
     datasets = _datasets(dataset)
     cfg = config or GateConfig()
@@ -141,6 +142,7 @@ def train_detector(
     tests: list[TrainingSet] = []
     trained_on: list[dict[str, Any]] = []
     skipped = 0
+    posed_rows = keypoint_rows = 0
     for ds in datasets:
         d_train, d_test = split_days(ds)
         tr_days = sorted(train_days) if train_days is not None else d_train
@@ -154,6 +156,9 @@ def train_detector(
         trains.append(tr)
         tests.append(te)
         skipped += full.skipped
+        posed, rows = head_pose_rows(ds, [e for e in ds.episodes if e.day in set(tr_days)])
+        posed_rows += posed
+        keypoint_rows += rows
         trained_on.append(
             {
                 "path": str(ds.root),
@@ -162,9 +167,14 @@ def train_detector(
                 "test_days": te_days,
                 "windows": len(tr),
                 "positives": int(tr.y.sum()),
+                "head_pose_rows": posed,
+                "keypoint_rows": rows,
             }
         )
     train, test = TrainingSet.concat(trains), TrainingSet.concat(tests)
+    # a detector trained on ear yaw scores face-mesh turns differently (and the reverse):
+    # recorded so detect and run can say when the keypoints they make differ
+    head_pose_fraction = posed_rows / keypoint_rows if keypoint_rows else 0.0
     roots = ", ".join(str(d.root) for d in datasets)
     if len(np.unique(train.y)) < 2 or min(np.bincount(train.y)) < folds:
         raise StageOneError(
@@ -198,6 +208,7 @@ def train_detector(
         "train_days": trained_on[0]["days"],
         "test_days": trained_on[0]["test_days"],
         "trained_on": trained_on,
+        "head_pose_fraction": head_pose_fraction,
         "fit_seconds": round(time.perf_counter() - t0, 2),
     }
     # kept with the model (saved in its file's metadata; describe() prints it)
@@ -205,6 +216,7 @@ def train_detector(
         **det.metadata(),
         "trained_on": trained_on,
         "extra_negatives": extra_negatives,
+        "head_pose_fraction": head_pose_fraction,
     }
     log.info("trained gaze-shift detector: %s", metrics)
     return TrainResult(det, metrics)
