@@ -239,3 +239,16 @@ def test_detect_warns_once_when_the_keypoints_differ_from_the_training_ones(
     assert len(warned) == 1 and "without the head-pose stream" in warned[0]
     assert main([*argv, "--keypoints", str(kp)]) == 0
     assert "warning:" not in capsys.readouterr().err
+
+
+def test_run_warns_when_mediapipe_adds_the_stream_to_an_ear_yaw_detector(
+    sim_model: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from readtheroom.cli.run import warn_head_pose_mismatch
+
+    plain = load_detector(str(sim_model))
+    warn_head_pose_mismatch(plain, SimpleNamespace(keypoints_path=None, pose_backend="mediapipe"))
+    (line,) = capsys.readouterr().err.splitlines()
+    assert line.startswith("readtheroom run: warning:") and "without the head-pose" in line
+    warn_head_pose_mismatch(plain, SimpleNamespace(keypoints_path=None, pose_backend="yolo"))
+    assert capsys.readouterr().err == ""
