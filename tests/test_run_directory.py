@@ -154,7 +154,9 @@ def test_a_batch_where_every_recording_fails_ends_with_a_summary(sim_model, tmp_
     out = tmp_path / "run"
     argv = ["run", str(folder), "--detector", str(sim_model), "--out", str(out), "--no-progress"]
     assert main(argv) == 2
-    err = capsys.readouterr().err.strip().splitlines()
+    warning, *err = capsys.readouterr().err.strip().splitlines()
+    # the simulator's model learnt ear yaw; mediapipe adds the face mesh: said once, first
+    assert "trained on keypoints without the head-pose stream" in warning
     assert len(err) == 3, err  # one line per recording, then the summary
     assert "a: error" in err[0] and "b: error" in err[1]
     assert "all 2 recordings failed" in err[2] and "failures.json" in err[2]
