@@ -216,9 +216,9 @@ def run(args: Any) -> int:
 
     detector = load_detector(config.model_path)  # loaded once, cached
     print(f"detector: {detector.describe()}")
-    warn_head_pose_mismatch(detector, config)
     split = None if args.split == "all" else args.split
     items = plan_items(args.recording, config, split=split, use_dataset_keypoints=args.pose is None)
+    warn_head_pose_mismatch(detector, config)  # once the recordings are known to be there
 
     def report(name: str, message: str) -> None:
         print(f"readtheroom run: {name}: error: {message} (skipped)", file=sys.stderr)
