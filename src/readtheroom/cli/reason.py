@@ -134,7 +134,7 @@ def _reason_many(
     spec = ReasonerSpec(
         args.vlm,
         options,
-        _reasoner_options(args),
+        reasoner_options(args),
         None if args.cache_mode == "off" else Path(args.cache or default_cache),
         reuse_cache=args.cache_mode == "use",
         blur_bystanders=args.blur_bystanders,
@@ -153,7 +153,8 @@ def _reason_many(
     return 1 if batch.failures else 0
 
 
-def _reasoner_options(args: argparse.Namespace) -> dict[str, Any]:
+def reasoner_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The reasoner's flags by their option names (``reason`` and the ROS node's defaults)."""
     return {
         "strategy": args.strategy,
         "prompts": args.prompts,
@@ -174,7 +175,7 @@ def _reason_one(args: argparse.Namespace, events: Any, options: dict[str, Any]) 
         if args.cache_mode == "off"
         else ResponseCache(args.cache or out / "cache.sqlite", reuse=args.cache_mode == "use")
     )
-    reasoner = build_reasoner(args.vlm, options, cache, **_reasoner_options(args))
+    reasoner = build_reasoner(args.vlm, options, cache, **reasoner_options(args))
     summary = reason_recording_events(
         reasoner,
         cache,

@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from readtheroom.cli.reason import VLM_OPTIONS
+from readtheroom.cli.reason import VLM_OPTIONS, reasoner_options
 from readtheroom.cli.run import add_engine_arguments
 from readtheroom.errors import ConfigError
 
@@ -119,12 +119,7 @@ def parameter_defaults(args: Any) -> dict[str, Any]:
         "detector": text(args.detector),
         "keypoints": text(args.keypoints),
         "vlm": args.vlm,
-        "strategy": args.strategy,
-        "prompts": args.prompts,
-        "k": args.k,
-        "temperature": args.temperature,
-        "eta": args.eta,
-        "seed": args.seed,
+        **reasoner_options(args),
         "cache": text(args.cache),
         "cache_mode": args.cache_mode,
         "blur_bystanders": args.blur_bystanders,

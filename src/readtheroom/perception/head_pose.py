@@ -19,7 +19,6 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
-import warnings
 from collections.abc import Iterable
 from typing import Any, Protocol
 
@@ -33,7 +32,7 @@ from readtheroom.options import PluginOptions, option
 from readtheroom.records import KP, Frame, FramePeople, HeadPose, ImageArray, PersonObservation
 from readtheroom.registry import Registry
 
-from .native_logs import quiet_native_logs
+from .native_logs import ignore_mediapipe_protobuf_warning, quiet_native_logs
 
 log = logging.getLogger(__name__)
 
@@ -144,11 +143,7 @@ class FaceMeshHeadPose:
             raise MissingExtraError(
                 "the facemesh head-pose estimator", "mediapipe", "mediapipe==0.10.14"
             ) from err
-        warnings.filterwarnings(
-            "ignore",
-            message=r"SymbolDatabase\.GetPrototype\(\) is deprecated",
-            category=UserWarning,
-        )
+        ignore_mediapipe_protobuf_warning()
         with quiet_native_logs():
             self._mesh: Any = face_mesh.FaceMesh(
                 static_image_mode=True,

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import logging
 import math
-import warnings
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
@@ -39,7 +38,7 @@ from readtheroom.records import FloatArray, Frame, FramePeople, ImageArray, Pers
 from .base import POSE_BACKENDS
 from .coco import blazepose_to_coco
 from .distance import DEFAULT_RADIUS_PX, shoulder_distance_m
-from .native_logs import quiet_native_logs
+from .native_logs import ignore_mediapipe_protobuf_warning, quiet_native_logs
 from .task_bundle import pose_landmarker_bundle
 from .tracking import ByteTracker, iou_matrix
 
@@ -113,13 +112,7 @@ class MediaPipeBackend:
             raise MissingExtraError(
                 "the mediapipe pose backend", "mediapipe", "mediapipe==0.10.14"
             ) from err
-        # mediapipe 0.10.14 calls a protobuf API that protobuf 4.25 marks deprecated, on
-        # every result, from worker threads; the warning is nothing a user can act on.
-        warnings.filterwarnings(
-            "ignore",
-            message=r"SymbolDatabase\.GetPrototype\(\) is deprecated",
-            category=UserWarning,
-        )
+        ignore_mediapipe_protobuf_warning()
         self._mp = mp
         self._vision = vision
         self._base_options = BaseOptions

@@ -15,6 +15,7 @@ from __future__ import annotations
 import os
 import sys
 import threading
+import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
 
@@ -54,3 +55,13 @@ def quiet_native_logs() -> Iterator[None]:
             os.dup2(saved, 2)
             os.close(saved)
             os.close(devnull)
+
+
+def ignore_mediapipe_protobuf_warning() -> None:
+    """mediapipe 0.10.14 calls a protobuf API that protobuf 4.25 marks deprecated, on
+    every result, from worker threads; the warning is nothing a user can act on."""
+    warnings.filterwarnings(
+        "ignore",
+        message=r"SymbolDatabase\.GetPrototype\(\) is deprecated",
+        category=UserWarning,
+    )
