@@ -70,11 +70,12 @@ def sim_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return built_once(tmp_path_factory, "sim_model", build) / "model.skops"
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def ray_instance() -> Iterator[Any]:
-    """One local Ray instance of 2 CPUs for the whole session (its start-up takes
-    seconds); the executors find it connected and leave it so. Skipped without the
-    ``ray`` extra."""
+    """One local Ray instance of 2 CPUs for a test module (its start-up takes seconds);
+    the executors find it connected and leave it so. Not for the session: a worker still
+    connected to Ray when a later test forks a process pool (the simulator's) crashed
+    the forked children with SIGSEGV. Skipped without the ``ray`` extra."""
     ray = pytest.importorskip("ray", reason="the ray extra: pip install 'readtheroom[ray]'")
     from readtheroom.executors.ray_backend import connect
 
