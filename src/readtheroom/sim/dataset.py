@@ -14,6 +14,7 @@ import functools
 import hashlib
 import json
 import logging
+import multiprocessing
 import os
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
@@ -166,7 +167,10 @@ def _run(root: Path, todo: list[EpisodePlan], cfg: SimConfig, progress: bool) ->
                 yield _work((str(root), plan, cfg))
                 bar.update(1)
             return
-        with ProcessPoolExecutor(max_workers=cfg.jobs) as pool:
+        # forkserver, not fork: a process that has loaded native threads (Ray's, for
+        # one) can crash a forked child with SIGSEGV
+        ctx = multiprocessing.get_context("forkserver")
+        with ProcessPoolExecutor(max_workers=cfg.jobs, mp_context=ctx) as pool:
             args = [(str(root), plan, cfg) for plan in todo]
             for ep_id in pool.map(_work, args, chunksize=1):
                 bar.update(1)
