@@ -65,7 +65,7 @@ def _track_ids(kp: pd.DataFrame) -> list[int]:
     return [int(t) for t in np.unique(kp["track_id"].to_numpy(dtype=np.int64))]
 
 
-def _track_signals(track: pd.DataFrame) -> dict[str, np.ndarray]:
+def track_signals(track: pd.DataFrame) -> dict[str, np.ndarray]:
     """Per frame of one track (time order): torso length, |ear yaw|, face off-axis."""
     xy, conf = keypoint_arrays(track)
     px = head_pixel_features(xy, conf)
@@ -92,7 +92,7 @@ def settle_steps(
         track = kp[kp["track_id"] == tid]
         if len(track) < 30:
             continue
-        s = _track_signals(track.sort_values("t_s"))
+        s = track_signals(track.sort_values("t_s"))
         t = s["t_s"]
         per_step = np.diff(t) * config.fps
         early = settling(t, config.max_gap_s, config.settle_s)[1:]
@@ -189,7 +189,7 @@ def plot_birth_trace(
     from matplotlib.figure import Figure
 
     track = kp[kp["track_id"] == track_id].sort_values("t_s")
-    s = _track_signals(track)
+    s = track_signals(track)
     tw = next(w for w in track_windows(kp, cfg) if w.track_id == track_id)
     score = det.score_windows(tw.X)
     t0 = float(s["t_s"][0])
@@ -220,7 +220,7 @@ def plot_birth_trace(
 def head_box(kp: pd.DataFrame, track_id: int) -> tuple[int, int, int]:
     """A fixed square ``(x0, y0, side)`` around a track's head: its median nose, one
     median torso length wide (the same box in every frame of a strip)."""
-    s = _track_signals(kp[kp["track_id"] == track_id])
+    s = track_signals(kp[kp["track_id"] == track_id])
     nose_x = float(kp.loc[kp["track_id"] == track_id, "nose_x"].median())
     nose_y = float(kp.loc[kp["track_id"] == track_id, "nose_y"].median())
     side = round(float(np.nanmedian(s["torso_px"])))

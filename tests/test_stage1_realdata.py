@@ -166,12 +166,16 @@ def test_sim_trained_boosting_fires_nothing_on_frontal_faces_and_head_rolls(
 # -- with the head-pose stream (perception.head_pose: the face mesh on each head crop) --
 
 
+# Scored with the head-pose stream only: the clip of the second first-window event.
+POSED_ONLY = ("seated_woman_companion.mp4",)
+
+
 @pytest.fixture(scope="session")
 def posed_keypoints(realdata: Path) -> dict[tuple[str, str], pd.DataFrame]:
     """The clips' keypoints with the head-pose columns; the poses are cached beside the
     keypoints (a sidecar per clip and size), so the pose backend does not re-run."""
     cache = _pose_cache()
-    native = sorted(c for c, s in CLIPS if s == "native")
+    native = sorted({c for c, s in CLIPS if s == "native"} | set(POSED_ONLY))
     return {
         (c, "native"): clip_keypoints(realdata / c, "native", cache, head_pose="facemesh")
         for c in native
@@ -222,6 +226,72 @@ def test_head_pose_hits_both_girls_turns_and_fires_only_on_the_left_girls_first_
         (e.person, round(e.event.t_trigger_s, 2)) for e in res.events if e.outcome == "false_alarm"
     ]
     assert fa == [("left girl", 1.93)]
+
+
+def test_head_pose_fires_on_the_seated_womans_lift_toward_the_camera_and_nothing_else(
+    realdata: Path, posed_keypoints: dict[tuple[str, str], pd.DataFrame]
+) -> None:
+    clip = "seated_woman_companion.mp4"
+    res = score(realdata, posed_keypoints, clip, "native", load_detector("geometric"))
+    # The labels call the whole clip "looks 25-35 deg left and down at a companion": a
+    # false alarm by them. Her frames show her lifting her head from down-left and
+    # looking into the camera at 1.0-1.3 s, her eyes on the companion again from 1.5 s
+    # (docs/stage1.md, "Session 7").
+    assert [(e.outcome, round(e.event.t_trigger_s, 2)) for e in res.events] == [
+        ("false_alarm", 1.93)
+    ]
+
+
+# The two events of the first complete window of a track (1.93 s; main 913e143).
+FIRST_WINDOW = [("two_girls_turns.mp4", 1), ("seated_woman_companion.mp4", 1)]
+
+
+@pytest.mark.parametrize(("clip", "track_id"), FIRST_WINDOW)
+def test_the_first_window_events_are_the_heads_own_turn_not_its_birth(
+    posed_keypoints: dict[tuple[str, str], pd.DataFrame], clip: str, track_id: int
+) -> None:
+    from bench.bench_track_births import settle_steps, stream_settled, track_signals
+
+    from readtheroom.stage1.gate import detect_events
+
+    kp = posed_keypoints[(clip, "native")]
+    cfg, det = GateConfig(), load_detector("geometric")
+
+    def events(df: pd.DataFrame) -> list[tuple[float, float]]:
+        return [
+            (e.t_trigger_s, e.score) for e in detect_events(df, det, cfg) if e.track_id == track_id
+        ]
+
+    fired = events(kp)
+    assert [round(t, 2) for t, _ in fired if t < 3.0] == [1.93]
+    # The keypoints settle (the ears' yaw steps 2-3 times more in the first 0.6 s than
+    # over the next 1.9 s), the face mesh does not: its angle from the camera steps less
+    # there than later.
+    steps = {r["signal"]: r for r in settle_steps(kp, cfg) if r["track_id"] == track_id}
+    assert steps["ear_yaw_deg"]["settle_median"] > 1.5 * steps["ear_yaw_deg"]["after_median"]
+    off = steps["off_axis_deg"]
+    assert off["settle_median"] <= off["after_median"] and off["settle_max"] <= off["after_max"]
+    # Blanking the stream over the settle, like the keypoints, changes nothing: the turn
+    # is after it, from >= 25 deg off the camera before 0.6 s to <= 10 deg by 1.9 s.
+    assert events(stream_settled(kp, track_id, cfg)) == fired
+    s = track_signals(kp[kp["track_id"] == track_id].sort_values("t_s"))
+    early, late = s["t_s"] < cfg.settle_s, (s["t_s"] > 1.6) & (s["t_s"] < 1.95)
+    assert s["off_axis_deg"][early].min() >= 25.0 and s["off_axis_deg"][late].max() <= 10.0
+
+
+@pytest.mark.parametrize("clip", ["two_girls_turns.mp4", "woman_frontal.mp4"])
+def test_a_track_lost_and_found_again_fires_nothing_its_whole_track_does_not(
+    posed_keypoints: dict[tuple[str, str], pd.DataFrame], clip: str
+) -> None:
+    from bench.bench_track_births import rebirth_events
+
+    # Every track cut every 0.5 s: 0.4 s of it dropped, the rest under its own id or a
+    # new one. No event appears in the first 2 s after a re-birth that the whole track
+    # lacks (gap filling and window starts make no turn).
+    cuts, found = rebirth_events(
+        posed_keypoints[(clip, "native")], load_detector("geometric"), GateConfig()
+    )
+    assert cuts >= 20 and found == [], found
 
 
 @pytest.mark.parametrize("clip", ["woman_frontal.mp4", "couple_head_tilts.gif"])
