@@ -21,6 +21,12 @@ runs only for clips missing from the cache) and measures, on every labelled clip
   (:func:`born_at`), and with the head-pose stream blanked over the settle like the
   keypoints.
 
+- ``restarts`` (with ``--restart-every S``): real births. Pose and face mesh run again
+  from every ``S`` seconds of each clip, for a window's length plus the settle
+  (:func:`restart_events`), so mediapipe starts from nothing there, as it does on a
+  new person; the first windows' events are compared with the whole clip's (a slice
+  track is the whole clip's track whose nose is nearest over the slice).
+
 Writes ``births.json``, per-frame traces of those two tracks over 0-3 s
 (``<clip>.birth_trace.png``), and with ``--frames`` a strip of video frames
 (``<clip>.frames.jpg``) in ``--out``, never in the repository.
@@ -156,6 +162,58 @@ def rebirth_events(
                         RebirthEvent(orig, float(cut), reborn, new_id, e.t_trigger_s, e.score)
                     )
     return cuts, found
+
+
+def _nearest_track(whole: pd.DataFrame, part: pd.DataFrame) -> int | None:
+    """The track of ``whole`` whose nose is nearest to ``part``'s over their shared frames."""
+    both = part[["frame", "nose_x", "nose_y"]].merge(
+        whole[["frame", "track_id", "nose_x", "nose_y"]], on="frame", suffixes=("", "_w")
+    )
+    if len(both) == 0:
+        return None
+    both["d"] = np.hypot(both["nose_x"] - both["nose_x_w"], both["nose_y"] - both["nose_y_w"])
+    per_track = both.groupby("track_id")["d"].median()
+    return int(per_track.index.to_numpy(dtype=np.int64)[int(np.argmin(per_track.to_numpy()))])
+
+
+def restart_events(
+    video: Path,
+    whole: pd.DataFrame,
+    detector: WindowScorer,
+    config: GateConfig,
+    every_s: float,
+) -> list[dict[str, Any]]:
+    """Pose (and face mesh) run afresh from every ``every_s`` s of ``video`` (native size)
+    for a window plus the settle; per restart, the slice's events and whether the whole
+    clip has an event of the same track within 1 s of each."""
+    from readtheroom.evaluation.realdata_keypoints import ResizedVideo
+    from readtheroom.perception import extract_keypoints
+
+    source = ResizedVideo(video, None)
+    whole_events = [(e.track_id, e.t_trigger_s) for e in detect_events(whole, detector, config)]
+    span = config.window_s + config.settle_s
+    out: list[dict[str, Any]] = []
+    for t0 in np.arange(0.5, source.duration_s - span, every_s):
+        part = extract_keypoints(
+            source, "mediapipe", start_s=float(t0), end_s=float(t0 + span), head_pose="facemesh"
+        )
+        if len(part) == 0:
+            out.append({"start_s": float(t0), "events": []})
+            continue
+        events = []
+        for e in detect_events(part, detector, config):
+            tid = _nearest_track(whole, part[part["track_id"] == e.track_id])
+            matched = any(w == tid and abs(wt - e.t_trigger_s) <= 1.0 for w, wt in whole_events)
+            events.append(
+                {
+                    "track_id": tid,
+                    "t_trigger_s": e.t_trigger_s,
+                    "score": e.score,
+                    "in_whole": matched,
+                }
+            )
+        out.append({"start_s": float(t0), "events": events})
+    return out
 
 
 def born_at(kp: pd.DataFrame, track_id: int, t_s: float) -> pd.DataFrame:
@@ -303,8 +361,25 @@ def main() -> None:
     ap.add_argument("--size", default="native")
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--frames", action="store_true", help="also write frame strips (JPEG)")
+    ap.add_argument(
+        "--restart-every",
+        type=float,
+        default=0.0,
+        help="only measure real births: pose from every S s of each clip (slow)",
+    )
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
+    if args.restart_every > 0:
+        cfg, det = GateConfig(), load_detector("geometric")
+        restarts = {}
+        for clip in labels_by_clip(read_labels(args.clips / "labels.csv")):
+            whole = clip_keypoints(
+                args.clips / clip, "native", args.cache_dir, head_pose="facemesh"
+            )
+            restarts[clip] = restart_events(args.clips / clip, whole, det, cfg, args.restart_every)
+            print(clip, json.dumps(restarts[clip]), flush=True)
+        (args.out / "births.restarts.json").write_text(json.dumps(restarts, indent=1) + "\n")
+        return
     result = measure(args.clips, args.cache_dir, args.size, args.out, args.frames)
     (args.out / f"births.{args.size}.json").write_text(json.dumps(result, indent=1) + "\n")
     print(json.dumps({k: result[k] for k in ("rebirths_total", "later_births")}, indent=1))
