@@ -27,6 +27,9 @@ runs only for clips missing from the cache) and measures, on every labelled clip
   new person; the first windows' events are compared with the whole clip's (a slice
   track is the whole clip's track whose nose is nearest over the slice).
 
+``--rebirths-only DETECTOR [--head-pose none]`` runs the synthetic re-births alone, for
+another detector (a model file of ``readtheroom train``) or on keypoints only.
+
 Writes ``births.json``, per-frame traces of those two tracks over 0-3 s
 (``<clip>.birth_trace.png``), and with ``--frames`` a strip of video frames
 (``<clip>.frames.jpg``) in ``--out``, never in the repository.
@@ -319,22 +322,33 @@ def frame_strip(
     cv2.imwrite(str(path), np.vstack(rows), [cv2.IMWRITE_JPEG_QUALITY, 80])
 
 
+def all_rebirths(
+    clips: Path, cache_dir: Path | None, size: str, det: WindowScorer, head_pose: str | None
+) -> dict[str, Any]:
+    """:func:`rebirth_events` on every labelled clip, with totals."""
+    cfg = GateConfig()
+    per_clip: dict[str, Any] = {}
+    total_cuts, total_found = 0, 0
+    for clip in labels_by_clip(read_labels(clips / "labels.csv")):
+        kp = clip_keypoints(clips / clip, size, cache_dir, head_pose=head_pose)
+        cuts, found = rebirth_events(kp, det, cfg)
+        total_cuts += cuts
+        total_found += len(found)
+        per_clip[clip] = {"cuts": cuts, "events": [e.__dict__ for e in found]}
+    return {"rebirths": per_clip, "rebirths_total": {"cuts": total_cuts, "events": total_found}}
+
+
 def measure(
     clips: Path, cache_dir: Path | None, size: str, out: Path, frames: bool
 ) -> dict[str, Any]:
     cfg = GateConfig()
     det = load_detector("geometric")
     labels = labels_by_clip(read_labels(clips / "labels.csv"))
-    result: dict[str, Any] = {"size": size, "settle": {}, "rebirths": {}, "later_births": {}}
-    total_cuts, total_found = 0, 0
+    result: dict[str, Any] = {"size": size, "settle": {}, "later_births": {}}
     for clip in labels:
         kp = clip_keypoints(clips / clip, size, cache_dir, head_pose="facemesh")
         result["settle"][clip] = settle_steps(kp, cfg)
-        cuts, found = rebirth_events(kp, det, cfg)
-        total_cuts += cuts
-        total_found += len(found)
-        result["rebirths"][clip] = {"cuts": cuts, "events": [e.__dict__ for e in found]}
-    result["rebirths_total"] = {"cuts": total_cuts, "events": total_found}
+    result.update(all_rebirths(clips, cache_dir, size, det, "facemesh"))
     for clip, tid in FIRST_WINDOW_EVENTS:
         kp = clip_keypoints(clips / clip, size, cache_dir, head_pose="facemesh")
         result["later_births"][clip] = {
@@ -367,8 +381,21 @@ def main() -> None:
         default=0.0,
         help="only measure real births: pose from every S s of each clip (slow)",
     )
+    ap.add_argument(
+        "--rebirths-only",
+        metavar="DETECTOR",
+        default=None,
+        help="only the synthetic re-births, with this detector (geometric or a model file)",
+    )
+    ap.add_argument("--head-pose", choices=("facemesh", "none"), default="facemesh")
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
+    if args.rebirths_only is not None:
+        head = None if args.head_pose == "none" else args.head_pose
+        det = load_detector(args.rebirths_only)
+        res = all_rebirths(args.clips, args.cache_dir, args.size, det, head)
+        print(json.dumps(res, indent=1))
+        return
     if args.restart_every > 0:
         cfg, det = GateConfig(), load_detector("geometric")
         restarts = {}
