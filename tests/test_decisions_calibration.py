@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -62,6 +64,25 @@ def test_estimator_contract(name: str) -> None:
     # clone gives an unfitted copy with the same parameters.
     twin = clone(est)
     assert twin.get_params() == params and not hasattr(twin, learned[0])
+
+
+def test_a_run_s_decision_layer_imports_no_scikit_learn() -> None:
+    # Every run builds the default model (identity calibrator) and loads fitted ones;
+    # importing scikit-learn would cost it ~4 s CPU. Only fitting may import it.
+    code = (
+        "import sys\n"
+        "from readtheroom.decisions import DecisionLayer, DecisionModel, TemperatureCalibrator\n"
+        "DecisionLayer()\n"
+        "cal = TemperatureCalibrator()\n"
+        "cal.temperature_ = 2.0\n"
+        "cal.classes_ = [0, 1]\n"
+        "p = DecisionModel.from_dict(DecisionModel(calibrator=cal).to_dict()).calibrate(0.9)\n"
+        "print(round(p, 3), [m for m in ('sklearn', 'scipy') if m in sys.modules])\n"
+        "TemperatureCalibrator().fit([0.2, 0.9], [0, 1])\n"
+        "print('scipy' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split("\n")[:2] == ["0.75 []", "True"]
 
 
 @pytest.mark.parametrize("name", ["temperature", "platt", "isotonic"])

@@ -6,6 +6,9 @@ Each calibrator here follows the scikit-learn estimator contract: ``__init__`` o
 stores parameters, ``fit(X, y)`` returns ``self``, learned attributes end in ``_``,
 ``predict_proba`` before ``fit`` raises :class:`~readtheroom.errors.NotFittedError`.
 ``X`` is the raw probability, shape ``(n,)`` or ``(n, 1)``; ``y`` is 1 for Interact.
+They keep the contract by duck typing (``get_params``, so scikit-learn's ``clone``
+works) rather than by subclassing, and import scikit-learn and scipy only to fit:
+every ``run`` builds the identity calibrator, and importing scikit-learn costs ~4 s CPU.
 
 :func:`choose_calibrator` picks one by cross-validated Brier score on validation data
 (choosing by in-sample fit would always pick isotonic, which memorises the set).
@@ -13,19 +16,16 @@ stores parameters, ``fit(X, y)`` returns ``self``, learned attributes end in ``_
 
 from __future__ import annotations
 
+import inspect
 import io
 import logging
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from scipy.optimize import minimize_scalar
-from sklearn.base import BaseEstimator, ClassifierMixin, clone
-from sklearn.isotonic import IsotonicRegression
-from sklearn.linear_model import LogisticRegression
-from sklearn.model_selection import StratifiedGroupKFold, StratifiedKFold
 
 from readtheroom.atomic import write_bytes
 from readtheroom.errors import ConfigError, DecisionError, NotFittedError
@@ -38,7 +38,7 @@ FloatArray = npt.NDArray[np.float64]
 #: Calibrated outputs stay inside [EPS, 1 - EPS] so that the Bayes bridge stays finite.
 EPS = 1e-3
 
-CALIBRATORS: Registry[BaseEstimator] = Registry("calibrator")
+CALIBRATORS: Registry[_Calibrator] = Registry("calibrator")
 
 
 def as_probabilities(x: npt.ArrayLike, field: str = "X") -> FloatArray:
@@ -71,10 +71,25 @@ def _sigmoid(z: FloatArray) -> FloatArray:
     return out
 
 
-class _Calibrator(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
-    """Shared plumbing: ``predict_proba`` -> ``(n, 2)``, ``predict``, ``calibrate``."""
+def _init_defaults(cls: type) -> dict[str, Any]:
+    """A calibrator's parameters (its ``__init__`` arguments) and their defaults."""
+    return {n: p.default for n, p in inspect.signature(cls).parameters.items()}
+
+
+class _Calibrator:
+    """Shared plumbing: ``predict_proba`` -> ``(n, 2)``, ``predict``, ``calibrate``, and
+    ``get_params`` over the ``__init__`` arguments."""
 
     _fitted_attr = ""
+
+    def get_params(self, deep: bool = True) -> dict[str, Any]:
+        """The ``__init__`` arguments, as scikit-learn's ``clone`` reads them."""
+        return {n: getattr(self, n) for n in _init_defaults(type(self))}
+
+    def __repr__(self) -> str:
+        defaults = _init_defaults(type(self))
+        changed = [f"{n}={v!r}" for n, v in self.get_params().items() if v != defaults[n]]
+        return f"{type(self).__name__}({', '.join(changed)})"
 
     def _check_fitted(self) -> None:
         if not hasattr(self, self._fitted_attr):
@@ -133,6 +148,8 @@ class TemperatureCalibrator(_Calibrator):
         self.eps = eps
 
     def fit_arrays(self, p: FloatArray, y: FloatArray) -> None:
+        from scipy.optimize import minimize_scalar
+
         z = logit(p, self.eps)
 
         def nll(log_t: float) -> float:
@@ -162,6 +179,8 @@ class PlattCalibrator(_Calibrator):
             rate = (y.sum() + 1.0) / (y.size + 2.0)
             self.coef_, self.intercept_ = 0.0, float(logit(rate, 1e-6))
             return
+        from sklearn.linear_model import LogisticRegression
+
         lr = LogisticRegression(C=self.C).fit(logit(p, self.eps)[:, None], y.astype(int))
         self.coef_ = float(lr.coef_[0, 0])
         self.intercept_ = float(lr.intercept_[0])
@@ -177,6 +196,8 @@ class IsotonicCalibrator(_Calibrator):
     _fitted_attr = "isotonic_"
 
     def fit_arrays(self, p: FloatArray, y: FloatArray) -> None:
+        from sklearn.isotonic import IsotonicRegression
+
         self.isotonic_ = IsotonicRegression(y_min=0.0, y_max=1.0, out_of_bounds="clip").fit(p, y)
 
     def _p1(self, p: FloatArray) -> FloatArray:
@@ -235,6 +256,9 @@ def choose_calibrator(
     fold: answers from one day or one person are not independent, and a calibrator that
     must carry over to new days should be chosen on days it has not seen.
     """
+    from sklearn.base import clone
+    from sklearn.model_selection import StratifiedGroupKFold, StratifiedKFold
+
     p = as_probabilities(p_raw, "p_raw")
     labels = _labels(y, p.size)
     group_of = None if groups is None else np.asarray(groups).ravel()
