@@ -4,17 +4,20 @@ Stage I windows use it (perception.head_pose, features.window_features)."""
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 import pandas as pd
 import pytest
 
+from readtheroom.errors import MissingExtraError
 from readtheroom.formats.keypoints import (
     HEAD_POSE_COLUMNS,
     observations_from_table,
     table_from_observations,
 )
 from readtheroom.perception.head_pose import (
+    HEAD_POSE_ESTIMATORS,
     WithHeadPose,
     cut_square,
     head_crop,
@@ -84,6 +87,15 @@ def _person(tid: int, nose_xy: tuple[float, float], ear_px: float, pose: HeadPos
     xy[KP["left_ear"]], xy[KP["right_ear"]] = (nx + ear_px / 2, ny), (nx - ear_px / 2, ny)
     conf = np.where(np.isnan(xy[:, 0]), 0.0, 1.0).astype(np.float32)
     return PersonObservation(tid, (0.0, 0.0, 10.0, 10.0), xy, conf, head_pose=pose)
+
+
+def test_facemesh_without_mediapipe_names_the_pip_extra(monkeypatch: pytest.MonkeyPatch) -> None:
+    for module in ("mediapipe", "mediapipe.python.solutions.face_mesh"):
+        monkeypatch.setitem(sys.modules, module, None)  # as if not installed
+    with pytest.raises(
+        MissingExtraError, match=r"facemesh.*pip install 'readtheroom\[mediapipe\]'"
+    ):
+        HEAD_POSE_ESTIMATORS.create("facemesh")
 
 
 def test_head_crop_holds_the_head_and_is_padded_at_the_edge() -> None:

@@ -26,13 +26,12 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
-from readtheroom.errors import MissingExtraError
 from readtheroom.formats.keypoints import HEAD_POSE_COLUMNS, observations_from_table
 from readtheroom.options import PluginOptions, option
 from readtheroom.records import KP, Frame, FramePeople, HeadPose, ImageArray, PersonObservation
 from readtheroom.registry import Registry
 
-from .native_logs import ignore_mediapipe_protobuf_warning, quiet_native_logs
+from .native_logs import import_mediapipe, quiet_native_logs
 
 log = logging.getLogger(__name__)
 
@@ -137,13 +136,9 @@ class FaceMeshHeadPose:
 
     def __init__(self, options: FaceMeshOptions | None = None) -> None:
         o = options or FaceMeshOptions()
-        try:
-            from mediapipe.python.solutions import face_mesh
-        except ImportError as err:
-            raise MissingExtraError(
-                "the facemesh head-pose estimator", "mediapipe", "mediapipe==0.10.14"
-            ) from err
-        ignore_mediapipe_protobuf_warning()
+        face_mesh = import_mediapipe(
+            "the facemesh head-pose estimator", "mediapipe.python.solutions.face_mesh"
+        )
         with quiet_native_logs():
             self._mesh: Any = face_mesh.FaceMesh(
                 static_image_mode=True,

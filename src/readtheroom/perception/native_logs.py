@@ -12,12 +12,16 @@ Set ``READTHEROOM_NATIVE_LOGS=1`` to see them (``readtheroom -vv`` does).
 
 from __future__ import annotations
 
+import importlib
 import os
 import sys
 import threading
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
+from types import ModuleType
+
+from readtheroom.errors import MissingExtraError
 
 SHOW_ENV = "READTHEROOM_NATIVE_LOGS"
 
@@ -65,3 +69,14 @@ def ignore_mediapipe_protobuf_warning() -> None:
         message=r"SymbolDatabase\.GetPrototype\(\) is deprecated",
         category=UserWarning,
     )
+
+
+def import_mediapipe(feature: str, module: str = "mediapipe") -> ModuleType:
+    """``module`` (mediapipe or one of its submodules) with the protobuf warning above
+    ignored; without the extra, :class:`MissingExtraError` saying ``feature`` needs it."""
+    try:
+        imported = importlib.import_module(module)
+    except ImportError as err:
+        raise MissingExtraError(feature, "mediapipe", "mediapipe==0.10.14") from err
+    ignore_mediapipe_protobuf_warning()
+    return imported

@@ -17,7 +17,8 @@ import tempfile
 from pathlib import Path
 
 from readtheroom.atomic import write_bytes
-from readtheroom.errors import MissingExtraError, PerceptionError
+from readtheroom.errors import PerceptionError
+from readtheroom.perception.native_logs import import_mediapipe
 
 log = logging.getLogger(__name__)
 
@@ -40,13 +41,8 @@ def cache_dir() -> Path:
 
 
 def mediapipe_modules_dir() -> Path:
-    try:
-        import mediapipe
-    except ImportError as err:
-        raise MissingExtraError(
-            "the mediapipe pose backend", "mediapipe", "mediapipe==0.10.14"
-        ) from err
-    return Path(mediapipe.__file__).parent / "modules"
+    mediapipe = import_mediapipe("the mediapipe pose backend")
+    return Path(str(mediapipe.__file__)).parent / "modules"
 
 
 def _with_metadata(model: bytes, name: str, mean: float, std: float) -> bytes:
