@@ -5,6 +5,7 @@ records whether its training keypoints had the stream (docs/stage1.md)."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -78,30 +79,45 @@ def _keypoints(video: Path, kp: Path, out: Path, *extra: str) -> int:
     return main([*argv, "--out", str(out), "--no-progress", *extra])
 
 
+@dataclass(frozen=True)
+class _KeypointsCommand:
+    """``readtheroom keypoints`` with the scene's people (precomputed) on ``source``,
+    the ``fixed`` estimator available; returns what it printed."""
+
+    video: Path
+    kp: Path
+    capsys: pytest.CaptureFixture[str]
+
+    def __call__(self, source: Path, out: Path, *extra: str) -> str:
+        assert _keypoints(source, self.kp, out, *extra) == 0
+        return self.capsys.readouterr().out
+
+
+@pytest.fixture
+def keypoints(
+    scene: tuple[Path, Path], fixed: type[_Fixed], capsys: pytest.CaptureFixture[str]
+) -> _KeypointsCommand:
+    return _KeypointsCommand(*scene, capsys)
+
+
 def test_keypoints_adds_the_backends_default_stream_and_the_flag_overrides_it(
-    scene: tuple[Path, Path],
-    fixed: type[_Fixed],
-    tmp_path: Path,
-    monkeypatch: pytest.MonkeyPatch,
-    capsys: pytest.CaptureFixture[str],
+    keypoints: _KeypointsCommand, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    video, kp = scene
     out = tmp_path / "out.parquet"
-    assert _keypoints(video, kp, out) == 0  # precomputed has no default stream
+    assert ", no head pose)" in keypoints(keypoints.video, out)  # precomputed: no default
     assert YAW not in read_keypoints(out).columns
-    assert ", no head pose)" in capsys.readouterr().out
 
     # the rule run and detect follow, given to precomputed here: keypoints follows it too
     monkeypatch.setitem(hp.DEFAULT_ESTIMATORS, "precomputed", "fixed")
-    assert _keypoints(video, kp, out) == 0
+    printed = keypoints(keypoints.video, out)
     df = read_keypoints(out)
     assert df[YAW].tolist() == df["track_id"].astype(float).tolist()
     assert df.attrs["head_pose"] == {"estimator": "fixed", "revision": 1}
-    assert f"head pose fixed on {2 * FRAMES}/{2 * FRAMES} rows" in capsys.readouterr().out
+    assert f"head pose fixed on {2 * FRAMES}/{2 * FRAMES} rows" in printed
     inner = SimpleNamespace(name="precomputed")
     assert isinstance(hp.with_default_head_pose(inner, "precomputed"), hp.WithHeadPose)
 
-    assert _keypoints(video, kp, out, "--head-pose", "none") == 0
+    keypoints(keypoints.video, out, "--head-pose", "none")
     df = read_keypoints(out)
     assert YAW not in df.columns and df.attrs["head_pose"] is None
     assert hp.default_estimator("mediapipe") == "facemesh"
@@ -119,22 +135,16 @@ def test_an_unknown_head_pose_estimator_is_refused_naming_the_choices(
 
 
 def test_many_recordings_are_made_again_when_the_stream_or_its_revision_changes(
-    scene: tuple[Path, Path],
-    fixed: type[_Fixed],
-    tmp_path: Path,
-    monkeypatch: pytest.MonkeyPatch,
-    capsys: pytest.CaptureFixture[str],
+    keypoints: _KeypointsCommand, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    video, kp = scene
     folder = tmp_path / "recs"
     folder.mkdir()
     for name in ("a", "b"):
-        (folder / f"{name}.mp4").symlink_to(video)
+        (folder / f"{name}.mp4").symlink_to(keypoints.video)
     out = tmp_path / "many"
 
     def many(*extra: str) -> str:
-        assert _keypoints(folder, kp, out, *extra) == 0
-        return capsys.readouterr().out
+        return keypoints(folder, out, *extra)
 
     assert "(2 done, 0 resumed, 0 failed)" in many("--head-pose", "fixed")
     for name in ("a", "b"):
