@@ -156,6 +156,34 @@ def test_follow_up_clips_are_where_the_gates_spend() -> None:
     assert (by["preamble"].vlm_calls, by["preamble"].misses, by["preamble"].undecided) == (1, 1, 1)
 
 
+def test_a_stream_survives_the_json_an_episode_task_returns() -> None:
+    from readtheroom.decisions.streams import ClipAnswer
+    from readtheroom.evaluation.stream_tasks import stream_from_dict, stream_to_dict
+
+    gaze = replace(_pre(TriggerKind.GAZE, 4.0), distance_m=1.1)  # NaN would equal nothing
+    full = PersonStream(
+        "ep",
+        1,
+        True,
+        0.5,
+        (
+            Tick(2.0, None, None, 2.0),
+            Tick(4.0, gaze, _answer(1.0, Action.APPROACH), 6.0, "gaze"),
+        ),
+        t_annotated_s=5.5,
+        day=2,
+        frames=((0.5, 3.5), (0.5 + 1 / 15, 3.25)),
+        preambles=(gaze,),
+        answers={
+            "e4.0": ClipAnswer(_answer(1.0, Action.APPROACH), 6.0),
+            "t2": ClipAnswer(None, 2.0),
+        },
+        n_frames=90,
+        fps=30.0,
+    )
+    assert stream_from_dict(json.loads(json.dumps(stream_to_dict(full)))) == full
+
+
 def test_an_interactant_never_approached_is_a_miss() -> None:
     quiet = PersonStream("ep", 3, True, 0.0, (Tick(2.0, None, _answer(0.9, Action.APPROACH), 2.0),))
     row = evaluate_streams([quiet], FITTED, UNIT, policies=("prompt",), gates=("preamble",))[0]

@@ -83,12 +83,22 @@ def people_of(result: dict[str, Any]) -> list[tuple[PersonStream, Sequence_]]:
     ]
 
 
+#: The fields of a stream that JSON holds as they are; the others hold records.
+_PLAIN_FIELDS = (
+    "episode_id",
+    "person_id",
+    "interact",
+    "t_first_s",
+    "t_annotated_s",
+    "day",
+    "n_frames",
+    "fps",
+)
+
+
 def stream_to_dict(s: PersonStream) -> dict[str, Any]:
     return {
-        "episode_id": s.episode_id,
-        "person_id": s.person_id,
-        "interact": s.interact,
-        "t_first_s": s.t_first_s,
+        **{name: getattr(s, name) for name in _PLAIN_FIELDS},
         "ticks": [
             {
                 "t_s": t.t_s,
@@ -99,22 +109,15 @@ def stream_to_dict(s: PersonStream) -> dict[str, Any]:
             }
             for t in s.ticks
         ],
-        "t_annotated_s": s.t_annotated_s,
-        "day": s.day,
         "frames": [list(f) for f in s.frames],
         "preambles": [e.to_dict() for e in s.preambles],
         "answers": {k: _answer_to_dict(a) for k, a in s.answers.items()},
-        "n_frames": s.n_frames,
-        "fps": s.fps,
     }
 
 
 def stream_from_dict(d: dict[str, Any]) -> PersonStream:
     return PersonStream(
-        episode_id=d["episode_id"],
-        person_id=d["person_id"],
-        interact=d["interact"],
-        t_first_s=d["t_first_s"],
+        **{name: d[name] for name in _PLAIN_FIELDS},
         ticks=tuple(
             Tick(
                 t["t_s"],
@@ -125,13 +128,9 @@ def stream_from_dict(d: dict[str, Any]) -> PersonStream:
             )
             for t in d["ticks"]
         ),
-        t_annotated_s=d["t_annotated_s"],
-        day=d["day"],
         frames=tuple((f[0], f[1]) for f in d["frames"]),
         preambles=tuple(PreambleEvent.from_dict(e) for e in d["preambles"]),
         answers={k: _answer_from_dict(a) for k, a in d["answers"].items()},
-        n_frames=d["n_frames"],
-        fps=d["fps"],
     )
 
 
