@@ -183,6 +183,25 @@ def _path(text: str) -> Path | None:
     return Path(text) if text else None
 
 
+#: The parameters named as the EngineConfig fields they set, their values taken as they are.
+_AS_THEIR_FIELDS = (
+    "pose",
+    "vlm",
+    "strategy",
+    "prompts",
+    "k",
+    "temperature",
+    "eta",
+    "seed",
+    "pad_s",
+    "proxemic_s",
+    "cache_mode",
+    "blur_bystanders",
+    "policy",
+    "gate",
+)
+
+
 def engine_config_from(values: Mapping[str, Any], **fixed: Any) -> EngineConfig:
     """The engine's parameters (by name) -> an EngineConfig; ``fixed`` sets the fields a
     node decides itself (``clip_dir``, ``history``, ``recording``). Raises ConfigError
@@ -203,28 +222,15 @@ def engine_config_from(values: Mapping[str, Any], **fixed: Any) -> EngineConfig:
         **{f.name: values[f"trigger.{f.name}"] for f in dataclasses.fields(TriggerConfig)}
     )
     return EngineConfig(
+        **{name: values[name] for name in _AS_THEIR_FIELDS},
         model_path=Path(values["detector"]),
-        pose=values["pose"],
         pose_options=pose_options,
         keypoints_path=_path(values["keypoints"]),
         pose_width_px=_pose_width(values["pose_width"]),
         pose_fps=None if values["pose_fps"] < 0 else float(values["pose_fps"]),
-        vlm=values["vlm"],
         vlm_options=vlm_options,
-        strategy=values["strategy"],
-        prompts=values["prompts"],
-        k=values["k"],
-        temperature=values["temperature"],
-        eta=values["eta"],
-        seed=values["seed"],
         trigger=trigger,
-        pad_s=values["pad_s"],
-        proxemic_s=values["proxemic_s"],
         cache_path=_path(values["cache"]),
-        cache_mode=values["cache_mode"],
-        blur_bystanders=values["blur_bystanders"],
-        policy=values["policy"],
-        gate=values["gate"],
         decision_model_path=_path(values["decision_model"]),
         **fixed,
     )
