@@ -87,3 +87,19 @@ def test_a_broken_entry_point_is_skipped_with_a_warning(
     assert reg.names() == ["good"]
     assert "plug-in 'bad' (bad_mod) failed to load: No module named 'missing_sdk'" in caplog.text
     assert "entry point 'silent' (silent_mod) registered no echo named 'silent'" in caplog.text
+
+
+@dataclass(frozen=True)
+class _HiddenOptions(PluginOptions):
+    verbose: bool = option(False, "say more")
+    secret: str = option("", "not on the command line", cli=False)
+    layers: tuple[int, ...] = option((), "no flag parses a tuple")
+
+
+def test_flag_options_are_the_scalar_command_line_ones_of_every_plugin() -> None:
+    reg: Registry[Any] = Registry("echo")
+    reg.register("echo", options=EchoOptions)(SimpleNamespace)
+    reg.register("hidden", options=_HiddenOptions)(SimpleNamespace)
+    reg.register("bare")(SimpleNamespace)
+    listed = [(name, spec.name) for name, spec in reg.flag_options()]
+    assert listed == [("echo", "word"), ("echo", "times"), ("echo", "path"), ("hidden", "verbose")]

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from typing import Any, Generic, TypeVar
 
 from readtheroom.errors import ConfigError
-from readtheroom.options import OptionError, PluginOptions, option_specs
+from readtheroom.options import OptionError, OptionSpec, PluginOptions, option_specs
 
 T = TypeVar("T")
 F = TypeVar("F", bound=Callable[..., Any])
@@ -117,6 +117,14 @@ class Registry(Generic[T]):
 
     def __iter__(self) -> Iterator[Plugin]:
         return iter(self.plugin(name) for name in self.names())
+
+    def flag_options(self) -> Iterator[tuple[str, OptionSpec]]:
+        """``(plug-in name, option)`` for every option of the plug-ins that a flag (or a
+        ROS parameter) can give: a scalar one, not marked ``cli=False``."""
+        for plugin in self:
+            for spec in option_specs(plugin.options) if plugin.options else ():
+                if spec.cli and spec.kind:
+                    yield plugin.name, spec
 
     def __contains__(self, name: object) -> bool:
         self.discover()

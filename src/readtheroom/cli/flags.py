@@ -65,16 +65,11 @@ def add_option_flags(
     rename = rename or {}
     deprecated = deprecated or {}
     by_flag: dict[str, list[tuple[str, OptionSpec]]] = {}
-    for plugin in registry:
-        if plugin.options is None:
-            continue
-        for spec in option_specs(plugin.options):
-            if not (spec.cli and spec.kind):
-                continue
-            flag = rename.get(spec.name, "--" + spec.name.replace("_", "-"))
-            if flag in parser._option_string_actions or _clashes(by_flag.get(flag), spec):
-                flag = f"--{plugin.name}-{spec.name.replace('_', '-')}"
-            by_flag.setdefault(flag, []).append((plugin.name, spec))
+    for plugin_name, spec in registry.flag_options():
+        flag = rename.get(spec.name, "--" + spec.name.replace("_", "-"))
+        if flag in parser._option_string_actions or _clashes(by_flag.get(flag), spec):
+            flag = f"--{plugin_name}-{spec.name.replace('_', '-')}"
+        by_flag.setdefault(flag, []).append((plugin_name, spec))
     dests: dict[tuple[str, str], str] = {}
     for flag, users in by_flag.items():
         dest = flag.removeprefix("--").replace("-", "_")

@@ -12,12 +12,13 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from readtheroom.engine.config import EngineConfig
 from readtheroom.engine.ros2.settings import ParamSpec, scalar_param
 from readtheroom.errors import ConfigError
 from readtheroom.options import option_specs
+from readtheroom.registry import Registry
 
 # -- the engine's -----------------------------------------------------------------------
 #: Stage I thresholds that may change at run time; the window length and rate may not
@@ -42,29 +43,21 @@ def _registry_names(registry: Iterable[Any]) -> tuple[str, ...]:
     return tuple(plugin.name for plugin in registry)
 
 
-def _plugin_option_specs(prefix: str, registry: Iterable[Any]) -> list[ParamSpec]:
+def _plugin_option_specs(prefix: str, registry: Registry[Any]) -> list[ParamSpec]:
     """``<prefix>.<plug-in>.<option>`` for every option a flag could give."""
-    out = []
-    for plugin in registry:
-        if plugin.options is None:
-            continue
-        for o in option_specs(plugin.options):
-            if not (o.cli and o.kind):
-                continue
-            unit = f" ({o.unit})" if o.unit else ""
-            out.append(
-                ParamSpec(
-                    f"{prefix}.{plugin.name}.{o.name}",
-                    o.kind,
-                    o.default,
-                    f"{plugin.name}: {o.help}{unit}",
-                    min=o.min,
-                    max=o.max,
-                    choices=tuple(map(str, o.choices)),
-                    unit=o.unit,
-                )
-            )
-    return out
+    return [
+        ParamSpec(
+            f"{prefix}.{plugin_name}.{o.name}",
+            cast(type, o.kind),  # flag_options gives the scalar ones only
+            o.default,
+            f"{plugin_name}: {o.help}" + (f" ({o.unit})" if o.unit else ""),
+            min=o.min,
+            max=o.max,
+            choices=tuple(map(str, o.choices)),
+            unit=o.unit,
+        )
+        for plugin_name, o in registry.flag_options()
+    ]
 
 
 def engine_param_specs() -> tuple[ParamSpec, ...]:
