@@ -26,8 +26,8 @@ import pandas as pd
 
 from readtheroom.atomic import write_json, write_jsonl
 from readtheroom.errors import EvaluationError
+from readtheroom.evaluation.episode_stamp import episode_stamp
 from readtheroom.executors import BatchFailedError, Executor, ResumedBatch, run_resumable
-from readtheroom.executors.resume import file_identity, stamp
 from readtheroom.formats.keypoints import read_keypoints
 from readtheroom.formats.manifest import Dataset, EpisodeEntry, read_dataset
 from readtheroom.records import PreambleEvent, TriggerKind
@@ -227,6 +227,11 @@ class EpisodeJob:
     config: GateConfig
     tolerance_s: float
 
+    def stamp(self, detector_id: str) -> str:
+        return episode_stamp(
+            self.dataset, self.episode, detector_id, self.config, tolerance_s=self.tolerance_s
+        )
+
 
 def evaluate_episode(job: EpisodeJob) -> dict[str, Any]:
     """Stage I and the distance-only baseline on one episode, scored against its
@@ -244,27 +249,6 @@ def evaluate_episode(job: EpisodeJob) -> dict[str, Any]:
         "gate_row": _score(ev_gate, e, spans, job.tolerance_s),
         "distance_only_row": _score(ev_dist, e, spans, job.tolerance_s),
     }
-
-
-def _episode_stamp(job: EpisodeJob, detector_id: str) -> str:
-    """What decides an episode's share: its files, the episode entry, the detector, the
-    config, the tolerance and the version."""
-    from dataclasses import asdict
-
-    from readtheroom import __version__
-
-    ds, e = job.dataset, job.episode
-    return stamp(
-        {
-            "version": __version__,
-            "detector": detector_id,
-            "config": asdict(job.config),
-            "tolerance_s": job.tolerance_s,
-            "episode": asdict(e),
-            "keypoints": file_identity(ds.path(e, "keypoints")),
-            "annotations": file_identity(ds.path(e, "annotations")),
-        }
-    )
 
 
 def evaluate_stage1(
@@ -294,7 +278,7 @@ def evaluate_stage1(
     jobs = [EpisodeJob(ds, e, detector, cfg, tolerance_s) for e in episodes]
     batch = run_resumable(
         evaluate_episode,
-        [(j.episode.episode_id, j, _episode_stamp(j, ident)) for j in jobs],
+        [(j.episode.episode_id, j, j.stamp(ident)) for j in jobs],
         resume_dir,
         executor,
     )

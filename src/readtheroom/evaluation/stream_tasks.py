@@ -8,11 +8,11 @@ it back, the events and answers through their own ``to_dict`` / ``from_dict``.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any
 
 from readtheroom.decisions.streams import ClipAnswer, PersonStream, Tick
-from readtheroom.executors.resume import file_identity, stamp
+from readtheroom.evaluation.episode_stamp import episode_stamp
 from readtheroom.formats.manifest import Dataset, EpisodeEntry
 from readtheroom.records import Action, PreambleEvent
 from readtheroom.stage1.config import GateConfig
@@ -37,20 +37,8 @@ class StreamsJob:
     seed: int
 
     def stamp(self, detector_id: str) -> str:
-        from readtheroom import __version__
-
-        ds, e = self.dataset, self.episode
-        return stamp(
-            {
-                "version": __version__,
-                "detector": detector_id,
-                "config": asdict(self.config),
-                "stage2": {"backend": "heuristic", "strategy": self.strategy, "seed": self.seed},
-                "episode": asdict(e),
-                "keypoints": file_identity(ds.path(e, "keypoints")),
-                "annotations": file_identity(ds.path(e, "annotations")),
-            }
-        )
+        stage2 = {"backend": "heuristic", "strategy": self.strategy, "seed": self.seed}
+        return episode_stamp(self.dataset, self.episode, detector_id, self.config, stage2=stage2)
 
 
 def episode_streams(job: StreamsJob) -> dict[str, Any]:
