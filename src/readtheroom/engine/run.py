@@ -153,7 +153,7 @@ def _run_recording(
     # pose is kept in the folder and replayed when recording and pose settings match
     pose_by = pose_made_by(made_by)
     own_pose = engine_factory is None and config.keypoints_path is None
-    kept = keypoints_to_replay(recording, config, out) if own_pose else None
+    kept = reusable_keypoints(out, pose_by) if own_pose else None  # keypoints_to_replay's test
     seen: list[FramePeople] | None = [] if own_pose and kept is None else None
     with open_recording(recording) as rec:
         fps = rec.fps
