@@ -76,18 +76,11 @@ def run(args: argparse.Namespace) -> int:
         has_distance=None if keypoints is None else bool(keypoints["distance_m"].notna().any()),
     )
     print(line, file=sys.stderr)
-    from readtheroom.perception.head_pose import default_estimator
-    from readtheroom.stage1.detectors import head_pose_mismatch
-
-    with_head_pose = (
-        default_estimator(pose) is not None if keypoints is None else has_head_pose(keypoints)
-    )
-    mismatch = head_pose_mismatch(detector, with_head_pose)
-    if mismatch:
-        print(f"readtheroom detect: {mismatch}", file=sys.stderr)
+    warn_head_pose_mismatch("detect", detector, pose, keypoints)
     if keypoints is None:
         from readtheroom.cli.run import pose_width
         from readtheroom.perception import extract_keypoints
+        from readtheroom.perception.head_pose import default_estimator
 
         keypoints = extract_keypoints(
             args.recording,
@@ -119,6 +112,21 @@ def run(args: argparse.Namespace) -> int:
             f"  {e.t_trigger_s:7.2f} s  person {e.track_id:<3} {e.kind.value:<8} score {e.score:.2f}"
         )
     return 0
+
+
+def warn_head_pose_mismatch(command: str, detector: Any, pose: str, keypoints: Any) -> None:
+    """One stderr line when the detector's training keypoints and these (a table, or
+    None: what ``pose`` makes) differ in the head-pose stream
+    (stage1.detectors.head_pose_mismatch)."""
+    from readtheroom.perception.head_pose import default_estimator
+    from readtheroom.stage1.detectors import head_pose_mismatch
+
+    with_head_pose = (
+        default_estimator(pose) is not None if keypoints is None else has_head_pose(keypoints)
+    )
+    mismatch = head_pose_mismatch(detector, with_head_pose)
+    if mismatch:
+        print(f"readtheroom {command}: {mismatch}", file=sys.stderr)
 
 
 def has_head_pose(keypoints: Any) -> bool:

@@ -340,17 +340,12 @@ def format_counts(counts: Any) -> str:
 
 def warn_head_pose_mismatch(detector: Any, config: Any) -> None:
     """One stderr line when the detector's training keypoints and this run's differ in
-    the head-pose stream (stage1.detectors.head_pose_mismatch)."""
-    from readtheroom.perception.head_pose import default_estimator
-    from readtheroom.stage1.detectors import head_pose_mismatch
+    the head-pose stream (``detect`` says the same)."""
+    from readtheroom.cli.detect import warn_head_pose_mismatch as warn
 
+    keypoints = None
     if config.keypoints_path is not None:
-        from readtheroom.cli.detect import has_head_pose
         from readtheroom.formats import read_keypoints
 
-        with_head_pose = has_head_pose(read_keypoints(config.keypoints_path))
-    else:
-        with_head_pose = default_estimator(config.pose_backend) is not None
-    mismatch = head_pose_mismatch(detector, with_head_pose)
-    if mismatch:
-        print(f"readtheroom run: {mismatch}", file=sys.stderr)
+        keypoints = read_keypoints(config.keypoints_path)
+    warn("run", detector, config.pose_backend, keypoints)
