@@ -118,20 +118,15 @@ def warn_head_pose_mismatch(command: str, detector: Any, pose: str, keypoints: A
     """One stderr line when the detector's training keypoints and these (a table, or
     None: what ``pose`` makes) differ in the head-pose stream
     (stage1.detectors.head_pose_mismatch)."""
+    from readtheroom.formats.keypoints import rows_with_head_pose
     from readtheroom.perception.head_pose import default_estimator
     from readtheroom.stage1.detectors import head_pose_mismatch
 
     with_head_pose = (
-        default_estimator(pose) is not None if keypoints is None else has_head_pose(keypoints)
+        default_estimator(pose) is not None
+        if keypoints is None
+        else rows_with_head_pose(keypoints) > 0
     )
     mismatch = head_pose_mismatch(detector, with_head_pose)
     if mismatch:
         print(f"readtheroom {command}: {mismatch}", file=sys.stderr)
-
-
-def has_head_pose(keypoints: Any) -> bool:
-    """Whether a keypoints table carries the head-pose stream (any row with a yaw)."""
-    from readtheroom.formats.keypoints import HEAD_POSE_COLUMNS
-
-    col = HEAD_POSE_COLUMNS[0]
-    return col in keypoints.columns and bool(keypoints[col].notna().any())

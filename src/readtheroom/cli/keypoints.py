@@ -148,13 +148,11 @@ def run(args: argparse.Namespace) -> int:
 
 def head_pose_note(df: Any, estimator: str | None) -> str:
     """``, head pose facemesh on 80% of rows``: how much of the table carries the stream."""
-    from readtheroom.formats.keypoints import HEAD_POSE_COLUMNS
+    from readtheroom.formats.keypoints import rows_with_head_pose
 
     if estimator is None:
         return ", no head pose"
-    col = HEAD_POSE_COLUMNS[0]
-    found = int(df[col].notna().sum()) if col in df.columns else 0
-    return f", head pose {estimator} on {found}/{len(df)} rows"
+    return f", head pose {estimator} on {rows_with_head_pose(df)}/{len(df)} rows"
 
 
 def _dataset(args: argparse.Namespace, options: dict[str, Any]) -> int:

@@ -255,6 +255,12 @@ def row_of(p: PersonObservation) -> dict[str, float]:
     return row
 
 
+def rows_with_head_pose(df: pd.DataFrame) -> int:
+    """How many rows of a keypoints table carry a head pose (0: no head-pose stream)."""
+    col = HEAD_POSE_COLUMNS[0]
+    return int(df[col].notna().sum()) if col in df.columns else 0
+
+
 def _angles(p: PersonObservation) -> tuple[float, float, float]:
     hp = p.head_pose
     return (hp.yaw_deg, hp.pitch_deg, hp.roll_deg) if hp is not None else (math.nan,) * 3
