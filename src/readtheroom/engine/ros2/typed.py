@@ -225,12 +225,10 @@ class TypedOutputs:
 def typed_outputs(config: NodeConfig, create: Any, destroy: Any) -> TypedOutputs | None:
     """The typed publishers ``config`` asks for; None when it asks for none or the
     message packages are not built (the JSON topic stays)."""
-    cfg = config
-    if not any(
-        (cfg.typed_decision_topic, cfg.call_status_topic, cfg.trigger_topic, cfg.hri_topics)
-    ):
+    topics = (config.typed_decision_topic, config.call_status_topic, config.trigger_topic)
+    if not (any(topics) or config.hri_topics):
         return None
     types = typed_messages()
     if types is None:
         return None
-    return TypedOutputs(types, create, destroy, cfg)
+    return TypedOutputs(types, create, destroy, config)
