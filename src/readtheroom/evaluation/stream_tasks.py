@@ -8,11 +8,11 @@ it back, the events and answers through their own ``to_dict`` / ``from_dict``.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any
 
 from readtheroom.decisions.streams import ClipAnswer, PersonStream, Tick
-from readtheroom.executors.resume import file_identity, stamp
+from readtheroom.evaluation.episode_stamp import episode_stamp
 from readtheroom.formats.manifest import Dataset, EpisodeEntry
 from readtheroom.records import Action, PreambleEvent
 from readtheroom.stage1.config import GateConfig
@@ -37,20 +37,8 @@ class StreamsJob:
     seed: int
 
     def stamp(self, detector_id: str) -> str:
-        from readtheroom import __version__
-
-        ds, e = self.dataset, self.episode
-        return stamp(
-            {
-                "version": __version__,
-                "detector": detector_id,
-                "config": asdict(self.config),
-                "stage2": {"backend": "heuristic", "strategy": self.strategy, "seed": self.seed},
-                "episode": asdict(e),
-                "keypoints": file_identity(ds.path(e, "keypoints")),
-                "annotations": file_identity(ds.path(e, "annotations")),
-            }
-        )
+        stage2 = {"backend": "heuristic", "strategy": self.strategy, "seed": self.seed}
+        return episode_stamp(self.dataset, self.episode, detector_id, self.config, stage2=stage2)
 
 
 def episode_streams(job: StreamsJob) -> dict[str, Any]:
@@ -83,12 +71,22 @@ def people_of(result: dict[str, Any]) -> list[tuple[PersonStream, Sequence_]]:
     ]
 
 
+#: The fields of a stream that JSON holds as they are; the others hold records.
+_PLAIN_FIELDS = (
+    "episode_id",
+    "person_id",
+    "interact",
+    "t_first_s",
+    "t_annotated_s",
+    "day",
+    "n_frames",
+    "fps",
+)
+
+
 def stream_to_dict(s: PersonStream) -> dict[str, Any]:
     return {
-        "episode_id": s.episode_id,
-        "person_id": s.person_id,
-        "interact": s.interact,
-        "t_first_s": s.t_first_s,
+        **{name: getattr(s, name) for name in _PLAIN_FIELDS},
         "ticks": [
             {
                 "t_s": t.t_s,
@@ -99,22 +97,15 @@ def stream_to_dict(s: PersonStream) -> dict[str, Any]:
             }
             for t in s.ticks
         ],
-        "t_annotated_s": s.t_annotated_s,
-        "day": s.day,
         "frames": [list(f) for f in s.frames],
         "preambles": [e.to_dict() for e in s.preambles],
         "answers": {k: _answer_to_dict(a) for k, a in s.answers.items()},
-        "n_frames": s.n_frames,
-        "fps": s.fps,
     }
 
 
 def stream_from_dict(d: dict[str, Any]) -> PersonStream:
     return PersonStream(
-        episode_id=d["episode_id"],
-        person_id=d["person_id"],
-        interact=d["interact"],
-        t_first_s=d["t_first_s"],
+        **{name: d[name] for name in _PLAIN_FIELDS},
         ticks=tuple(
             Tick(
                 t["t_s"],
@@ -125,13 +116,9 @@ def stream_from_dict(d: dict[str, Any]) -> PersonStream:
             )
             for t in d["ticks"]
         ),
-        t_annotated_s=d["t_annotated_s"],
-        day=d["day"],
         frames=tuple((f[0], f[1]) for f in d["frames"]),
         preambles=tuple(PreambleEvent.from_dict(e) for e in d["preambles"]),
         answers={k: _answer_from_dict(a) for k, a in d["answers"].items()},
-        n_frames=d["n_frames"],
-        fps=d["fps"],
     )
 
 

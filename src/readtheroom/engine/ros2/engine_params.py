@@ -12,12 +12,13 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from readtheroom.engine.config import EngineConfig
 from readtheroom.engine.ros2.settings import ParamSpec, scalar_param
 from readtheroom.errors import ConfigError
 from readtheroom.options import option_specs
+from readtheroom.registry import Registry
 
 # -- the engine's -----------------------------------------------------------------------
 #: Stage I thresholds that may change at run time; the window length and rate may not
@@ -42,29 +43,21 @@ def _registry_names(registry: Iterable[Any]) -> tuple[str, ...]:
     return tuple(plugin.name for plugin in registry)
 
 
-def _plugin_option_specs(prefix: str, registry: Iterable[Any]) -> list[ParamSpec]:
+def _plugin_option_specs(prefix: str, registry: Registry[Any]) -> list[ParamSpec]:
     """``<prefix>.<plug-in>.<option>`` for every option a flag could give."""
-    out = []
-    for plugin in registry:
-        if plugin.options is None:
-            continue
-        for o in option_specs(plugin.options):
-            if not (o.cli and o.kind):
-                continue
-            unit = f" ({o.unit})" if o.unit else ""
-            out.append(
-                ParamSpec(
-                    f"{prefix}.{plugin.name}.{o.name}",
-                    o.kind,
-                    o.default,
-                    f"{plugin.name}: {o.help}{unit}",
-                    min=o.min,
-                    max=o.max,
-                    choices=tuple(map(str, o.choices)),
-                    unit=o.unit,
-                )
-            )
-    return out
+    return [
+        ParamSpec(
+            f"{prefix}.{plugin_name}.{o.name}",
+            cast(type, o.kind),  # flag_options gives the scalar ones only
+            o.default,
+            f"{plugin_name}: {o.help}" + (f" ({o.unit})" if o.unit else ""),
+            min=o.min,
+            max=o.max,
+            choices=tuple(map(str, o.choices)),
+            unit=o.unit,
+        )
+        for plugin_name, o in registry.flag_options()
+    ]
 
 
 def engine_param_specs() -> tuple[ParamSpec, ...]:
@@ -183,6 +176,25 @@ def _path(text: str) -> Path | None:
     return Path(text) if text else None
 
 
+#: The parameters named as the EngineConfig fields they set, their values taken as they are.
+_AS_THEIR_FIELDS = (
+    "pose",
+    "vlm",
+    "strategy",
+    "prompts",
+    "k",
+    "temperature",
+    "eta",
+    "seed",
+    "pad_s",
+    "proxemic_s",
+    "cache_mode",
+    "blur_bystanders",
+    "policy",
+    "gate",
+)
+
+
 def engine_config_from(values: Mapping[str, Any], **fixed: Any) -> EngineConfig:
     """The engine's parameters (by name) -> an EngineConfig; ``fixed`` sets the fields a
     node decides itself (``clip_dir``, ``history``, ``recording``). Raises ConfigError
@@ -203,28 +215,15 @@ def engine_config_from(values: Mapping[str, Any], **fixed: Any) -> EngineConfig:
         **{f.name: values[f"trigger.{f.name}"] for f in dataclasses.fields(TriggerConfig)}
     )
     return EngineConfig(
+        **{name: values[name] for name in _AS_THEIR_FIELDS},
         model_path=Path(values["detector"]),
-        pose=values["pose"],
         pose_options=pose_options,
         keypoints_path=_path(values["keypoints"]),
         pose_width_px=_pose_width(values["pose_width"]),
         pose_fps=None if values["pose_fps"] < 0 else float(values["pose_fps"]),
-        vlm=values["vlm"],
         vlm_options=vlm_options,
-        strategy=values["strategy"],
-        prompts=values["prompts"],
-        k=values["k"],
-        temperature=values["temperature"],
-        eta=values["eta"],
-        seed=values["seed"],
         trigger=trigger,
-        pad_s=values["pad_s"],
-        proxemic_s=values["proxemic_s"],
         cache_path=_path(values["cache"]),
-        cache_mode=values["cache_mode"],
-        blur_bystanders=values["blur_bystanders"],
-        policy=values["policy"],
-        gate=values["gate"],
         decision_model_path=_path(values["decision_model"]),
         **fixed,
     )
