@@ -103,3 +103,28 @@ def test_bad_model_files(tmp_path: Path) -> None:
     junk.write_bytes(b"not a zip")
     with pytest.raises(StageOneError, match=r"junk\.skops.*not a skops"):
         GazeShiftDetector.load(junk)
+
+
+def test_the_geometric_detector_s_run_imports_no_scikit_learn() -> None:
+    # scikit-learn and its scipy.stats cost a run ~3 s of CPU at start-up; only the
+    # learned detector (or training) may import it, on first use of its name.
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from readtheroom.cli.main import main\n"
+        "import readtheroom.engine.engine as engine, readtheroom.engine.run\n"
+        "from readtheroom.decisions import DecisionLayer\n"
+        "try:\n"
+        "    main(['run', '--help'])\n"
+        "except SystemExit:\n"
+        "    pass\n"
+        "engine.load_detector('geometric'); DecisionLayer()\n"
+        "print('sklearn' in sys.modules)\n"
+        "import readtheroom.stage1 as s1\n"
+        "s1.GazeShiftDetector\n"
+        "print('sklearn' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.splitlines()[-2:] == ["False", "True"]
