@@ -48,17 +48,21 @@ def register(sub: Any) -> None:
     # 0: pose sees each size's own pixels, so "native" measures the detector on the
     # camera's resolution; `--pose-width 640` measures what `run` sees by default
     add_pose_width_argument(parser, default=0)
+    from readtheroom.cli.run import add_body_fps_argument
+
+    add_body_fps_argument(parser)
     parser.add_argument("--threshold", type=float, default=0.5, help="gaze probability threshold")
     parser.add_argument("--tolerance-s", type=float, default=0.5, help="label time tolerance")
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from readtheroom.cli.run import pose_width
+    from readtheroom.cli.run import body_fps, pose_width
     from readtheroom.evaluation.realdata import evaluate_realdata, read_labels, write_realdata
     from readtheroom.stage1 import DEFAULT_DETECTOR, GateConfig, load_detector
 
     width = pose_width(args.pose_width)  # a bad flag fails before anything is read
+    body = body_fps(args.body_fps)
     detectors = {}
     for spec in args.detector or [DEFAULT_DETECTOR]:
         name, _, target = spec.rpartition("=") if "=" in spec else ("", "", spec)
@@ -78,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
         tolerance_s=args.tolerance_s,
         head_pose=None if args.head_pose == "none" else args.head_pose,
         pose_width_px=width,
+        body_fps=body,
     )
     written = write_realdata(result, labels, args.out, config, args.tolerance_s)
     print(result)

@@ -87,6 +87,18 @@ def add_pose_fps_argument(parser: argparse.ArgumentParser | Any) -> None:
     )
 
 
+def add_body_fps_argument(parser: argparse.ArgumentParser | Any) -> None:
+    parser.add_argument(
+        "--body-fps",
+        type=float,
+        default=0.0,
+        metavar="HZ",
+        help="run the whole-body pose at about this rate only; between, each body moves "
+        "with its face, tracked by the face mesh on every pose frame (default: 0, the body "
+        "on every pose frame; mediapipe only)",
+    )
+
+
 def add_engine_arguments(parser: argparse.ArgumentParser) -> None:
     """Options shared by ``run`` and ``ros2 run``."""
     from readtheroom.stage1.detectors import DEFAULT_DETECTOR
@@ -149,6 +161,7 @@ def config_from_args(args: Any) -> EngineConfig:
         pose=args.pose or DEFAULT_BACKEND,
         pose_width_px=pose_width(args.pose_width),
         pose_fps=pose_fps(args.pose_fps),
+        body_fps=body_fps(getattr(args, "body_fps", 0.0)),  # `ros2 run` has no flag
         keypoints_path=args.keypoints,
         vlm=args.vlm,
         vlm_options=chosen_options(args, VLM_BACKENDS, args.vlm, VLM_OPTIONS),
@@ -184,12 +197,22 @@ def pose_fps(value: float | None) -> float | None:
     return value
 
 
+def body_fps(value: float) -> float | None:
+    """``--body-fps``: 0 is the body on every pose frame; a negative rate is refused."""
+    if value < 0:
+        from readtheroom.errors import ConfigError
+
+        raise ConfigError(f"--body-fps {value:g}: use a rate in Hz, or 0 for every pose frame")
+    return value or None
+
+
 def register(sub: Any) -> None:
     p = sub.add_parser("run", help=HELP)
     p.add_argument(
         "recording", type=Path, help="bag folder, video, folder of recordings, or dataset"
     )
     add_engine_arguments(p)
+    add_body_fps_argument(p)
     p.add_argument("--out", type=Path, required=True, help="run directory")
     p.add_argument("--realtime", action="store_true", help="replay at the recorded rate")
     p.add_argument(

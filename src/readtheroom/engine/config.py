@@ -29,6 +29,9 @@ class EngineConfig:
     pose_width_px: int | None = DEFAULT_POSE_WIDTH_PX
     # how often pose runs; None: the detector's grid (trigger.fps), 0: every frame
     pose_fps: float | None = None
+    # how often the whole body runs, the head carried by the face mesh between
+    # (perception.head_led); None or 0: at pose's own rate
+    body_fps: float | None = None
     keypoints_path: Path | None = None
     vlm: str = "heuristic"
     vlm_options: dict[str, Any] = field(default_factory=dict)

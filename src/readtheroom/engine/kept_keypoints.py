@@ -27,7 +27,7 @@ from readtheroom.records import FramePeople
 log = logging.getLogger(__name__)
 
 #: The fields of a run's fingerprint (``outdir.fingerprint``) that decide its keypoints.
-POSE_FIELDS = ("pose", "pose_options", "pose_width_px", "pose_fps")
+POSE_FIELDS = ("pose", "pose_options", "pose_width_px", "pose_fps", "body_fps")
 
 
 def pose_made_by(fingerprint: dict[str, Any]) -> dict[str, Any]:

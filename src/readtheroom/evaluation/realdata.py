@@ -297,6 +297,7 @@ def evaluate_realdata(
     tolerance_s: float = 0.5,
     head_pose: str | None = "facemesh",
     pose_width_px: int | None = None,
+    body_fps: float | None = None,
 ) -> RealdataResult:
     """Every labelled clip of ``clips_dir`` at every size, for every detector.
 
@@ -304,7 +305,8 @@ def evaluate_realdata(
     size in ``cache_dir`` (pose estimation runs once; None: no cache), and so is the
     ``head_pose`` stream (perception.head_pose; None: keypoints only).
     ``pose_width_px`` is the working width pose runs at (as ``run --pose-width``;
-    None: each size's own).
+    None: each size's own). ``body_fps``: the whole body at that rate only, carried by
+    the face between (as ``run --body-fps``; needs ``head_pose``).
     """
     from readtheroom.evaluation.realdata_keypoints import clip_keypoints, parse_size
 
@@ -332,7 +334,13 @@ def evaluate_realdata(
     for size in sizes:
         for clip, clip_labels in by_clip.items():
             kp = clip_keypoints(
-                root / clip, size, cache_dir, backend, head_pose, pose_width_px=pose_width_px
+                root / clip,
+                size,
+                cache_dir,
+                backend,
+                head_pose,
+                pose_width_px=pose_width_px,
+                body_fps=body_fps,
             )
             for name, det in detectors.items():
                 results.append(

@@ -122,6 +122,7 @@ def clip_keypoints(
     backend: str = "mediapipe",
     head_pose: str | None = None,
     pose_width_px: int | None = None,
+    body_fps: float | None = None,
 ) -> pd.DataFrame:
     """Keypoints of ``video`` at ``size``; read from ``cache_dir`` when computed before.
 
@@ -133,6 +134,10 @@ def clip_keypoints(
     ``pose_width_px``: pose runs on the frames scaled to this width (as ``run`` does,
     ``perception.working_size``), the keypoints in the frames' pixels; None, or a width
     the frames do not exceed, is the frames' own size (and shares its cache file).
+
+    ``body_fps`` (as ``run --body-fps``, perception.head_led): the whole body at that
+    rate only, carried by the tracking face mesh between; keypoints and head pose are
+    then made together and cached in one file (needs ``head_pose``).
     """
     from readtheroom.perception import extract_keypoints
 
@@ -141,6 +146,10 @@ def clip_keypoints(
     source = ResizedVideo(path, box)
     if pose_width_px is not None and pose_width_px >= source.width_px:
         pose_width_px = None  # pose would see the very same pixels
+    if body_fps:
+        return _head_led_keypoints(
+            path, size, source, cache_dir, backend, head_pose, pose_width_px, body_fps
+        )
     cached = (
         cache_path(path, size, backend, Path(cache_dir), pose_width_px)
         if cache_dir is not None
@@ -159,6 +168,42 @@ def clip_keypoints(
     if head_pose is None:
         return df
     return with_head_pose_columns(df, clip_head_pose(path, box, df, head_pose, cached))
+
+
+def _head_led_keypoints(
+    path: Path,
+    size: str,
+    source: ResizedVideo,
+    cache_dir: str | os.PathLike[str] | None,
+    backend: str,
+    head_pose: str | None,
+    pose_width_px: int | None,
+    body_fps: float,
+) -> pd.DataFrame:
+    """Keypoints with the body at ``body_fps`` and the head pose made with them."""
+    from readtheroom.perception import extract_keypoints
+    from readtheroom.perception.head_pose import HEAD_POSE_ESTIMATORS
+
+    if head_pose is None:
+        raise ConfigError(f"body at {body_fps:g} fps is carried by the head pose: drop 'none'")
+    cached = None
+    if cache_dir is not None:
+        plain = cache_path(path, size, backend, Path(cache_dir), pose_width_px)
+        rev = getattr(HEAD_POSE_ESTIMATORS.factory(head_pose), "revision", 1)
+        cached = plain.with_name(
+            plain.name.removesuffix(".parquet") + f".body{body_fps:g}.{head_pose}-r{rev}.parquet"
+        )
+        if cached.is_file():
+            return read_keypoints(cached)
+    log.info("pose estimation on %s at %s, body at %g fps (%s)", path.name, size, body_fps, backend)
+    df = extract_keypoints(
+        source, backend, width_px=pose_width_px, head_pose=head_pose, body_fps=body_fps
+    )
+    if cached is None:
+        return df
+    cached.parent.mkdir(parents=True, exist_ok=True)
+    write_keypoints(cached, df)
+    return read_keypoints(cached)
 
 
 def head_pose_cache_path(keypoints_cache: Path, estimator: str) -> Path:

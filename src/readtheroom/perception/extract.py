@@ -42,6 +42,7 @@ def extract_keypoints(
     end_s: float | None = None,
     width_px: int | None = None,
     head_pose: str | None = None,
+    body_fps: float | None = None,
     **options: Any,
 ) -> pd.DataFrame:
     """Keypoints of everyone in every frame of ``recording`` (``start_s..end_s``).
@@ -54,7 +55,9 @@ def extract_keypoints(
     pixels either way. Returns the table of :mod:`readtheroom.formats.keypoints` with
     ``attrs`` fps, width_px, height_px, source (the backend's name) and pose_width_px.
     ``head_pose`` (an estimator of :mod:`.head_pose`, e.g. ``facemesh``) adds the
-    head-pose columns, estimated on the frames' own pixels.
+    head-pose columns, estimated on the frames' own pixels. ``body_fps`` runs the
+    whole body at that rate only, each body carried by its face between
+    (:mod:`.head_led`; needs ``head_pose``; None: the body on every frame).
     """
     if isinstance(backend, str):
         POSE_BACKENDS.factory(backend)  # an unknown name fails before the recording opens
@@ -81,11 +84,16 @@ def extract_keypoints(
             pose.reset()
         pose = at_working_size(pose, width_px)
         if head_pose is not None:
-            from .head_pose import WithHeadPose, create_estimator
+            from .head_pose import with_head_pose
 
-            pose = WithHeadPose(pose, create_estimator(head_pose))
+            with_head: Any = with_head_pose(pose, head_pose, body_fps)
             # the estimator belongs to this call even when the backend was passed in
-            stack.callback(pose.estimator.close)
+            stack.callback(with_head.estimator.close)
+            pose = with_head
+        elif body_fps:
+            raise ConfigError(
+                "extract_keypoints: body_fps carries the body by the face: give head_pose too"
+            )
         total = _frame_total(rec, start_s, end_s)
         results: list[FramePeople] = []
         width = height = 0

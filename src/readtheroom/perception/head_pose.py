@@ -26,7 +26,7 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
-from readtheroom.errors import MissingExtraError
+from readtheroom.errors import ConfigError, MissingExtraError
 from readtheroom.formats.keypoints import HEAD_POSE_COLUMNS, observations_from_table
 from readtheroom.options import PluginOptions, option
 from readtheroom.records import KP, Frame, FramePeople, HeadPose, ImageArray, PersonObservation
@@ -121,14 +121,35 @@ class FaceMeshOptions(PluginOptions):
     min_face_score: float = option(
         0.3, "face detection threshold inside the head crop", min=0.0, max=1.0
     )
+    tracking: bool = option(
+        False,
+        "keep each person's face landmarks from one frame to the next (one mesh per "
+        "track id; its face detector runs only when the face is lost)",
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class FaceFound:
+    """A face the mesh found in a person's head crop: its pose and where it is (the
+    mean of its landmarks, frame pixels)."""
+
+    pose: HeadPose
+    centre_xy_px: tuple[float, float]
 
 
 @HEAD_POSE_ESTIMATORS.register(
     "facemesh", options=FaceMeshOptions, extra="mediapipe", requires=("mediapipe",)
 )
 class FaceMeshHeadPose:
-    """MediaPipe's face mesh on each head crop, one image at a time (no tracking state,
-    so crops of different people and sizes can follow each other)."""
+    """MediaPipe's face mesh on each head crop.
+
+    By default one image at a time (no tracking state, so crops of different people and
+    sizes can follow each other). With ``tracking`` each track id gets a mesh of its
+    own in MediaPipe's tracking mode: it places the face from the last frame's
+    landmarks and runs its face detector only when the face is lost, 10.5 instead of
+    14.4 ms per face on a 2 GHz core (bench/RESULTS.md, issue 17 session 7). The crop
+    follows the head keypoints, so the face stays where the mesh last saw it.
+    """
 
     name = "facemesh"
     # Bumped whenever the same frames and keypoints would give other poses (the
@@ -144,36 +165,65 @@ class FaceMeshHeadPose:
                 "the facemesh head-pose estimator", "mediapipe", "mediapipe==0.10.14"
             ) from err
         ignore_mediapipe_protobuf_warning()
+        self._face_mesh = face_mesh
+        self._min_face_score = o.min_face_score
+        self.tracking = o.tracking
+        self._mesh: Any = self._new_mesh(static=True)
+        self._tracked: dict[int, Any] = {}  # track id -> its mesh (tracking mode)
+
+    def _new_mesh(self, static: bool) -> Any:
         with quiet_native_logs():
-            self._mesh: Any = face_mesh.FaceMesh(
-                static_image_mode=True,
+            mesh = self._face_mesh.FaceMesh(
+                static_image_mode=static,
                 max_num_faces=1,
                 refine_landmarks=False,
-                min_detection_confidence=o.min_face_score,
+                min_detection_confidence=self._min_face_score,
             )
-            self._mesh.process(np.zeros((64, 64, 3), dtype=np.uint8))  # starts TFLite quietly
+            mesh.process(np.zeros((64, 64, 3), dtype=np.uint8))  # starts TFLite quietly
+        return mesh
 
-    def estimate(
+    def _mesh_for(self, track_id: int) -> Any:
+        if not self.tracking:
+            return self._mesh
+        if track_id not in self._tracked:
+            self._tracked[track_id] = self._new_mesh(static=False)
+        return self._tracked[track_id]
+
+    def find_faces(
         self, rgb: ImageArray, people: tuple[PersonObservation, ...]
-    ) -> list[HeadPose | None]:
-        out: list[HeadPose | None] = []
+    ) -> list[FaceFound | None]:
+        """One face per person (None where no face is found), from the frame's pixels."""
+        if self.tracking:
+            # a person no longer seen lets go of their mesh (a new one starts if they return)
+            for tid in set(self._tracked) - {p.track_id for p in people}:
+                self._tracked.pop(tid).close()
+        out: list[FaceFound | None] = []
         for person in people:
             box = head_crop(person)
             if box is None:
                 out.append(None)
                 continue
-            side = box[2]
-            result = self._mesh.process(cut_square(rgb, *box))
+            x0, y0, side = box
+            result = self._mesh_for(person.track_id).process(cut_square(rgb, *box))
             if not result.multi_face_landmarks:
                 out.append(None)
                 continue
             marks = result.multi_face_landmarks[0].landmark
             pts = np.array([[m.x, m.y, m.z] for m in marks], dtype=np.float64) * side
-            out.append(head_pose_from_landmarks(pts))
+            cx, cy = pts[:, :2].mean(axis=0)
+            out.append(FaceFound(head_pose_from_landmarks(pts), (x0 + cx, y0 + cy)))
         return out
+
+    def estimate(
+        self, rgb: ImageArray, people: tuple[PersonObservation, ...]
+    ) -> list[HeadPose | None]:
+        return [None if f is None else f.pose for f in self.find_faces(rgb, people)]
 
     def close(self) -> None:
         self._mesh.close()
+        for mesh in self._tracked.values():
+            mesh.close()
+        self._tracked = {}
 
 
 #: The head-pose estimator each pose backend gets by default (none: keypoints only).
@@ -202,11 +252,37 @@ def create_estimator(name: str = "facemesh", /, **options: object) -> HeadPoseEs
     return HEAD_POSE_ESTIMATORS.create(name, **options)
 
 
-def with_default_head_pose(pose: Any, backend: str) -> Any:
+def with_default_head_pose(pose: Any, backend: str, body_fps: float | None = None) -> Any:
     """``pose`` with the head-pose stream of :func:`default_estimator` for ``backend``
-    (apply outside the working size, so the crops come from the frame's own pixels)."""
+    (apply outside the working size, so the crops come from the frame's own pixels).
+    ``body_fps``: the whole body at that rate only, the head led by the tracking face
+    mesh between (:class:`~.head_led.HeadLedPose`; None or 0: the body on every frame)."""
     name = default_estimator(backend)
-    return pose if name is None else WithHeadPose(pose, create_estimator(name))
+    if name is None:
+        if body_fps:
+            raise ConfigError(
+                f"body at {body_fps:g} fps: the {backend} backend has no head stream to "
+                "carry the body between; drop --body-fps or use --pose mediapipe"
+            )
+        return pose
+    return with_head_pose(pose, name, body_fps)
+
+
+def with_head_pose(pose: Any, estimator: str, body_fps: float | None = None) -> Any:
+    """``pose`` whose people carry ``head_pose`` from ``estimator``; with ``body_fps``
+    the body runs at that rate and the head leads between (:mod:`.head_led`)."""
+    if not body_fps:
+        return WithHeadPose(pose, create_estimator(estimator))
+    from .head_led import HeadLedPose
+
+    faces: Any = create_estimator(estimator, tracking=True)
+    if not hasattr(faces, "find_faces"):
+        faces.close()
+        raise ConfigError(
+            f"body at {body_fps:g} fps needs a head-pose estimator that locates faces "
+            f"(facemesh), not {estimator}; drop --body-fps"
+        )
+    return HeadLedPose(pose, faces, body_fps)
 
 
 class WithHeadPose:
@@ -268,6 +344,7 @@ __all__ = [
     "DEFAULT_ESTIMATORS",
     "HEAD_POSE_COLUMNS",
     "HEAD_POSE_ESTIMATORS",
+    "FaceFound",
     "FaceMeshHeadPose",
     "FaceMeshOptions",
     "HeadPoseEstimator",
@@ -280,5 +357,6 @@ __all__ = [
     "head_pose_from_landmarks",
     "head_pose_table",
     "with_default_head_pose",
+    "with_head_pose",
     "with_head_pose_columns",
 ]
