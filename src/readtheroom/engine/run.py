@@ -14,6 +14,7 @@ at the next start (``engine.outdir``).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import logging
 import statistics
@@ -37,6 +38,7 @@ from readtheroom.engine.outdir import (
     locked,
     write_record,
 )
+from readtheroom.engine.prefetch import prefetched
 from readtheroom.errors import ConfigError
 from readtheroom.records import Decision, FramePeople, ReasoningStatus
 
@@ -155,14 +157,17 @@ def _run_recording(
     own_pose = engine_factory is None and config.keypoints_path is None
     kept = keypoints_to_replay(recording, config, out) if own_pose else None
     seen: list[FramePeople] | None = [] if own_pose and kept is None else None
-    with open_recording(recording) as rec:
+    with contextlib.ExitStack() as stack:
+        rec = stack.enter_context(open_recording(recording))
         fps = rec.fps
         if engine_factory is not None:
             engine = engine_factory(cfg, fps)
         else:
             engine = Engine(cfg, fps, pose=None if kept is None else _replay(kept))
         engine.wait_for_answers = not realtime  # offline: decisions independent of speed
-        frames = _progress(rec.frames(), rec.frame_count, progress, name)
+        # decoded on a reader thread, ahead of the loop; closed before the recording is
+        decoded = stack.enter_context(contextlib.closing(prefetched(rec.frames())))
+        frames = _progress(decoded, rec.frame_count, progress, name)
         wall0 = time.perf_counter()
         n = 0
         last_t = 0.0

@@ -20,6 +20,7 @@ import dataclasses
 import logging
 import math
 from collections.abc import Iterable
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Protocol
 
 import numpy as np
@@ -121,6 +122,7 @@ class FaceMeshOptions(PluginOptions):
     min_face_score: float = option(
         0.3, "face detection threshold inside the head crop", min=0.0, max=1.0
     )
+    num_threads: int = option(2, "people whose faces are meshed at once", min=1)
     tracking: bool = option(
         False,
         "keep each person's face landmarks from one frame to the next (one mesh per "
@@ -141,14 +143,15 @@ class FaceFound:
     "facemesh", options=FaceMeshOptions, extra="mediapipe", requires=("mediapipe",)
 )
 class FaceMeshHeadPose:
-    """MediaPipe's face mesh on each head crop.
+    """MediaPipe's face mesh on each head crop; each track id has a mesh of its own, and
+    the people of a frame are meshed in parallel threads (MediaPipe releases the GIL).
 
-    By default one image at a time (no tracking state, so crops of different people and
-    sizes can follow each other). With ``tracking`` each track id gets a mesh of its
-    own in MediaPipe's tracking mode: it places the face from the last frame's
-    landmarks and runs its face detector only when the face is lost, 10.5 instead of
-    14.4 ms per face on a 2 GHz core (bench/RESULTS.md, issue 17 session 7). The crop
-    follows the head keypoints, so the face stays where the mesh last saw it.
+    By default each mesh sees one image at a time (static mode: no state, so what a
+    person's mesh finds does not depend on the frames before). With ``tracking`` a
+    person's mesh places the face from the last frame's landmarks and runs its face
+    detector only when the face is lost: 10.5 instead of 14.4 ms per face on a 2 GHz
+    core (bench/RESULTS.md, issue 17 session 7). The crop follows the head keypoints,
+    so the face stays where the mesh last saw it.
     """
 
     name = "facemesh"
@@ -168,13 +171,14 @@ class FaceMeshHeadPose:
         self._face_mesh = face_mesh
         self._min_face_score = o.min_face_score
         self.tracking = o.tracking
-        self._mesh: Any = self._new_mesh(static=True)
-        self._tracked: dict[int, Any] = {}  # track id -> its mesh (tracking mode)
+        self._meshes: dict[int, Any] = {}  # track id -> its mesh
+        self._spare = [self._new_mesh()]  # started now, so TFLite prints before any frame
+        self._pool = ThreadPoolExecutor(max_workers=o.num_threads, thread_name_prefix="facemesh")
 
-    def _new_mesh(self, static: bool) -> Any:
+    def _new_mesh(self) -> Any:
         with quiet_native_logs():
             mesh = self._face_mesh.FaceMesh(
-                static_image_mode=static,
+                static_image_mode=not self.tracking,
                 max_num_faces=1,
                 refine_landmarks=False,
                 min_detection_confidence=self._min_face_score,
@@ -183,36 +187,30 @@ class FaceMeshHeadPose:
         return mesh
 
     def _mesh_for(self, track_id: int) -> Any:
-        if not self.tracking:
-            return self._mesh
-        if track_id not in self._tracked:
-            self._tracked[track_id] = self._new_mesh(static=False)
-        return self._tracked[track_id]
+        if track_id not in self._meshes:
+            self._meshes[track_id] = self._spare.pop() if self._spare else self._new_mesh()
+        return self._meshes[track_id]
 
     def find_faces(
         self, rgb: ImageArray, people: tuple[PersonObservation, ...]
     ) -> list[FaceFound | None]:
         """One face per person (None where no face is found), from the frame's pixels."""
-        if self.tracking:
-            # a person no longer seen lets go of their mesh (a new one starts if they return)
-            for tid in set(self._tracked) - {p.track_id for p in people}:
-                self._tracked.pop(tid).close()
-        out: list[FaceFound | None] = []
-        for person in people:
-            box = head_crop(person)
-            if box is None:
-                out.append(None)
-                continue
-            x0, y0, side = box
-            result = self._mesh_for(person.track_id).process(cut_square(rgb, *box))
-            if not result.multi_face_landmarks:
-                out.append(None)
-                continue
-            marks = result.multi_face_landmarks[0].landmark
-            pts = np.array([[m.x, m.y, m.z] for m in marks], dtype=np.float64) * side
-            cx, cy = pts[:, :2].mean(axis=0)
-            out.append(FaceFound(head_pose_from_landmarks(pts), (x0 + cx, y0 + cy)))
-        return out
+        ids = [p.track_id for p in people]
+        for tid in set(self._meshes) - set(ids):
+            # a person no longer seen lets go of their mesh: a tracking mesh restarts
+            # from its face detector if they return, a static one is reused as it is
+            mesh = self._meshes.pop(tid)
+            if self.tracking:
+                mesh.close()
+            else:
+                self._spare.append(mesh)
+        meshes = [self._mesh_for(tid) for tid in ids]
+        if len(people) < 2 or len(set(ids)) < len(ids):  # a mesh is never shared by threads
+            return [_find_face(m, rgb, p) for m, p in zip(meshes, people, strict=True)]
+        jobs = [
+            self._pool.submit(_find_face, m, rgb, p) for m, p in zip(meshes, people, strict=True)
+        ]
+        return [job.result() for job in jobs]
 
     def estimate(
         self, rgb: ImageArray, people: tuple[PersonObservation, ...]
@@ -220,10 +218,24 @@ class FaceMeshHeadPose:
         return [None if f is None else f.pose for f in self.find_faces(rgb, people)]
 
     def close(self) -> None:
-        self._mesh.close()
-        for mesh in self._tracked.values():
+        self._pool.shutdown(wait=True)
+        for mesh in [*self._meshes.values(), *self._spare]:
             mesh.close()
-        self._tracked = {}
+        self._meshes, self._spare = {}, []
+
+
+def _find_face(mesh: Any, rgb: ImageArray, person: PersonObservation) -> FaceFound | None:
+    box = head_crop(person)
+    if box is None:
+        return None
+    x0, y0, side = box
+    result = mesh.process(cut_square(rgb, *box))
+    if not result.multi_face_landmarks:
+        return None
+    marks = result.multi_face_landmarks[0].landmark
+    pts = np.array([[m.x, m.y, m.z] for m in marks], dtype=np.float64) * side
+    cx, cy = pts[:, :2].mean(axis=0)
+    return FaceFound(head_pose_from_landmarks(pts), (x0 + float(cx), y0 + float(cy)))
 
 
 #: The head-pose estimator each pose backend gets by default (none: keypoints only).
