@@ -131,3 +131,25 @@ def test_run_refuses_a_negative_body_rate_in_one_line(tmp_path, capsys) -> None:
     assert main([*argv, "--out", str(tmp_path / "o"), "--body-fps", "-1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--body-fps -1" in err[0]
+
+
+def test_with_the_body_on_every_frame_the_people_are_the_head_pose_streams() -> None:
+    from readtheroom.perception.head_pose import WithHeadPose
+
+    class _Both(_Faces):
+        def estimate(self, rgb, people):  # type: ignore[no-untyped-def]
+            return [None if f is None else f.pose for f in self.find_faces(rgb, people)]
+
+        name = "both"
+
+    led_faces, plain_faces = _Both(hidden=(2,)), _Both(hidden=(2,))
+    led = _run(HeadLedPose(_Body(), led_faces, body_fps=15.0), led_faces, 5)
+    plain = []
+    with_head = WithHeadPose(_Body(), plain_faces)
+    for frame in _frames(5):
+        plain_faces.index = frame.index
+        plain.append(with_head.process(frame))
+    for a, b in zip(led, plain, strict=True):
+        (pa,), (pb,) = a.people, b.people
+        assert pa.head_pose == pb.head_pose and pa.bbox_xyxy_px == pb.bbox_xyxy_px
+        assert np.array_equal(pa.keypoints_xy_px, pb.keypoints_xy_px, equal_nan=True)

@@ -94,7 +94,7 @@ def add_body_fps_argument(parser: argparse.ArgumentParser | Any) -> None:
         default=0.0,
         metavar="HZ",
         help="run the whole-body pose at about this rate only; between, each body moves "
-        "with its face, tracked by the face mesh on every pose frame (default: 0, the body "
+        "with its face, found by the face mesh on every pose frame (default: 0, the body "
         "on every pose frame; mediapipe only)",
     )
 

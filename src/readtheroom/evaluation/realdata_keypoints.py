@@ -136,7 +136,7 @@ def clip_keypoints(
     the frames do not exceed, is the frames' own size (and shares its cache file).
 
     ``body_fps`` (as ``run --body-fps``, perception.head_led): the whole body at that
-    rate only, carried by the tracking face mesh between; keypoints and head pose are
+    rate only, carried by the face mesh between; keypoints and head pose are
     then made together and cached in one file (needs ``head_pose``).
     """
     from readtheroom.perception import extract_keypoints

@@ -3,8 +3,8 @@
 Stage I reads the head: the geometric detector measures the face mesh's angle from the
 camera, the trained one head-keypoint velocities. The body (shoulders, hips) gives the
 person's box, scale and distance, which change slowly. Yet whole-body BlazePose is most
-of perception's cost: 54 ms of CPU per person per frame on a 2 GHz core, against 10.5 ms
-for a face mesh that tracks (bench/RESULTS.md, issue 17 session 7).
+of perception's cost: 54 ms of CPU per person per frame on a 2 GHz core, against 14.4 ms
+for the face mesh (bench/RESULTS.md, issue 17 session 7).
 
 :class:`HeadLedPose` runs the body backend at ``body_fps`` and the face mesh on every
 frame it is given. Between body frames each person is the last body seen, moved by the
@@ -14,9 +14,11 @@ stay BlazePose's geometry throughout (a detector trained on BlazePose heads sees
 BlazePose heads), and the head crop the mesh needs next follows the face. A person whose
 face is not found keeps their last body until the next body frame.
 
-The face mesh runs in tracking mode (one mesh per track id, ``FaceMeshOptions.tracking``),
-and on the frame's own pixels: apply this outside the working size, as
-:class:`~.head_pose.WithHeadPose`.
+The face mesh is the head-pose stream's own (static mode: its tracking mode saves 4 ms a
+face but lost the right girl's turn toward the camera in two_girls_turns.mp4), on the
+frame's own pixels: apply this outside the working size, as
+:class:`~.head_pose.WithHeadPose`. With the body at every frame the people and their
+head poses are exactly :class:`~.head_pose.WithHeadPose`'s.
 """
 
 from __future__ import annotations

@@ -149,9 +149,11 @@ class FaceMeshHeadPose:
     By default each mesh sees one image at a time (static mode: no state, so what a
     person's mesh finds does not depend on the frames before). With ``tracking`` a
     person's mesh places the face from the last frame's landmarks and runs its face
-    detector only when the face is lost: 10.5 instead of 14.4 ms per face on a 2 GHz
-    core (bench/RESULTS.md, issue 17 session 7). The crop follows the head keypoints,
-    so the face stays where the mesh last saw it.
+    detector only when the face is lost: 10.2 instead of 14.6 ms of CPU per face on the
+    two_girls_turns.mp4 crops, and the crop following the head keypoints does not lose
+    the face (207 of 214 found, against 210 in static mode), but its poses differ by up
+    to 3 deg and the geometric detector then missed a turn there (bench/RESULTS.md,
+    issue 17 session 7): off by default.
     """
 
     name = "facemesh"
@@ -267,8 +269,8 @@ def create_estimator(name: str = "facemesh", /, **options: object) -> HeadPoseEs
 def with_default_head_pose(pose: Any, backend: str, body_fps: float | None = None) -> Any:
     """``pose`` with the head-pose stream of :func:`default_estimator` for ``backend``
     (apply outside the working size, so the crops come from the frame's own pixels).
-    ``body_fps``: the whole body at that rate only, the head led by the tracking face
-    mesh between (:class:`~.head_led.HeadLedPose`; None or 0: the body on every frame)."""
+    ``body_fps``: the whole body at that rate only, the body carried by the face mesh
+    between (:class:`~.head_led.HeadLedPose`; None or 0: the body on every frame)."""
     name = default_estimator(backend)
     if name is None:
         if body_fps:
@@ -287,7 +289,7 @@ def with_head_pose(pose: Any, estimator: str, body_fps: float | None = None) -> 
         return WithHeadPose(pose, create_estimator(estimator))
     from .head_led import HeadLedPose
 
-    faces: Any = create_estimator(estimator, tracking=True)
+    faces: Any = create_estimator(estimator)  # static: tracking lost a turn (head_led)
     if not hasattr(faces, "find_faces"):
         faces.close()
         raise ConfigError(
