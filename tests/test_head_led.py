@@ -137,7 +137,9 @@ def test_with_the_body_on_every_frame_the_people_are_the_head_pose_streams() -> 
     from readtheroom.perception.head_pose import WithHeadPose
 
     class _Both(_Faces):
-        def estimate(self, rgb, people):  # type: ignore[no-untyped-def]
+        def estimate(
+            self, rgb: ImageArray, people: tuple[PersonObservation, ...]
+        ) -> list[HeadPose | None]:
             return [None if f is None else f.pose for f in self.find_faces(rgb, people)]
 
         name = "both"
