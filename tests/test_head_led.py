@@ -155,3 +155,10 @@ def test_with_the_body_on_every_frame_the_people_are_the_head_pose_streams() -> 
         (pa,), (pb,) = a.people, b.people
         assert pa.head_pose == pb.head_pose and pa.bbox_xyxy_px == pb.bbox_xyxy_px
         assert np.array_equal(pa.keypoints_xy_px, pb.keypoints_xy_px, equal_nan=True)
+
+
+def test_eval_realdata_refuses_a_body_rate_without_the_head_pose_stream(tmp_path) -> None:
+    from readtheroom.evaluation.realdata import evaluate_realdata
+
+    with pytest.raises(ConfigError, match="drop --head-pose none"):
+        evaluate_realdata(tmp_path, {}, labels=[], head_pose=None, body_fps=5.0)

@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from readtheroom.errors import EvaluationError
+from readtheroom.errors import ConfigError, EvaluationError
 from readtheroom.records import PreambleEvent
 from readtheroom.stage1.config import GateConfig
 from readtheroom.stage1.gate import WindowScorer, detect_events, score_table
@@ -316,6 +316,10 @@ def evaluate_realdata(
         from readtheroom.perception.head_pose import HEAD_POSE_ESTIMATORS
 
         HEAD_POSE_ESTIMATORS.factory(head_pose)  # and so does an unknown estimator
+    elif body_fps:
+        raise ConfigError(
+            f"--body-fps {body_fps:g} carries the body by the head pose: drop --head-pose none"
+        )
     root = Path(clips_dir)
     if labels is None:
         rows = read_labels(root / "labels.csv")
