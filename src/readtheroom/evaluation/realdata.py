@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from readtheroom.errors import EvaluationError
+from readtheroom.errors import ConfigError, EvaluationError
 from readtheroom.records import PreambleEvent
 from readtheroom.stage1.config import GateConfig
 from readtheroom.stage1.gate import WindowScorer, detect_events, score_table
@@ -297,6 +297,7 @@ def evaluate_realdata(
     tolerance_s: float = 0.5,
     head_pose: str | None = "facemesh",
     pose_width_px: int | None = None,
+    body_fps: float | None = None,
 ) -> RealdataResult:
     """Every labelled clip of ``clips_dir`` at every size, for every detector.
 
@@ -304,7 +305,8 @@ def evaluate_realdata(
     size in ``cache_dir`` (pose estimation runs once; None: no cache), and so is the
     ``head_pose`` stream (perception.head_pose; None: keypoints only).
     ``pose_width_px`` is the working width pose runs at (as ``run --pose-width``;
-    None: each size's own).
+    None: each size's own). ``body_fps``: the whole body at that rate only, carried by
+    the face between (as ``run --body-fps``; needs ``head_pose``).
     """
     from readtheroom.evaluation.realdata_keypoints import clip_keypoints, parse_size
 
@@ -314,6 +316,10 @@ def evaluate_realdata(
         from readtheroom.perception.head_pose import HEAD_POSE_ESTIMATORS
 
         HEAD_POSE_ESTIMATORS.factory(head_pose)  # and so does an unknown estimator
+    elif body_fps:
+        raise ConfigError(
+            f"--body-fps {body_fps:g} carries the body by the head pose: drop --head-pose none"
+        )
     root = Path(clips_dir)
     if labels is None:
         rows = read_labels(root / "labels.csv")
@@ -332,7 +338,13 @@ def evaluate_realdata(
     for size in sizes:
         for clip, clip_labels in by_clip.items():
             kp = clip_keypoints(
-                root / clip, size, cache_dir, backend, head_pose, pose_width_px=pose_width_px
+                root / clip,
+                size,
+                cache_dir,
+                backend,
+                head_pose,
+                pose_width_px=pose_width_px,
+                body_fps=body_fps,
             )
             for name, det in detectors.items():
                 results.append(

@@ -20,12 +20,14 @@ import dataclasses
 import logging
 import math
 from collections.abc import Iterable
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
+from readtheroom.errors import ConfigError
 from readtheroom.formats.keypoints import HEAD_POSE_COLUMNS, observations_from_table
 from readtheroom.options import PluginOptions, option
 from readtheroom.records import KP, Frame, FramePeople, HeadPose, ImageArray, PersonObservation
@@ -120,14 +122,39 @@ class FaceMeshOptions(PluginOptions):
     min_face_score: float = option(
         0.3, "face detection threshold inside the head crop", min=0.0, max=1.0
     )
+    num_threads: int = option(2, "people whose faces are meshed at once", min=1)
+    tracking: bool = option(
+        False,
+        "keep each person's face landmarks from one frame to the next (one mesh per "
+        "track id; its face detector runs only when the face is lost)",
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class FaceFound:
+    """A face the mesh found in a person's head crop: its pose and where it is (the
+    mean of its landmarks, frame pixels)."""
+
+    pose: HeadPose
+    centre_xy_px: tuple[float, float]
 
 
 @HEAD_POSE_ESTIMATORS.register(
     "facemesh", options=FaceMeshOptions, extra="mediapipe", requires=("mediapipe",)
 )
 class FaceMeshHeadPose:
-    """MediaPipe's face mesh on each head crop, one image at a time (no tracking state,
-    so crops of different people and sizes can follow each other)."""
+    """MediaPipe's face mesh on each head crop; each track id has a mesh of its own, and
+    the people of a frame are meshed in parallel threads (MediaPipe releases the GIL).
+
+    By default each mesh sees one image at a time (static mode: no state, so what a
+    person's mesh finds does not depend on the frames before). With ``tracking`` a
+    person's mesh places the face from the last frame's landmarks and runs its face
+    detector only when the face is lost: 10.2 instead of 14.6 ms of CPU per face on the
+    two_girls_turns.mp4 crops, and the crop following the head keypoints does not lose
+    the face (207 of 214 found, against 210 in static mode), but its poses differ by up
+    to 3 deg and the geometric detector then missed a turn there (bench/RESULTS.md,
+    issue 17 session 7): off by default.
+    """
 
     name = "facemesh"
     # Bumped whenever the same frames and keypoints would give other poses (the
@@ -136,39 +163,76 @@ class FaceMeshHeadPose:
 
     def __init__(self, options: FaceMeshOptions | None = None) -> None:
         o = options or FaceMeshOptions()
-        face_mesh = import_mediapipe(
+        self._face_mesh = import_mediapipe(
             "the facemesh head-pose estimator", "mediapipe.python.solutions.face_mesh"
         )
+        self._min_face_score = o.min_face_score
+        self.tracking = o.tracking
+        self._meshes: dict[int, Any] = {}  # track id -> its mesh
+        self._spare = [self._new_mesh()]  # started now, so TFLite prints before any frame
+        self._pool = ThreadPoolExecutor(max_workers=o.num_threads, thread_name_prefix="facemesh")
+
+    def _new_mesh(self) -> Any:
         with quiet_native_logs():
-            self._mesh: Any = face_mesh.FaceMesh(
-                static_image_mode=True,
+            mesh = self._face_mesh.FaceMesh(
+                static_image_mode=not self.tracking,
                 max_num_faces=1,
                 refine_landmarks=False,
-                min_detection_confidence=o.min_face_score,
+                min_detection_confidence=self._min_face_score,
             )
-            self._mesh.process(np.zeros((64, 64, 3), dtype=np.uint8))  # starts TFLite quietly
+            mesh.process(np.zeros((64, 64, 3), dtype=np.uint8))  # starts TFLite quietly
+        return mesh
+
+    def _mesh_for(self, track_id: int) -> Any:
+        if track_id not in self._meshes:
+            self._meshes[track_id] = self._spare.pop() if self._spare else self._new_mesh()
+        return self._meshes[track_id]
+
+    def find_faces(
+        self, rgb: ImageArray, people: tuple[PersonObservation, ...]
+    ) -> list[FaceFound | None]:
+        """One face per person (None where no face is found), from the frame's pixels."""
+        ids = [p.track_id for p in people]
+        for tid in set(self._meshes) - set(ids):
+            # a person no longer seen lets go of their mesh: a tracking mesh restarts
+            # from its face detector if they return, a static one is reused as it is
+            mesh = self._meshes.pop(tid)
+            if self.tracking:
+                mesh.close()
+            else:
+                self._spare.append(mesh)
+        meshes = [self._mesh_for(tid) for tid in ids]
+        if len(people) < 2 or len(set(ids)) < len(ids):  # a mesh is never shared by threads
+            return [_find_face(m, rgb, p) for m, p in zip(meshes, people, strict=True)]
+        jobs = [
+            self._pool.submit(_find_face, m, rgb, p) for m, p in zip(meshes, people, strict=True)
+        ]
+        return [job.result() for job in jobs]
 
     def estimate(
         self, rgb: ImageArray, people: tuple[PersonObservation, ...]
     ) -> list[HeadPose | None]:
-        out: list[HeadPose | None] = []
-        for person in people:
-            box = head_crop(person)
-            if box is None:
-                out.append(None)
-                continue
-            side = box[2]
-            result = self._mesh.process(cut_square(rgb, *box))
-            if not result.multi_face_landmarks:
-                out.append(None)
-                continue
-            marks = result.multi_face_landmarks[0].landmark
-            pts = np.array([[m.x, m.y, m.z] for m in marks], dtype=np.float64) * side
-            out.append(head_pose_from_landmarks(pts))
-        return out
+        return [None if f is None else f.pose for f in self.find_faces(rgb, people)]
 
     def close(self) -> None:
-        self._mesh.close()
+        self._pool.shutdown(wait=True)
+        for mesh in [*self._meshes.values(), *self._spare]:
+            mesh.close()
+        self._meshes, self._spare = {}, []
+
+
+def _find_face(mesh: Any, rgb: ImageArray, person: PersonObservation) -> FaceFound | None:
+    box = head_crop(person)
+    if box is None:
+        return None
+    x0, y0, side = box
+    result = mesh.process(cut_square(rgb, *box))
+    if not result.multi_face_landmarks:
+        return None
+    marks = result.multi_face_landmarks[0].landmark
+    pts = np.array([[m.x, m.y, m.z] for m in marks], dtype=np.float64) * side
+    cx, cy = pts[:, :2].mean(axis=0)
+    return FaceFound(head_pose_from_landmarks(pts), (x0 + float(cx), y0 + float(cy)))
 
 
 #: The head-pose estimator each pose backend gets by default (none: keypoints only).
@@ -197,11 +261,37 @@ def create_estimator(name: str = "facemesh", /, **options: object) -> HeadPoseEs
     return HEAD_POSE_ESTIMATORS.create(name, **options)
 
 
-def with_default_head_pose(pose: Any, backend: str) -> Any:
+def with_default_head_pose(pose: Any, backend: str, body_fps: float | None = None) -> Any:
     """``pose`` with the head-pose stream of :func:`default_estimator` for ``backend``
-    (apply outside the working size, so the crops come from the frame's own pixels)."""
+    (apply outside the working size, so the crops come from the frame's own pixels).
+    ``body_fps``: the whole body at that rate only, the body carried by the face mesh
+    between (:class:`~.head_led.HeadLedPose`; None or 0: the body on every frame)."""
     name = default_estimator(backend)
-    return pose if name is None else WithHeadPose(pose, create_estimator(name))
+    if name is None:
+        if body_fps:
+            raise ConfigError(
+                f"body at {body_fps:g} fps: the {backend} backend has no head stream to "
+                "carry the body between; drop --body-fps or use --pose mediapipe"
+            )
+        return pose
+    return with_head_pose(pose, name, body_fps)
+
+
+def with_head_pose(pose: Any, estimator: str, body_fps: float | None = None) -> Any:
+    """``pose`` whose people carry ``head_pose`` from ``estimator``; with ``body_fps``
+    the body runs at that rate and the head leads between (:mod:`.head_led`)."""
+    if not body_fps:
+        return WithHeadPose(pose, create_estimator(estimator))
+    from .head_led import HeadLedPose
+
+    faces: Any = create_estimator(estimator)  # static: tracking lost a turn (head_led)
+    if not hasattr(faces, "find_faces"):
+        faces.close()
+        raise ConfigError(
+            f"body at {body_fps:g} fps needs a head-pose estimator that locates faces "
+            f"(facemesh), not {estimator}; drop --body-fps"
+        )
+    return HeadLedPose(pose, faces, body_fps)
 
 
 class WithHeadPose:
@@ -263,6 +353,7 @@ __all__ = [
     "DEFAULT_ESTIMATORS",
     "HEAD_POSE_COLUMNS",
     "HEAD_POSE_ESTIMATORS",
+    "FaceFound",
     "FaceMeshHeadPose",
     "FaceMeshOptions",
     "HeadPoseEstimator",
@@ -275,5 +366,6 @@ __all__ = [
     "head_pose_from_landmarks",
     "head_pose_table",
     "with_default_head_pose",
+    "with_head_pose",
     "with_head_pose_columns",
 ]
