@@ -411,6 +411,33 @@ def test_idle_half_sent_requests_time_out(served, monkeypatch):
     assert len(alive) <= server.WORKERS
 
 
+def test_a_burst_of_connections_waits_for_the_pool_in_the_listen_queue(tmp_path):
+    """A server not accepting yet holds every connection of a burst in the kernel's queue
+    and then serves each one. (socketserver's queue of 5 dropped the 7th on: its client
+    hung in connect or was reset, as the 20 verdicts below were on a loaded machine.)"""
+    import socket
+
+    import readtheroom.evaluation.review.server as server
+
+    srv = ReviewServer(build_run(tmp_path), port=0)  # listening; its accept loop not started
+    burst = []
+    try:
+        for _ in range(3 * server.WORKERS):
+            # the kernel completes the handshake at once, or never for a full queue
+            burst.append(socket.create_connection(("127.0.0.1", srv.app.port), timeout=5))
+        srv.start()
+        head = f"GET /api/events HTTP/1.0\r\nHost: 127.0.0.1:{srv.app.port}\r\n\r\n"
+        for s in burst:
+            s.sendall(head.encode())
+        for s in burst:
+            with s.makefile("rb") as reply:
+                assert reply.readline().startswith(b"HTTP/1.0 200")
+    finally:
+        for s in burst:
+            s.close()
+        srv.close()
+
+
 def test_concurrent_verdicts_are_all_kept_across_a_restart(tmp_path):
     from concurrent.futures import ThreadPoolExecutor
 

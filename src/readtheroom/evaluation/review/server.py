@@ -16,7 +16,9 @@ Security model (it runs on a researcher's machine while a browser is open elsewh
 Robustness: every body field is typed and range-checked (``bodies.py``) and any bad body
 gets a 400 with the reason; each connection has a socket timeout (an idle or half-sent
 request is dropped after ``REQUEST_TIMEOUT_S``), and requests are served by a bounded pool
-of ``WORKERS`` threads, so a flood of slow clients cannot grow the thread count.
+of ``WORKERS`` threads, so a flood of slow clients cannot grow the thread count. Connections
+not yet accepted wait in a ``LISTEN_BACKLOG``-long kernel queue, so a burst of them (a page
+and its videos, several browsers) is queued, not dropped.
 """
 
 from __future__ import annotations
@@ -59,6 +61,11 @@ TOKEN_HEADER = "X-Review-Token"
 MAX_BODY = 64 * 1024
 REQUEST_TIMEOUT_S = 10.0  # per socket operation: a browser on loopback is far quicker
 WORKERS = 16
+#: the kernel's queue of connections not yet accepted. socketserver's default of 5 also
+#: bounds the half-open (SYN) queue: a burst of more clients than that, while the accept
+#: loop is slow on a loaded machine, had SYNs dropped (the client retries 1, 3, 7 s later)
+#: or SYN cookies sent, whose connections the kernel could then reset
+LISTEN_BACKLOG = 128
 VIDEO_SUFFIXES = (".mp4", ".webm", ".m4v", ".mov")
 _RANGE = re.compile(r"bytes=(\d*)-(\d*)$")
 
@@ -494,6 +501,8 @@ class Handler(BaseHTTPRequestHandler):
 class _PooledHTTPServer(HTTPServer):
     """An HTTPServer whose requests run on a fixed pool of threads (ThreadingHTTPServer
     starts one thread per connection, without bound)."""
+
+    request_queue_size = LISTEN_BACKLOG
 
     def __init__(self, address: tuple[str, int], handler: type[BaseHTTPRequestHandler]) -> None:
         self.pool = ThreadPoolExecutor(WORKERS, thread_name_prefix="review")
