@@ -22,6 +22,11 @@ SDK_ENV = (
 )
 # A backoff far shorter than any wait a test measures (a Retry-After, a timeout).
 FAST = {"retry_initial_delay_s": 0.01}
+#: The client's timeout against a stall that never answers (``Fault(delay_s=math.inf)``):
+#: each stalled attempt waits this long, and every healthy reply of the test must come
+#: within it, so it is generous for a loaded machine (a fixed-length stall and a
+#: sub-second timeout failed there: a healthy reply took longer than the timeout).
+STALL_TIMEOUT_S = 2.0
 
 
 def use_key(monkeypatch: pytest.MonkeyPatch, key: str) -> None:

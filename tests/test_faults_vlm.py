@@ -13,13 +13,15 @@ row runs for both SDKs, so a new fault gets both for free:
 - ``unreadable`` (bad JSON, no choices / candidates, an HTML page where a reply should
   be): asked once more, then Probe with status ``failed``; never cached as an answer.
 
-Retries, timeouts and waits are shortened by the backends' own options, so no case
-sleeps much more than a second.
+Retries and waits are shortened by the backends' own options, so no case sleeps much
+more than a second. The stall never answers, so the client's timeout need not be short:
+healthy replies race it, and on a loaded machine they take far longer than on a quiet one.
 """
 
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -27,7 +29,7 @@ from typing import Any
 import av
 import pytest
 
-from loopback_vlm import use_key
+from loopback_vlm import STALL_TIMEOUT_S, use_key
 from readtheroom.atomic import read_jsonl
 from readtheroom.cli.main import main
 from readtheroom.formats.keypoints import write_keypoints
@@ -130,7 +132,7 @@ FAULTS = (
     both("html-502", "transient", Fault(status=502, body=HTML_PAGE, content_type="text/html")),
     both("reset", "transient", Fault(reset=True)),
     both("dropped", "transient", Fault(drop=True)),
-    both("timeout", "transient", Fault(delay_s=1.5), "", "--timeout-s", "0.6"),
+    both("timeout", "transient", Fault(delay_s=math.inf), "", "--timeout-s", str(STALL_TIMEOUT_S)),
     both("malformed-json", "unreadable", Fault(body=b'{"choices": [ {not json')),
     FaultCase("empty-choices", "unreadable", Fault(body=NO_CHOICES), Fault(body=BLOCKED)),
     both("html-200", "unreadable", Fault(body=HTML_PAGE, content_type="text/html")),

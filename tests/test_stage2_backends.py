@@ -6,12 +6,13 @@ from __future__ import annotations
 import base64
 import json
 import logging
+import math
 from pathlib import Path
 from typing import Any
 
 import pytest
 
-from loopback_vlm import FAST, sdk_backend, use_key
+from loopback_vlm import FAST, STALL_TIMEOUT_S, sdk_backend, use_key
 from readtheroom.errors import BackendError, ConfigError, StageTwoError
 from readtheroom.options import option_specs
 from readtheroom.records import Action, Clip, Intent, ReasoningStatus
@@ -166,13 +167,13 @@ async def test_retries_after_429_503_and_a_dropped_connection(
 async def test_timeout_is_retried_then_gives_up_to_probe(
     name: str, server: FakeVLMServer, clip: Clip
 ) -> None:
-    server.fail_next(Fault(delay_s=1.5))
-    backend = sdk_backend(name, server, timeout_s=0.4)
+    server.fail_next(Fault(delay_s=math.inf))  # never answers
+    backend = sdk_backend(name, server, timeout_s=STALL_TIMEOUT_S)
     try:
         ok = await Reasoner(backend, strategy="single").reason(clip)
         assert ok.action is Action.APPROACH and server.count() == 3
-        server.fail_next(*[Fault(delay_s=1.5)] * 2)
-        stubborn = sdk_backend(name, server, timeout_s=0.4, retries=1)
+        server.fail_next(*[Fault(delay_s=math.inf)] * 2)
+        stubborn = sdk_backend(name, server, timeout_s=STALL_TIMEOUT_S, retries=1)
         try:
             failed = await Reasoner(stubborn, strategy="single", temperature=0.5).reason(clip)
         finally:

@@ -3,7 +3,7 @@ Gemini REST ``generateContent`` protocol and the OpenAI ``chat/completions`` pro
 
 No model behind it: replies are canned texts in the paper's formats, chosen by what the
 prompt asks for. It is scriptable (a delay per request, queued faults: any status with
-any body and content type, e.g. an HTML error page, a stall past the client's timeout,
+any body and content type, e.g. an HTML error page, a stall that never answers,
 a dropped or reset connection, a malformed body, a garbage text; or one fault for every
 Stage II request from the n-th on, e.g. a key revoked mid-run) and records every
 request, so contract tests can run the real SDKs over real sockets. Like a real server
@@ -20,8 +20,11 @@ models for pre-flight checks. A request with a response schema is answered from
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import json
+import math
+import select
 import socket
 import struct
 import threading
@@ -82,6 +85,8 @@ class Fault:
     """What the next request gets instead of a normal reply."""
 
     status: int = 200
+    #: ``math.inf``: never answer; the request is held until the client hangs up (its
+    #: timeout), so a timeout test need not guess how long the client waits
     delay_s: float = 0.0
     body: bytes | None = None  # raw body, e.g. b"{not json" (with any status)
     text: str | None = None  # a reply text, e.g. one the parser cannot read
@@ -178,6 +183,7 @@ class FakeVLMServer:
         self._content_type: dict[int, str] = {}  # per handler thread, when not JSON
         self._httpd: ThreadingHTTPServer | None = None
         self._thread: threading.Thread | None = None
+        self._stopping = threading.Event()  # releases the requests held unanswered
 
     # --- scripting --------------------------------------------------------------
     def fail_next(self, *faults: Fault) -> None:
@@ -352,6 +358,14 @@ class FakeVLMServer:
             def log_message(self, format: str, *args: Any) -> None:
                 return None  # tests stay quiet
 
+            def _hold_until_hung_up(self) -> None:
+                self.close_connection = True
+                with contextlib.suppress(OSError):  # a reset is a client gone too
+                    while not server._stopping.is_set():
+                        readable, _, _ = select.select([self.connection], [], [], 0.1)
+                        if readable and not self.connection.recv(65536):
+                            return  # the client gave up
+
             def do_GET(self) -> None:
                 headers = {k.lower(): v for k, v in self.headers.items()}
                 status, body = server.handle_get(self.path, headers)
@@ -374,6 +388,9 @@ class FakeVLMServer:
                 else:
                     headers = {k.lower(): v for k, v in self.headers.items()}
                     status, body, delay = server.handle(protocol, self.path, headers, raw)
+                if delay == math.inf:
+                    self._hold_until_hung_up()
+                    return
                 if delay:
                     time.sleep(delay)
                 if status == 0:
@@ -401,6 +418,7 @@ class FakeVLMServer:
                 except (BrokenPipeError, ConnectionResetError):
                     pass  # the client gave up (a timeout test)
 
+        self._stopping.clear()
         self._httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
         self._httpd.daemon_threads = True
         self._thread = threading.Thread(
@@ -410,6 +428,7 @@ class FakeVLMServer:
         return self
 
     def stop(self) -> None:
+        self._stopping.set()
         if self._httpd is not None:
             self._httpd.shutdown()
             self._httpd.server_close()
