@@ -66,6 +66,8 @@ WORKERS = 16
 #: loop is slow on a loaded machine, had SYNs dropped (the client retries 1, 3, 7 s later)
 #: or SYN cookies sent, whose connections the kernel could then reset
 LISTEN_BACKLOG = 128
+#: how often a server started in a thread looks for ``close()``: how long close() takes
+SHUTDOWN_POLL_S = 0.02
 VIDEO_SUFFIXES = (".mp4", ".webm", ".m4v", ".mov")
 _RANGE = re.compile(r"bytes=(\d*)-(\d*)$")
 
@@ -554,7 +556,9 @@ class ReviewServer:
         return self.app.token
 
     def start(self) -> ReviewServer:
-        self._thread = threading.Thread(target=self.httpd.serve_forever, daemon=True)
+        self._thread = threading.Thread(
+            target=self.httpd.serve_forever, kwargs={"poll_interval": SHUTDOWN_POLL_S}, daemon=True
+        )
         self._thread.start()
         return self
 

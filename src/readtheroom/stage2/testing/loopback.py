@@ -64,6 +64,11 @@ FAKE_TEXTS: dict[str, tuple[str, ...]] = {
 }
 
 
+#: how often the serving thread looks for ``stop()``: the time a test's teardown waits
+#: (socketserver's default of 0.5 s cost each test half a second)
+SHUTDOWN_POLL_S = 0.02
+
+
 def purpose_of(prompt: str) -> str:
     """Which Stage II prompt this is, from its wording (paper prompt set); the backends'
     pre-flight probes are ``preflight``."""
@@ -422,7 +427,10 @@ class FakeVLMServer:
         self._httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
         self._httpd.daemon_threads = True
         self._thread = threading.Thread(
-            target=self._httpd.serve_forever, name="fake-vlm", daemon=True
+            target=self._httpd.serve_forever,
+            kwargs={"poll_interval": SHUTDOWN_POLL_S},
+            name="fake-vlm",
+            daemon=True,
         )
         self._thread.start()
         return self
