@@ -4,9 +4,11 @@ server (real HTTP on 127.0.0.1), through the Reasoner, the cache and the parsers
 from __future__ import annotations
 
 import base64
+import itertools
 import json
 import logging
 import math
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -244,15 +246,27 @@ async def test_unparseable_analyses_are_retried_then_probe(
 
 
 async def test_analyses_run_concurrently(clip: Clip) -> None:
-    with FakeVLMServer(delay_s=0.5) as server:
+    # the server answers none of the five analyses before all five are in flight: sent one
+    # after another, the first would wait for the others in vain (the barrier breaks)
+    all_five = threading.Barrier(5, timeout=30)
+    arrived = itertools.count()
+    with FakeVLMServer() as server:
+        answer = server.handle
+
+        def handle_when_all_five_arrived(*request: Any) -> tuple[int, bytes, float]:
+            reply = answer(*request)
+            if next(arrived) < 5:  # the analyses come first, then synthesis and action
+                all_five.wait()
+            return reply
+
+        server.handle = handle_when_all_five_arrived
         backend = sdk_backend("gemini", server)
         try:
-            await Reasoner(backend, k=5).reason(clip)
+            result = await Reasoner(backend, k=5).reason(clip)
         finally:
             await backend.aclose()
-        arrivals = [r.t_s for r in server.requests if r.purpose == "analysis"]
-    # all five were in flight before the first reply (0.5 s) could have come back
-    assert len(arrivals) == 5 and max(arrivals) - min(arrivals) < 0.4
+    assert not all_five.broken and result.status is ReasoningStatus.ANSWERED
+    assert [r.purpose for r in server.requests[:5]] == ["analysis"] * 5
 
 
 @pytest.mark.parametrize("name", BACKENDS)
