@@ -3,7 +3,7 @@ Gemini REST ``generateContent`` protocol and the OpenAI ``chat/completions`` pro
 
 No model behind it: replies are canned texts in the paper's formats, chosen by what the
 prompt asks for. It is scriptable (a delay per request, queued faults: any status with
-any body and content type, e.g. an HTML error page, a stall past the client's timeout,
+any body and content type, e.g. an HTML error page, a stall that never answers,
 a dropped or reset connection, a malformed body, a garbage text; or one fault for every
 Stage II request from the n-th on, e.g. a key revoked mid-run) and records every
 request, so contract tests can run the real SDKs over real sockets. Like a real server
@@ -20,8 +20,11 @@ models for pre-flight checks. A request with a response schema is answered from
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import json
+import math
+import select
 import socket
 import struct
 import threading
@@ -61,6 +64,11 @@ FAKE_TEXTS: dict[str, tuple[str, ...]] = {
 }
 
 
+#: how often the serving thread looks for ``stop()``: the time a test's teardown waits
+#: (socketserver's default of 0.5 s cost each test half a second)
+SHUTDOWN_POLL_S = 0.02
+
+
 def purpose_of(prompt: str) -> str:
     """Which Stage II prompt this is, from its wording (paper prompt set); the backends'
     pre-flight probes are ``preflight``."""
@@ -82,6 +90,8 @@ class Fault:
     """What the next request gets instead of a normal reply."""
 
     status: int = 200
+    #: ``math.inf``: never answer; the request is held until the client hangs up (its
+    #: timeout), so a timeout test need not guess how long the client waits
     delay_s: float = 0.0
     body: bytes | None = None  # raw body, e.g. b"{not json" (with any status)
     text: str | None = None  # a reply text, e.g. one the parser cannot read
@@ -178,6 +188,7 @@ class FakeVLMServer:
         self._content_type: dict[int, str] = {}  # per handler thread, when not JSON
         self._httpd: ThreadingHTTPServer | None = None
         self._thread: threading.Thread | None = None
+        self._stopping = threading.Event()  # releases the requests held unanswered
 
     # --- scripting --------------------------------------------------------------
     def fail_next(self, *faults: Fault) -> None:
@@ -352,6 +363,14 @@ class FakeVLMServer:
             def log_message(self, format: str, *args: Any) -> None:
                 return None  # tests stay quiet
 
+            def _hold_until_hung_up(self) -> None:
+                self.close_connection = True
+                with contextlib.suppress(OSError):  # a reset is a client gone too
+                    while not server._stopping.is_set():
+                        readable, _, _ = select.select([self.connection], [], [], 0.1)
+                        if readable and not self.connection.recv(65536):
+                            return  # the client gave up
+
             def do_GET(self) -> None:
                 headers = {k.lower(): v for k, v in self.headers.items()}
                 status, body = server.handle_get(self.path, headers)
@@ -374,6 +393,9 @@ class FakeVLMServer:
                 else:
                     headers = {k.lower(): v for k, v in self.headers.items()}
                     status, body, delay = server.handle(protocol, self.path, headers, raw)
+                if delay == math.inf:
+                    self._hold_until_hung_up()
+                    return
                 if delay:
                     time.sleep(delay)
                 if status == 0:
@@ -401,15 +423,20 @@ class FakeVLMServer:
                 except (BrokenPipeError, ConnectionResetError):
                     pass  # the client gave up (a timeout test)
 
+        self._stopping.clear()
         self._httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
         self._httpd.daemon_threads = True
         self._thread = threading.Thread(
-            target=self._httpd.serve_forever, name="fake-vlm", daemon=True
+            target=self._httpd.serve_forever,
+            kwargs={"poll_interval": SHUTDOWN_POLL_S},
+            name="fake-vlm",
+            daemon=True,
         )
         self._thread.start()
         return self
 
     def stop(self) -> None:
+        self._stopping.set()
         if self._httpd is not None:
             self._httpd.shutdown()
             self._httpd.server_close()
