@@ -82,8 +82,9 @@ def add_pose_fps_argument(parser: argparse.ArgumentParser | Any) -> None:
         type=float,
         default=None,
         metavar="HZ",
-        help="run pose at about this rate, never below it (default: the detector's grid, "
-        "15 fps: every other frame of a 30 fps camera; 0: every frame)",
+        help="read frames at about this rate, never below it: pose, the gate and the clips "
+        "see only those (default: the detector's grid, 15 fps: every other frame of a 30 "
+        "fps camera; 0: every frame; `ros2 run` gets every frame and runs pose at the rate)",
     )
 
 

@@ -27,7 +27,8 @@ class EngineConfig:
     pose_options: dict[str, Any] = field(default_factory=dict)
     # the width pose runs at, keypoints back in frame pixels (None: the frame's own size)
     pose_width_px: int | None = DEFAULT_POSE_WIDTH_PX
-    # how often pose runs; None: the detector's grid (trigger.fps), 0: every frame
+    # how often pose runs; None: the detector's grid (trigger.fps), 0: every frame. A run
+    # of a recording reads only these frames (engine.run): the ring and clips run at it too
     pose_fps: float | None = None
     # how often the whole body runs, the head carried by the face mesh between
     # (perception.head_led); None or 0: at pose's own rate

@@ -40,6 +40,7 @@ from readtheroom.engine.outdir import (
 )
 from readtheroom.engine.prefetch import prefetched
 from readtheroom.errors import ConfigError
+from readtheroom.perception.pose_rate import frames_per_pose
 from readtheroom.records import Decision, FramePeople, ReasoningStatus
 
 if TYPE_CHECKING:
@@ -159,15 +160,19 @@ def _run_recording(
     seen: list[FramePeople] | None = [] if own_pose and kept is None else None
     with contextlib.ExitStack() as stack:
         rec = stack.enter_context(open_recording(recording))
-        fps = rec.fps
+        # The run reads the recording at pose's rate (the detector's grid by default: every
+        # other frame of a 30 fps video); the engine, its ring and clips run at that rate.
+        every = frames_per_pose(rec.fps, config.pose_rate_fps)
+        fps = rec.fps / every
         if engine_factory is not None:
             engine = engine_factory(cfg, fps)
         else:
             engine = Engine(cfg, fps, pose=None if kept is None else _replay(kept))
         engine.wait_for_answers = not realtime  # offline: decisions independent of speed
         # decoded on a reader thread, ahead of the loop; closed before the recording is
-        decoded = stack.enter_context(contextlib.closing(prefetched(rec.frames())))
-        frames = _progress(decoded, rec.frame_count, progress, name)
+        decoded = stack.enter_context(contextlib.closing(prefetched(rec.frames(every=every))))
+        total = None if rec.frame_count is None else -(-rec.frame_count // every)
+        frames = _progress(decoded, total, progress, name)
         wall0 = time.perf_counter()
         n = 0
         last_t = 0.0
@@ -190,7 +195,8 @@ def _run_recording(
     result.pose_reused = kept is not None
     if seen is not None:
         size = (int(rec.width_px), int(rec.height_px))
-        keep_keypoints(out, seen, pose_by, fps=fps, width_px=size[0], height_px=size[1])
+        # the frame indices are the recording's: so is the rate they count at
+        keep_keypoints(out, seen, pose_by, fps=rec.fps, width_px=size[0], height_px=size[1])
     _write_outputs(engine, result, out, made_by)
     return result
 

@@ -348,7 +348,11 @@ class BagRecording(Recording):
                 raise
             return deserialize_zed_objects(raw, ros1=self.kind == "rosbag1")
 
-    def frames(self, start_s: float | None = None, end_s: float | None = None) -> Iterator[Frame]:
+    def frames(
+        self, start_s: float | None = None, end_s: float | None = None, *, every: int = 1
+    ) -> Iterator[Frame]:
+        if every < 1:
+            raise ValueError(f"every {every} frames: use 1 or more")
         period_ns = int(_NS / self.fps)
         index = 0
         start_log = None
@@ -385,7 +389,7 @@ class BagRecording(Recording):
                     if end_s is not None and sel.t_s > end_s + 1e-9:
                         done = True
                         break
-                    if _in_range(sel.t_s, start_s, end_s):
+                    if sel.index % every == 0 and _in_range(sel.t_s, start_s, end_s):
                         inflight.append(sync.submit(sel, pool))
                 while len(inflight) > PREFETCH:
                     yield inflight.popleft().result()
@@ -397,7 +401,7 @@ class BagRecording(Recording):
                 sync.add(role, conn.msgtype, log_ns, raw)
             if not done:
                 for sel in sync.flush(None):
-                    if _in_range(sel.t_s, start_s, end_s):
+                    if sel.index % every == 0 and _in_range(sel.t_s, start_s, end_s):
                         inflight.append(sync.submit(sel, pool))
             while inflight:
                 yield inflight.popleft().result()

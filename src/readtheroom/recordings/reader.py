@@ -118,8 +118,15 @@ class Recording(abc.ABC):
         """Topics, types, counts, rates and the streams the pipeline uses."""
 
     @abc.abstractmethod
-    def frames(self, start_s: float | None = None, end_s: float | None = None) -> Iterator[Frame]:
-        """Stream synchronized frames with ``start_s <= t_s <= end_s``, in time order."""
+    def frames(
+        self, start_s: float | None = None, end_s: float | None = None, *, every: int = 1
+    ) -> Iterator[Frame]:
+        """Stream synchronized frames with ``start_s <= t_s <= end_s``, in time order.
+
+        ``every`` > 1 yields only the frames whose index is a multiple of it (a run at
+        the detector's rate, ``perception.pose_rate.frames_per_pose``); the others are
+        skipped before their pixels are converted, and the indices stay the recording's.
+        """
 
     def messages(
         self, topic: str, start_s: float | None = None, end_s: float | None = None

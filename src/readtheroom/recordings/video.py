@@ -201,7 +201,11 @@ class VideoRecording(Recording):
             f"({n / self.fps:.1f} of {total / self.fps:.1f} s); the rest of the video is lost"
         )
 
-    def frames(self, start_s: float | None = None, end_s: float | None = None) -> Iterator[Frame]:
+    def frames(
+        self, start_s: float | None = None, end_s: float | None = None, *, every: int = 1
+    ) -> Iterator[Frame]:
+        if every < 1:
+            raise ValueError(f"every {every} frames: use 1 or more")
         container = _open_container(self.path)
         try:
             stream = container.streams.video[0]
@@ -216,7 +220,9 @@ class VideoRecording(Recording):
                     t_s = t - t0
                     if end_s is not None and t_s > end_s + 1e-9:
                         return
-                    if start_s is None or t_s >= start_s - 1e-9:
+                    # H.264 decodes every frame; the skipped ones are never converted to RGB
+                    kept = index % every == 0
+                    if kept and (start_s is None or t_s >= start_s - 1e-9):
                         depth = None
                         if self._depth is not None and index < self._depth.shape[0]:
                             depth = sidecar_depth(self._depth, index)
