@@ -1,8 +1,9 @@
 """A bounded ring of recent frames: long enough to cut any clip the gate can ask for,
 never growing with the recording's length.
 
-The ring holds the recording's last 8.5 s (``EngineConfig.horizon_s``): at 30 fps and
-the clips' 960x540, 255 RGB frames are 396 MB, the largest block of a run's memory. So
+The ring holds the recording's last 8.5 s (``EngineConfig.horizon_s``) at the run's
+processing rate (15 fps by default, ``EngineConfig.pose_fps``): at 30 fps (``--pose-fps
+0``) and the clips' 960x540, 255 RGB frames are 396 MB, the largest block of a run's memory. So
 frames are kept as YUV 4:2:0 (:class:`PackedFrame`, half the bytes): the clips are H.264
 in 4:2:0, so the colour resolution dropped here is the one their encoder drops anyway.
 """
