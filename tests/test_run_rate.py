@@ -127,3 +127,15 @@ def test_a_negative_pose_rate_is_one_line(
     assert main([*argv, "--pose-fps", "-2", "--no-progress"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "--pose-fps -2" in err
+
+
+def test_a_bag_read_at_every_other_frame_keeps_the_even_frames(sim_bags: Path) -> None:
+    from readtheroom.formats import read_dataset
+
+    ds = read_dataset(sim_bags)
+    bag = ds.path(next(e for e in ds.episodes if "bag" in e.files), "bag")
+    with open_recording(bag) as rec:
+        every = list(rec.frames())
+        halves = list(rec.frames(every=2))
+    assert [f.index for f in halves] == [f.index for f in every][::2]
+    assert all(np.array_equal(a.rgb, b.rgb) for a, b in zip(halves, every[::2], strict=True))
