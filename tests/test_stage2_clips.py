@@ -199,3 +199,38 @@ def test_clip_job_holds_flags_and_contexts_one_way() -> None:
     table = pd.DataFrame({"t_s": t, "track_id": [1] * len(t), "distance_m": [2.0] * len(t)})
     ctx = job.context(table, flagged)
     assert ctx.green_t_s == flagged and len(ctx.focal_track) == len(job.rows(table)) == 90
+
+
+def test_a_clip_is_the_same_bytes_on_one_cpu_and_on_two(tmp_path: Path) -> None:
+    # The clip's hash keys the response cache: a clip cut on a one-CPU worker must hit
+    # the answers a two-CPU machine stored (x264's default thread count follows the CPUs).
+    import os
+    import subprocess
+    import sys
+
+    if len(os.sched_getaffinity(0)) < 2:
+        pytest.skip("needs two CPUs to compare with one")
+    code = (
+        "import os, sys\n"
+        "from readtheroom.stage2 import cut_clip\n"
+        "from readtheroom.stage2.testing.tracks import synthetic_event, synthetic_frames, "
+        "synthetic_track\n"
+        "import numpy as np\n"
+        "if sys.argv[1] == 'one': os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})\n"
+        "frames = synthetic_frames(60, size=(480, 640))\n"
+        "rng = np.random.default_rng(0)\n"
+        "for f in frames: f.rgb[:] = rng.integers(0, 255, size=(480, 640, 3), dtype=np.uint8)\n"
+        "clip = cut_clip(frames, synthetic_event(), synthetic_track('facing', n_frames=60, "
+        "x_px=200.0), sys.argv[2], fps=15.0)\n"
+        "print(clip.media_sha256)\n"
+    )
+    hashes = [
+        subprocess.run(
+            [sys.executable, "-c", code, cpus, str(tmp_path / f"{cpus}.mp4")],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+        for cpus in ("one", "all")
+    ]
+    assert hashes[0] == hashes[1] and len(hashes[0]) == 64

@@ -185,7 +185,11 @@ class ClipEncoder:
             self.stream = self.container.add_stream("libx264", rate=self.rate)
             self.stream.width, self.stream.height = img.shape[1], img.shape[0]
             self.stream.pix_fmt = "yuv420p"
-            self.stream.options = {"crf": str(self.crf), "preset": self.preset}
+            # One encoder thread: x264's output depends on its thread count, which by
+            # default follows the CPUs the process may use (the same clip cut on one CPU
+            # and on two gave other bytes). The clip's hash keys the response cache, so
+            # a clip must be the same bytes on every machine and every run.
+            self.stream.options = {"crf": str(self.crf), "preset": self.preset, "threads": "1"}
         elif (img.shape[1], img.shape[0]) != (self.stream.width, self.stream.height):
             raise StageTwoError(
                 f"{self.out}: frame {frame.index} is {img.shape[1]}x{img.shape[0]}, "
