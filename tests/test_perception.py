@@ -305,7 +305,8 @@ def test_bad_backend_options_are_config_errors_naming_the_options() -> None:
 
 def test_crop_window_pads_outside_the_image() -> None:
     pytest.importorskip("mediapipe")
-    from readtheroom.perception.mediapipe_backend import _crop, _follow_window
+    from readtheroom.perception.head_pose import cut_square as _crop  # the backend's crop
+    from readtheroom.perception.mediapipe_backend import _follow_window
 
     img = np.arange(20 * 30 * 3, dtype=np.uint8).reshape(20, 30, 3)
     inner = _crop(img, 5, 2, 10)

@@ -9,6 +9,7 @@ import pytest
 from readtheroom.evaluation.review.server import TOKEN_HEADER, ReviewServer
 from readtheroom.evaluation.verdicts import VerdictStore
 from test_review_fixture import build_run
+from videos import write_solid_video
 
 
 @pytest.fixture
@@ -201,19 +202,10 @@ def test_labels_and_csv_export(annotating):
 
 def test_annotate_converts_a_non_browser_video(tmp_path):
     import av
-    import numpy as np
 
     root = build_run(tmp_path, with_clips=False)
     src = tmp_path / "new_recording.avi"
-    with av.open(str(src), "w") as out:
-        s = out.add_stream("mpeg4", rate=15)
-        s.width, s.height, s.pix_fmt = 320, 180, "yuv420p"
-        for i in range(45):
-            img = np.full((180, 320, 3), i * 5, np.uint8)
-            for p in s.encode(av.VideoFrame.from_ndarray(img, format="rgb24")):
-                out.mux(p)
-        for p in s.encode():
-            out.mux(p)
+    write_solid_video(src, 45, fps=15, size=(320, 180), level=lambda i: i * 5, codec="mpeg4")
     with ReviewServer(root, port=0, annotate=[src]) as srv:
         recs = json.loads(_req(srv, "GET", "/api/recordings")[2])
         assert recs[0] == {

@@ -16,6 +16,7 @@ from readtheroom.engine.run import run_recording
 from readtheroom.formats.keypoints import write_keypoints
 from readtheroom.recordings import open_recording
 from stage1_synth import scene
+from videos import write_solid_video
 
 FPS = 30
 SECONDS = 8
@@ -27,15 +28,7 @@ def video(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     a head turn and a proxemic entry)."""
     root = tmp_path_factory.mktemp("rate")
     path = root / "walk.mp4"
-    with av.open(str(path), "w") as c:
-        s = c.add_stream("libx264", rate=FPS)
-        s.width, s.height, s.pix_fmt = 640, 360, "yuv420p"
-        for i in range(FPS * SECONDS):
-            img = np.full((360, 640, 3), 40 + i % 50, np.uint8)
-            for pkt in s.encode(av.VideoFrame.from_ndarray(img, format="rgb24")):
-                c.mux(pkt)
-        for pkt in s.encode():
-            c.mux(pkt)
+    write_solid_video(path, FPS * SECONDS, fps=FPS, size=(640, 360), level=lambda i: 40 + i % 50)
     df = scene(fps=FPS, duration_s=SECONDS)
     df["frame"] = np.round(df["t_s"] * FPS).astype(np.int64)  # the video's frame indices
     kp = root / "walk.parquet"
@@ -103,15 +96,7 @@ def test_the_kept_frames_give_the_events_of_every_frame_at_the_grid(
 
 def test_a_25_fps_video_keeps_every_frame(tmp_path: Path) -> None:
     path = tmp_path / "v.mp4"
-    with av.open(str(path), "w") as c:
-        s = c.add_stream("libx264", rate=25)
-        s.width, s.height, s.pix_fmt = 64, 48, "yuv420p"
-        for i in range(20):
-            img = np.full((48, 64, 3), i * 10, np.uint8)
-            for pkt in s.encode(av.VideoFrame.from_ndarray(img, format="rgb24")):
-                c.mux(pkt)
-        for pkt in s.encode():
-            c.mux(pkt)
+    write_solid_video(path, 20, fps=25, size=(64, 48), level=lambda i: i * 10)
     with open_recording(path) as rec:
         assert [f.index for f in rec.frames(every=2)] == list(range(0, 20, 2))
     kp = tmp_path / "kp.parquet"

@@ -107,8 +107,11 @@ def head_crop(person: PersonObservation) -> tuple[int, int, int] | None:
 
 
 def cut_square(rgb: ImageArray, x0: int, y0: int, side: int) -> ImageArray:
-    """The ``side x side`` square at (x0, y0), zero-padded where it leaves the image."""
+    """The ``side x side`` square at (x0, y0), zero-padded where it leaves the image
+    (a contiguous copy either way: the models read it from another thread)."""
     h, w = rgb.shape[:2]
+    if x0 >= 0 and y0 >= 0 and x0 + side <= w and y0 + side <= h:
+        return np.ascontiguousarray(rgb[y0 : y0 + side, x0 : x0 + side])
     out = np.zeros((side, side, 3), dtype=np.uint8)
     sx0, sy0 = max(x0, 0), max(y0, 0)
     sx1, sy1 = min(x0 + side, w), min(y0 + side, h)

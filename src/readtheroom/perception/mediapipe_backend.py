@@ -38,6 +38,7 @@ from readtheroom.records import FloatArray, Frame, FramePeople, ImageArray, Pers
 from .base import POSE_BACKENDS
 from .coco import blazepose_to_coco
 from .distance import DEFAULT_RADIUS_PX, shoulder_distance_m
+from .head_pose import cut_square
 from .native_logs import ignore_mediapipe_protobuf_warning, quiet_native_logs
 from .task_bundle import pose_landmarker_bundle
 from .tracking import ByteTracker, iou_matrix
@@ -252,7 +253,7 @@ class MediaPipeBackend:
     def _follow(self, f: _Follower, rgb: ImageArray, t_ms: int) -> bool:
         """Run one follower on this frame; False when it has lost its person."""
         x0, y0, side = f.window
-        crop = _crop(rgb, round(x0), round(y0), max(round(side), 16))
+        crop = cut_square(rgb, round(x0), round(y0), max(round(side), 16))
         n = crop.shape[0]
         f.last_ms = max(t_ms, f.last_ms + 1)  # VIDEO mode wants strictly rising stamps
         image = self._mp.Image(image_format=self._mp.ImageFormat.SRGB, data=crop)
@@ -337,19 +338,6 @@ class MediaPipeBackend:
 
 
 # -- geometry helpers ----------------------------------------------------------------
-
-
-def _crop(rgb: ImageArray, x0: int, y0: int, side: int) -> ImageArray:
-    """The ``side x side`` square at (x0, y0), zero-padded where it leaves the image."""
-    h, w = rgb.shape[:2]
-    if x0 >= 0 and y0 >= 0 and x0 + side <= w and y0 + side <= h:
-        return np.ascontiguousarray(rgb[y0 : y0 + side, x0 : x0 + side])
-    out = np.zeros((side, side, 3), dtype=np.uint8)
-    sx0, sy0 = max(x0, 0), max(y0, 0)
-    sx1, sy1 = min(x0 + side, w), min(y0 + side, h)
-    if sx1 > sx0 and sy1 > sy0:
-        out[sy0 - y0 : sy1 - y0, sx0 - x0 : sx1 - x0] = rgb[sy0:sy1, sx0:sx1]
-    return out
 
 
 def _face_box(face: tuple[float, float, float]) -> npt.NDArray[np.float64]:
