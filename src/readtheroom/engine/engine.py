@@ -153,8 +153,12 @@ class Engine:
         self._loop = BackgroundLoop()
 
     # -- the frame loop -------------------------------------------------------------
-    def process_frame(self, frame: Frame, people: FramePeople | None = None) -> list[Decision]:
-        t0 = time.perf_counter()
+    def process_frame(
+        self, frame: Frame, people: FramePeople | None = None, *, perception_s: float = 0.0
+    ) -> list[Decision]:
+        """Take one frame (with its ``people`` when pose ran elsewhere, ``perception_s``
+        the seconds it took there: a frame's time counts its perception wherever it ran)."""
+        t0 = time.perf_counter() - perception_s
         kept = pack(self._clip_frame(frame))  # clips get the ring's pixels, whichever way
         self.ring.push(kept)
         if people is None:

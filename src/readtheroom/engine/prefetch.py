@@ -19,8 +19,11 @@ T = TypeVar("T")
 _DONE = object()
 
 
-def prefetched(items: Iterable[T], depth: int = 3) -> Generator[T, None, None]:
-    """``items`` as they are, produced on a reader thread up to ``depth`` ahead.
+def prefetched(
+    items: Iterable[T], depth: int = 3, *, name: str = "readtheroom-decode"
+) -> Generator[T, None, None]:
+    """``items`` as they are, produced on a reader thread (called ``name``) up to
+    ``depth`` ahead.
 
     An error raised while producing is raised here, at the item it stopped at. Leaving
     the loop early (break, an exception, ``close()``) stops the reader, which then
@@ -55,7 +58,7 @@ def prefetched(items: Iterable[T], depth: int = 3) -> Generator[T, None, None]:
             if close is not None:
                 close()
 
-    reader = threading.Thread(target=read, name="readtheroom-decode", daemon=True)
+    reader = threading.Thread(target=read, name=name, daemon=True)
     reader.start()
     try:
         while True:

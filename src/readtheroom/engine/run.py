@@ -20,7 +20,7 @@ import logging
 import statistics
 import time
 from collections import Counter
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Generator, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -38,10 +38,11 @@ from readtheroom.engine.outdir import (
     locked,
     write_record,
 )
+from readtheroom.engine.perceive_ahead import perceived_ahead
 from readtheroom.engine.prefetch import prefetched
 from readtheroom.errors import ConfigError
 from readtheroom.perception.pose_rate import frames_per_pose
-from readtheroom.records import Decision, FramePeople, ReasoningStatus
+from readtheroom.records import Decision, Frame, FramePeople, ReasoningStatus
 
 if TYPE_CHECKING:
     from readtheroom.executors import Executor, TaskResources
@@ -88,13 +89,17 @@ def run_recording(
     realtime: bool = False,
     progress: bool = False,
     engine_factory: Callable[[EngineConfig, float], Engine] | None = None,
+    perceive_ahead: bool = True,
 ) -> RunResult:
     """Run the streaming engine over one recording and write its run directory (its
-    outputs, run.json recording what made them, summary.json last)."""
+    outputs, run.json recording what made them, summary.json last). ``perceive_ahead``
+    False: pose runs on the loop's thread (the same outputs, slower; tests compare)."""
     out = Path(out_dir)
     with locked(out):
         clean_leftovers(out)
-        return _run_recording(recording, config, out, realtime, progress, engine_factory)
+        return _run_recording(
+            recording, config, out, realtime, progress, engine_factory, perceive_ahead
+        )
 
 
 def resume_or_run(
@@ -118,7 +123,7 @@ def resume_or_run(
             return _load_result(out), True
         if on_start is not None:
             on_start()
-        return _run_recording(recording, config, out, realtime, progress, None), False
+        return _run_recording(recording, config, out, realtime, progress, None, True), False
 
 
 def keypoints_to_replay(
@@ -140,6 +145,7 @@ def _run_recording(
     realtime: bool,
     progress: bool,
     engine_factory: Callable[[EngineConfig, float], Engine] | None,
+    perceive_ahead: bool,
 ) -> RunResult:
     from readtheroom.recordings import open_recording, recording_name
 
@@ -171,15 +177,19 @@ def _run_recording(
         engine.wait_for_answers = not realtime  # offline: decisions independent of speed
         # decoded on a reader thread, ahead of the loop; closed before the recording is
         decoded = stack.enter_context(contextlib.closing(prefetched(rec.frames(every=every))))
+        # offline, pose runs a frame ahead on a thread of its own (closed before decoding)
+        perceived = stack.enter_context(
+            contextlib.closing(_perceived(engine, decoded, ahead=perceive_ahead and not realtime))
+        )
         total = None if rec.frame_count is None else -(-rec.frame_count // every)
-        frames = _progress(decoded, total, progress, name)
+        frames = _progress(perceived, total, progress, name)
         wall0 = time.perf_counter()
         n = 0
         last_t = 0.0
-        for frame in frames:
+        for frame, people, perception_s in frames:
             if realtime:
                 _pace(wall0, frame.t_s)
-            ready = engine.process_frame(frame)
+            ready = engine.process_frame(frame, people, perception_s=perception_s)
             if seen is not None and engine.latest_people is not None:
                 seen.append(engine.latest_people)
             if realtime:
@@ -199,6 +209,19 @@ def _run_recording(
         keep_keypoints(out, seen, pose_by, fps=rec.fps, width_px=size[0], height_px=size[1])
     _write_outputs(engine, result, out, made_by)
     return result
+
+
+def _perceived(
+    engine: Engine, frames: Iterator[Frame], *, ahead: bool
+) -> Generator[tuple[Frame, FramePeople | None, float], None, None]:
+    """Each frame with its people and pose's seconds when pose runs ahead, or with None
+    (the engine runs pose itself when the frame's turn comes)."""
+    if not ahead:
+        yield from ((frame, None, 0.0) for frame in frames)
+        return
+    with contextlib.closing(perceived_ahead(engine.pose, frames)) as ahead_of_loop:
+        for p in ahead_of_loop:
+            yield p.frame, p.people, p.perception_s
 
 
 def _replay(keypoints: Path) -> Any:
