@@ -13,13 +13,20 @@ recordings.
 
 from __future__ import annotations
 
+import itertools
+import math
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-from scipy.optimize import linear_sum_assignment
 
 F64 = npt.NDArray[np.float64]
+
+# Assignments tried one by one up to this many (5 people and 5 tracks: 120); larger
+# problems, and ties that matter, go to scipy (see _matched).
+_MAX_TRIED = 720
+# Totals this close are a tie: the sums are added in another order than scipy's.
+_TIE = 1e-9
 
 _STD_POS = 1.0 / 20.0
 _STD_VEL = 1.0 / 160.0
@@ -181,9 +188,42 @@ class ByteTracker:
         if not dets or not tracks:
             return [], list(dets)
         iou = iou_matrix(boxes[dets], np.array([self._tracks[t].box for t in tracks]))
-        rows, cols = linear_sum_assignment(-iou)
-        pairs = [
-            (dets[r], tracks[c]) for r, c in zip(rows, cols, strict=True) if iou[r, c] >= min_iou
-        ]
+        pairs = [(dets[r], tracks[c]) for r, c in _matched(iou, min_iou)]
         used = {d for d, _ in pairs}
         return pairs, [d for d in dets if d not in used]
+
+
+def _matched(iou: F64, min_iou: float) -> list[tuple[int, int]]:
+    """The (row, column) pairs of at least ``min_iou`` in the assignment of rows to
+    columns with the largest total IoU: what scipy's ``linear_sum_assignment`` gives.
+
+    A scene holds a few people, so every assignment is tried; only a large problem, or
+    tied best assignments whose kept pairs differ, is handed to scipy. Importing
+    ``scipy.optimize`` costs 0.6-1.4 s of every run's start-up (bench/RESULTS.md, issue
+    17 session 8).
+    """
+    n, m = iou.shape
+    flipped = n > m  # permute the longer side
+    short, long_ = (m, n) if flipped else (n, m)
+    if math.perm(long_, short) > _MAX_TRIED:
+        return _scipy_matched(iou, min_iou)
+    best_total = -math.inf
+    kept_sets: set[tuple[tuple[int, int], ...]] = set()
+    for perm in itertools.permutations(range(long_), short):
+        pairs = [(p, i) if flipped else (i, p) for i, p in enumerate(perm)]
+        total = sum(float(iou[r, c]) for r, c in pairs)
+        if total > best_total + _TIE:  # a clearly better one: the ties so far are out
+            best_total, kept_sets = total, set()
+        if total >= best_total - _TIE:
+            best_total = max(best_total, total)
+            kept_sets.add(tuple(sorted((r, c) for r, c in pairs if iou[r, c] >= min_iou)))
+    if len(kept_sets) != 1:  # best assignments that keep other pairs: scipy's choice
+        return _scipy_matched(iou, min_iou)
+    return list(kept_sets.pop())
+
+
+def _scipy_matched(iou: F64, min_iou: float) -> list[tuple[int, int]]:
+    from scipy.optimize import linear_sum_assignment
+
+    rows, cols = linear_sum_assignment(-iou)
+    return [(int(r), int(c)) for r, c in zip(rows, cols, strict=True) if iou[r, c] >= min_iou]
