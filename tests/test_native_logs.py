@@ -56,3 +56,23 @@ def test_keypoints_on_real_footage_prints_no_native_noise(realdata: Path, tmp_pa
     assert not any("EGL" in line or "XNNPACK" in line for line in quiet), quiet
     loud = _keypoints_stderr(clip, tmp_path / "b.parquet", "-vv")
     assert any("XNNPACK" in line for line in loud), loud
+
+
+_IMPORT_MEDIAPIPE = """
+import sys
+from readtheroom.perception.native_logs import import_mediapipe
+import_mediapipe("a test")
+print("matplotlib.pyplot" in sys.modules)
+from mediapipe.python.solutions import drawing_utils
+import matplotlib.pyplot as plt
+print(type(plt).__name__, drawing_utils.plt.figure is plt.figure)
+"""
+
+
+def test_mediapipe_is_imported_without_pyplot_which_still_works_after() -> None:
+    pytest.importorskip("mediapipe")
+    # a fresh interpreter: this one may have imported either already
+    out = subprocess.run(
+        [sys.executable, "-c", _IMPORT_MEDIAPIPE], capture_output=True, text=True, check=True
+    )
+    assert out.stdout.split() == ["False", "module", "True"]

@@ -39,7 +39,7 @@ from .base import POSE_BACKENDS
 from .coco import blazepose_to_coco
 from .distance import DEFAULT_RADIUS_PX, shoulder_distance_m
 from .head_pose import cut_square
-from .native_logs import ignore_mediapipe_protobuf_warning, quiet_native_logs
+from .native_logs import ignore_mediapipe_protobuf_warning, import_mediapipe, quiet_native_logs
 from .task_bundle import pose_landmarker_bundle
 from .tracking import ByteTracker, iou_matrix
 
@@ -105,8 +105,8 @@ class MediaPipeBackend:
 
     def __init__(self, options: MediaPipeOptions | None = None) -> None:
         o = options or MediaPipeOptions()
+        mp = import_mediapipe("the mediapipe pose backend")  # without pyplot (native_logs)
         try:
-            import mediapipe as mp
             from mediapipe.python.solutions import face_detection
             from mediapipe.tasks.python import BaseOptions, vision
         except ImportError as err:

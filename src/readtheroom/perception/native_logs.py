@@ -8,6 +8,10 @@ failure on every CPU-only machine. The only switch left is the file descriptor i
 :func:`quiet_native_logs` points fd 2 at ``/dev/null`` while a native graph starts.
 
 Set ``READTHEROOM_NATIVE_LOGS=1`` to see them (``readtheroom -vv`` does).
+
+:func:`import_mediapipe` also keeps ``import mediapipe`` from importing
+``matplotlib.pyplot`` (its drawing helpers do, at import; nothing here draws with them):
+0.5-1.9 s of every run's start-up (bench/RESULTS.md, issue 17 session 8).
 """
 
 from __future__ import annotations
@@ -75,8 +79,36 @@ def import_mediapipe(feature: str, module: str = "mediapipe") -> ModuleType:
     """``module`` (mediapipe or one of its submodules) with the protobuf warning above
     ignored; without the extra, :class:`MissingExtraError` saying ``feature`` needs it."""
     try:
-        imported = importlib.import_module(module)
+        with _pyplot_deferred():
+            imported = importlib.import_module(module)
     except ImportError as err:
         raise MissingExtraError(feature, "mediapipe", "mediapipe==0.10.14") from err
     ignore_mediapipe_protobuf_warning()
     return imported
+
+
+class _DeferredPyplot(ModuleType):
+    """Stands for ``matplotlib.pyplot`` in the module that imported it while mediapipe
+    was being imported: the real one is imported at the first use of any of its names."""
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(importlib.import_module("matplotlib.pyplot"), name)
+
+
+@contextmanager
+def _pyplot_deferred() -> Iterator[None]:
+    """While mediapipe's package is first imported, ``import matplotlib.pyplot`` binds a
+    :class:`_DeferredPyplot`; afterwards the name is the real module's again, for
+    anyone (the evaluation figures) who imports it."""
+    name = "matplotlib.pyplot"
+    if name in sys.modules or "mediapipe" in sys.modules:
+        yield
+        return
+    stand_in = _DeferredPyplot(name)
+    stand_in.__spec__ = None  # the import system returns a module without a spec as is
+    sys.modules[name] = stand_in
+    try:
+        yield
+    finally:
+        if sys.modules.get(name) is stand_in:
+            del sys.modules[name]
