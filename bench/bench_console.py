@@ -34,18 +34,25 @@ import json, os, resource, sys, time
 t0 = time.perf_counter()
 from readtheroom.cli.main import main
 import readtheroom.engine.engine as engine
-# the frame loop's CPU (all threads: decoding, pose, clips) from its first frame to its
-# last: what must stay under 2 s per video second for real time on 2 cores
+import readtheroom.engine.run as run
+# the frame loop's CPU (all threads: decoding, pose, clips) from the first decoded frame
+# asked for (pose may run ahead of the loop: its first frames count) to the end of the
+# last frame: what must stay under 2 s per video second for real time on 2 cores
 cpu = lambda: sum(os.times()[:2])
 span = []
 process_frame = engine.Engine.process_frame
 def timed(self, *a, **k):
-    if not span:
-        span.append(cpu())
     out = process_frame(self, *a, **k)
     span[1:] = [cpu()]
     return out
 engine.Engine.process_frame = timed
+prefetched = run.prefetched
+def started(items, *a, **k):
+    def first_asked():
+        span[:1] = [cpu()]
+        yield from items
+    return prefetched(first_asked(), *a, **k)
+run.prefetched = started
 code = main({argv!r})
 wall = time.perf_counter() - t0
 use = resource.getrusage(resource.RUSAGE_SELF)

@@ -201,3 +201,31 @@ def test_a_close_up_without_shoulders_is_scaled_by_its_ears_with_the_stream() ->
     no_ears = _windows(frontal, torso=np.nan)
     no_ears[:, :, 5] = np.nan
     assert np.isnan(window_features(no_ears)).all()
+
+
+def _landmark_list(xyz: np.ndarray, visibility: float | None = None) -> object:
+    landmark_pb2 = pytest.importorskip("mediapipe.framework.formats.landmark_pb2")
+    out = landmark_pb2.NormalizedLandmarkList()
+    for x, y, z in xyz:
+        mark = out.landmark.add(x=float(x), y=float(y), z=float(z))
+        if visibility is not None:
+            mark.visibility = visibility
+    return out
+
+
+def _by_attribute(marks: object) -> np.ndarray:
+    return np.array([[m.x, m.y, m.z] for m in marks.landmark], dtype=np.float64)  # type: ignore[attr-defined]
+
+
+def test_landmarks_read_from_bytes_equal_reading_each_attribute() -> None:
+    from readtheroom.perception.head_pose import landmarks_xyz
+
+    rng = np.random.default_rng(7)
+    xyz = rng.normal(0.5, 0.3, (468, 3)).astype(np.float32)
+    xyz[0] = 0.0  # zeros are written like any other value
+    marks = _landmark_list(xyz)
+    got = landmarks_xyz(marks)
+    assert got.shape == (468, 3) and got.dtype == np.float64
+    assert np.array_equal(got, _by_attribute(marks))  # bit for bit
+    with_visibility = _landmark_list(xyz, visibility=0.9)  # another layout: read one by one
+    assert np.array_equal(landmarks_xyz(with_visibility), _by_attribute(with_visibility))

@@ -232,10 +232,42 @@ def _find_face(mesh: Any, rgb: ImageArray, person: PersonObservation) -> FaceFou
     result = mesh.process(cut_square(rgb, *box))
     if not result.multi_face_landmarks:
         return None
-    marks = result.multi_face_landmarks[0].landmark
-    pts = np.array([[m.x, m.y, m.z] for m in marks], dtype=np.float64) * side
+    pts = landmarks_xyz(result.multi_face_landmarks[0]) * side
     cx, cy = pts[:, :2].mean(axis=0)
     return FaceFound(head_pose_from_landmarks(pts), (x0 + float(cx), y0 + float(cy)))
+
+
+# One landmark as a NormalizedLandmarkList's bytes hold it: field 1, 15 bytes long,
+# holding x, y and z as float32 fields 1, 2 and 3 (no visibility or presence).
+_LANDMARK_BYTES = np.dtype(
+    [
+        ("field", "u1"),
+        ("size", "u1"),
+        ("x_tag", "u1"),
+        ("x", "<f4"),
+        ("y_tag", "u1"),
+        ("y", "<f4"),
+        ("z_tag", "u1"),
+        ("z", "<f4"),
+    ]
+)
+_LANDMARK_TAGS = {"field": 0x0A, "size": 15, "x_tag": 0x0D, "y_tag": 0x15, "z_tag": 0x1D}
+
+
+def landmarks_xyz(landmarks: Any) -> npt.NDArray[np.float64]:
+    """A face mesh's ``NormalizedLandmarkList`` as an ``(n, 3)`` float64 array of x, y, z.
+
+    Read from the message's bytes: reading 1,404 attributes one by one cost about 1 ms a
+    face, on every face of every pose frame. The values are the same (each float32 held
+    as a float64, exactly); a message laid out otherwise is read attribute by attribute.
+    """
+    raw = landmarks.SerializeToString()
+    n = len(landmarks.landmark)
+    if n and len(raw) == n * _LANDMARK_BYTES.itemsize:
+        rows = np.frombuffer(raw, dtype=_LANDMARK_BYTES)
+        if all((rows[name] == tag).all() for name, tag in _LANDMARK_TAGS.items()):
+            return np.stack([rows["x"], rows["y"], rows["z"]], axis=1).astype(np.float64)
+    return np.array([[m.x, m.y, m.z] for m in landmarks.landmark], dtype=np.float64)
 
 
 #: The head-pose estimator each pose backend gets by default (none: keypoints only).
@@ -368,6 +400,7 @@ __all__ = [
     "head_crop",
     "head_pose_from_landmarks",
     "head_pose_table",
+    "landmarks_xyz",
     "with_default_head_pose",
     "with_head_pose",
     "with_head_pose_columns",
