@@ -13,6 +13,7 @@ HELP = "run the Stage I gate over a recording: gaze-shift and proxemic events"
 
 def register(sub: Any) -> None:
     from readtheroom.cli.run import (
+        add_body_fps_argument,
         add_detector_argument,
         add_pose_argument,
         add_pose_width_argument,
@@ -36,6 +37,7 @@ def register(sub: Any) -> None:
     add_pose_argument(pose, default=None)
     pose.add_argument("--keypoints", help="keypoints Parquet of the recording (skips perception)")
     add_pose_width_argument(parser)
+    add_body_fps_argument(parser)
     parser.add_argument("--out", required=True, help="events JSONL to write")
     parser.add_argument("--threshold", type=float, default=0.5, help="gaze probability threshold")
     parser.add_argument("--near-m", type=float, default=1.2, help="proxemic entry distance")
@@ -77,10 +79,14 @@ def run(args: argparse.Namespace) -> int:
     )
     print(line, file=sys.stderr)
     warn_head_pose_mismatch("detect", detector, pose, keypoints)
+    from readtheroom.cli.run import body_fps
+    from readtheroom.perception.head_pose import body_rate, default_estimator
+
+    body = body_rate(default_estimator(pose), body_fps(args.body_fps))  # as run's
+    warn_body_rate_mismatch("detect", detector, keypoints, body)
     if keypoints is None:
         from readtheroom.cli.run import pose_width
         from readtheroom.perception import extract_keypoints
-        from readtheroom.perception.head_pose import default_estimator
 
         keypoints = extract_keypoints(
             args.recording,
@@ -88,6 +94,7 @@ def run(args: argparse.Namespace) -> int:
             progress=not args.no_progress,
             width_px=pose_width(args.pose_width),
             head_pose=default_estimator(pose),  # mediapipe: the face mesh
+            body_fps=body,
         )
     config = GateConfig(
         fps=detector.fps,
@@ -128,5 +135,17 @@ def warn_head_pose_mismatch(command: str, detector: Any, pose: str, keypoints: A
         else rows_with_head_pose(keypoints) > 0
     )
     mismatch = head_pose_mismatch(detector, with_head_pose)
+    if mismatch:
+        print(f"readtheroom {command}: {mismatch}", file=sys.stderr)
+
+
+def warn_body_rate_mismatch(command: str, detector: Any, keypoints: Any, body_fps: float) -> None:
+    """One stderr line when the detector's training keypoints were made at another body
+    rate than these (a table: the rate its file records; None: ``body_fps``, the rate
+    pose will run at) (stage1.detectors.body_rate_mismatch)."""
+    from readtheroom.stage1.detectors import body_rate_mismatch
+
+    rate = body_fps if keypoints is None else keypoints.attrs.get("body_fps")
+    mismatch = body_rate_mismatch(detector, rate)
     if mismatch:
         print(f"readtheroom {command}: {mismatch}", file=sys.stderr)

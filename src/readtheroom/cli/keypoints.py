@@ -28,7 +28,11 @@ def _options_epilog() -> str:
 
 def register(sub: Any) -> None:
     from readtheroom.cli.flags import add_deprecated_alias
-    from readtheroom.cli.run import add_pose_argument, add_pose_width_argument
+    from readtheroom.cli.run import (
+        add_body_fps_argument,
+        add_pose_argument,
+        add_pose_width_argument,
+    )
     from readtheroom.perception import DEFAULT_BACKEND
 
     parser: argparse.ArgumentParser = sub.add_parser(
@@ -49,6 +53,7 @@ def register(sub: Any) -> None:
     add_deprecated_alias(parser, "--backend", "--pose", "pose")
     add_pose_width_argument(parser)
     add_head_pose_argument(parser)
+    add_body_fps_argument(parser)
     parser.add_argument(
         "--out", help="output .parquet path (required for one recording); a folder for many"
     )
@@ -99,17 +104,24 @@ def head_pose_of(args: argparse.Namespace) -> str | None:
 
 def run(args: argparse.Namespace) -> int:
     from readtheroom.cli.flags import parse_key_values
-    from readtheroom.cli.run import pose_width
+    from readtheroom.cli.run import body_fps, pose_width
     from readtheroom.errors import ConfigError
     from readtheroom.formats import write_keypoints
     from readtheroom.formats.manifest import MANIFEST
     from readtheroom.perception import POSE_BACKENDS, extract_keypoints
-    from readtheroom.perception.head_pose import estimator_identity
+    from readtheroom.perception.head_pose import body_rate, estimator_identity
 
     options = parse_key_values(args.option, POSE_BACKENDS, args.pose, "--option")
-    # many recordings: the working width travels with the backend's options (and is part
-    # of what made each file, so a changed --pose-width remakes them)
-    each = {**options, "width_px": pose_width(args.pose_width), "head_pose": head_pose_of(args)}
+    # many recordings: the working width and body rate travel with the backend's options
+    # (and are part of what made each file, so a changed --pose-width remakes them; the
+    # body rate resolved, so a changed default does too)
+    estimator = head_pose_of(args)
+    each = {
+        **options,
+        "width_px": pose_width(args.pose_width),
+        "head_pose": estimator,
+        "body_fps": body_rate(estimator, body_fps(args.body_fps)),
+    }
     if args.out is None and (Path(args.recording) / MANIFEST).is_file():
         return _dataset(args, each)
     many = _many(Path(args.recording))
@@ -127,6 +139,7 @@ def run(args: argparse.Namespace) -> int:
         end_s=args.end,
         width_px=pose_width(args.pose_width),
         head_pose=each["head_pose"],
+        body_fps=each["body_fps"],
         **options,
     )
     meta = {
@@ -141,9 +154,17 @@ def run(args: argparse.Namespace) -> int:
     tracks = df["track_id"].nunique() if len(df) else 0
     print(
         f"{args.out}: {len(df)} rows, {tracks} track(s), {df.attrs.get('frames', 0)} frames "
-        f"({args.pose}{head_pose_note(df, each['head_pose'])})"
+        f"({args.pose}{body_note(df)}{head_pose_note(df, each['head_pose'])})"
     )
     return 0
+
+
+def body_note(df: Any) -> str:
+    """``, body at 3 Hz``: the whole body's rate the keypoints were made with."""
+    rate = df.attrs.get("body_fps")
+    if rate is None:
+        return ""
+    return f", body at {rate:g} Hz" if rate else ", body on every frame"
 
 
 def head_pose_note(df: Any, estimator: str | None) -> str:

@@ -129,6 +129,8 @@ def parameter_defaults(args: Any) -> dict[str, Any]:
         "pose_width": args.pose_width,
         # a ROS parameter has no None: -1 stands for "the detector's grid"
         "pose_fps": -1.0 if args.pose_fps is None else float(args.pose_fps),
+        # and for "the default body rate" (perception.head_pose.body_rate)
+        "body_fps": -1.0 if args.body_fps is None else float(args.body_fps),
     }
     if args.pose is not None:
         values["pose"] = args.pose

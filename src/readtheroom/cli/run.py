@@ -89,14 +89,24 @@ def add_pose_fps_argument(parser: argparse.ArgumentParser | Any) -> None:
 
 
 def add_body_fps_argument(parser: argparse.ArgumentParser | Any) -> None:
+    """``--body-fps HZ``, the same in every command that runs pose (perception.head_pose
+    .body_rate: None is the default, resolved for the pose backend)."""
+    from readtheroom.perception.head_led import DEFAULT_BODY_FPS
+
+    default = (
+        f"{DEFAULT_BODY_FPS:g} Hz where the face mesh carries the body (mediapipe), every "
+        "pose frame with other backends"
+        if DEFAULT_BODY_FPS
+        else "0, the body on every pose frame"
+    )
     parser.add_argument(
         "--body-fps",
         type=float,
-        default=0.0,
+        default=None,
         metavar="HZ",
         help="run the whole-body pose at about this rate only; between, each body moves "
-        "with its face, found by the face mesh on every pose frame (default: 0, the body "
-        "on every pose frame; mediapipe only)",
+        "with its face, found by the face mesh on every pose frame (default: "
+        f"{default}; 0: every pose frame)",
     )
 
 
@@ -116,6 +126,7 @@ def add_engine_arguments(parser: argparse.ArgumentParser) -> None:
     pose.add_argument("--keypoints", type=Path, default=None, help="precomputed keypoints Parquet")
     add_pose_width_argument(parser)
     add_pose_fps_argument(parser)
+    add_body_fps_argument(parser)
     add_vlm_arguments(parser)
     parser.add_argument(
         "--cache",
@@ -162,7 +173,7 @@ def config_from_args(args: Any) -> EngineConfig:
         pose=args.pose or DEFAULT_BACKEND,
         pose_width_px=pose_width(args.pose_width),
         pose_fps=pose_fps(args.pose_fps),
-        body_fps=body_fps(getattr(args, "body_fps", 0.0)),  # `ros2 run` has no flag
+        body_fps=body_fps(args.body_fps),
         keypoints_path=args.keypoints,
         vlm=args.vlm,
         vlm_options=chosen_options(args, VLM_BACKENDS, args.vlm, VLM_OPTIONS),
@@ -198,13 +209,14 @@ def pose_fps(value: float | None) -> float | None:
     return value
 
 
-def body_fps(value: float) -> float | None:
-    """``--body-fps``: 0 is the body on every pose frame; a negative rate is refused."""
-    if value < 0:
+def body_fps(value: float | None) -> float | None:
+    """``--body-fps``: None is the default, 0 the body on every pose frame; a negative
+    rate is refused."""
+    if value is not None and value < 0:
         from readtheroom.errors import ConfigError
 
         raise ConfigError(f"--body-fps {value:g}: use a rate in Hz, or 0 for every pose frame")
-    return value or None
+    return value
 
 
 def register(sub: Any) -> None:
@@ -213,7 +225,6 @@ def register(sub: Any) -> None:
         "recording", type=Path, help="bag folder, video, folder of recordings, or dataset"
     )
     add_engine_arguments(p)
-    add_body_fps_argument(p)
     p.add_argument("--out", type=Path, required=True, help="run directory")
     p.add_argument("--realtime", action="store_true", help="replay at the recorded rate")
     p.add_argument(
@@ -364,7 +375,8 @@ def format_counts(counts: Any) -> str:
 
 def warn_head_pose_mismatch(detector: Any, config: Any) -> None:
     """One stderr line when the detector's training keypoints and this run's differ in
-    the head-pose stream (``detect`` says the same)."""
+    the head-pose stream, one when in the body rate (``detect`` says the same)."""
+    from readtheroom.cli.detect import warn_body_rate_mismatch
     from readtheroom.cli.detect import warn_head_pose_mismatch as warn
 
     keypoints = None
@@ -373,3 +385,4 @@ def warn_head_pose_mismatch(detector: Any, config: Any) -> None:
 
         keypoints = read_keypoints(config.keypoints_path)
     warn("run", detector, config.pose_backend, keypoints)
+    warn_body_rate_mismatch("run", detector, keypoints, config.body_rate_fps)

@@ -5,6 +5,7 @@ decision_model.json``: fit the decision model (what ``run --decision-model`` rea
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -128,4 +129,9 @@ def _train_detector(args: argparse.Namespace, datasets: list[str]) -> int:
     print(result)
     print(f"detector: {result.detector.describe()}")
     print(f"wrote {out} and {metrics_path(out)}")
+    from readtheroom.stage1.detectors import mixed_body_rates
+
+    mixed = mixed_body_rates(result.metrics.get("body_fps", []))
+    if mixed:
+        print(f"readtheroom train: {mixed}", file=sys.stderr)
     return 0

@@ -30,8 +30,8 @@ class EngineConfig:
     # how often pose runs; None: the detector's grid (trigger.fps), 0: every frame. A run
     # of a recording reads only these frames (engine.run): the ring and clips run at it too
     pose_fps: float | None = None
-    # how often the whole body runs, the head carried by the face mesh between
-    # (perception.head_led); None or 0: at pose's own rate
+    # how often the whole body runs, Hz, the body carried by the face mesh between
+    # (perception.head_led); 0: on every pose frame; None: the default (body_rate_fps)
     body_fps: float | None = None
     keypoints_path: Path | None = None
     vlm: str = "heuristic"
@@ -84,6 +84,14 @@ class EngineConfig:
     def pose_rate_fps(self) -> float:
         """The rate pose runs at, at most (0: every frame)."""
         return self.trigger.fps if self.pose_fps is None else self.pose_fps
+
+    @property
+    def body_rate_fps(self) -> float:
+        """The rate the whole body runs at, Hz (0: every pose frame): ``body_fps``, or the
+        default for the pose backend's head-pose stream (perception.head_pose.body_rate)."""
+        from readtheroom.perception.head_pose import body_rate, default_estimator
+
+        return body_rate(default_estimator(self.pose_backend), self.body_fps)
 
     @property
     def horizon_s(self) -> float:

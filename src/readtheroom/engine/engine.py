@@ -421,8 +421,8 @@ def _build_pose(config: EngineConfig, fps: float) -> PoseBackend:
     if config.keypoints_path is not None:
         options.setdefault("path", config.keypoints_path)
     pose = at_working_size(create_backend(config.pose_backend, **options), config.pose_width_px)
-    # mediapipe: the face mesh (and with body_fps the body less often, led by the head)
-    pose = with_default_head_pose(pose, config.pose_backend, config.body_fps)
+    # mediapipe: the face mesh (and the body less often, led by the head)
+    pose = with_default_head_pose(pose, config.pose_backend, config.body_rate_fps)
     return at_rate(pose, fps, config.pose_rate_fps)
 
 

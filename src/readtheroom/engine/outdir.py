@@ -62,6 +62,9 @@ def fingerprint(config: EngineConfig, recording: Path) -> dict[str, Any]:
         for f in dataclasses.fields(config)
         if f.name not in RUNTIME_ONLY
     }
+    # the body rate as it runs, not "the default": a run made before a default changed
+    # is then not resumed, nor its kept keypoints replayed (kept_keypoints.POSE_FIELDS)
+    cfg["body_fps"] = config.body_rate_fps
     # credentials change no output and must never be written into the run directory
     cfg["vlm_options"] = {
         k: v for k, v in config.vlm_options.items() if not any(w in k for w in SECRET_WORDS)

@@ -306,7 +306,8 @@ def evaluate_realdata(
     ``head_pose`` stream (perception.head_pose; None: keypoints only).
     ``pose_width_px`` is the working width pose runs at (as ``run --pose-width``;
     None: each size's own). ``body_fps``: the whole body at that rate only, carried by
-    the face between (as ``run --body-fps``; needs ``head_pose``).
+    the face between (as ``run --body-fps``; needs ``head_pose``; None: the default,
+    perception.head_pose.body_rate; 0: every frame).
     """
     from readtheroom.evaluation.realdata_keypoints import clip_keypoints, parse_size
 
@@ -320,6 +321,9 @@ def evaluate_realdata(
         raise ConfigError(
             f"--body-fps {body_fps:g} carries the body by the head pose: drop --head-pose none"
         )
+    from readtheroom.perception.head_pose import body_rate
+
+    body_fps = body_rate(head_pose, body_fps)
     root = Path(clips_dir)
     if labels is None:
         rows = read_labels(root / "labels.csv")

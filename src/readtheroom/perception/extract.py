@@ -18,7 +18,7 @@ from readtheroom.formats import table_from_observations
 from readtheroom.records import Frame, FramePeople
 
 from .base import POSE_BACKENDS, PoseBackend, create_backend
-from .working_size import at_working_size
+from .working_size import at_working_size, reads_pixels
 
 log = logging.getLogger(__name__)
 
@@ -57,7 +57,9 @@ def extract_keypoints(
     ``head_pose`` (an estimator of :mod:`.head_pose`, e.g. ``facemesh``) adds the
     head-pose columns, estimated on the frames' own pixels. ``body_fps`` runs the
     whole body at that rate only, each body carried by its face between
-    (:mod:`.head_led`; needs ``head_pose``; None: the body on every frame).
+    (:mod:`.head_led`; needs ``head_pose``; 0: the body on every frame; None: the
+    default, :func:`.head_pose.body_rate`); ``attrs["body_fps"]`` says which, for a
+    backend that reads pixels (a stored file keeps its own).
     """
     if isinstance(backend, str):
         POSE_BACKENDS.factory(backend)  # an unknown name fails before the recording opens
@@ -83,17 +85,21 @@ def extract_keypoints(
             pose = backend
             pose.reset()
         pose = at_working_size(pose, width_px)
-        if head_pose is not None:
-            from .head_pose import with_head_pose
-
-            with_head: Any = with_head_pose(pose, head_pose, body_fps)
-            # the estimator belongs to this call even when the backend was passed in
-            stack.callback(with_head.estimator.close)
-            pose = with_head
-        elif body_fps:
+        if body_fps and head_pose is None:
             raise ConfigError(
                 "extract_keypoints: body_fps carries the body by the face: give head_pose too"
             )
+        from .head_pose import body_rate
+
+        body_hz = body_rate(head_pose, body_fps)
+        measured = reads_pixels(pose)
+        if head_pose is not None:
+            from .head_pose import with_head_pose
+
+            with_head: Any = with_head_pose(pose, head_pose, body_hz)
+            # the estimator belongs to this call even when the backend was passed in
+            stack.callback(with_head.estimator.close)
+            pose = with_head
         total = _frame_total(rec, start_s, end_s)
         results: list[FramePeople] = []
         width = height = 0
@@ -119,6 +125,8 @@ def extract_keypoints(
             frames=len(results),
             pose_width_px=int(width_px or 0),
         )
+        if measured:  # what a detector trained on these keypoints saw (stage1.detectors)
+            df.attrs["body_fps"] = body_hz
         log.info("%d frames, %d person rows with %s", len(results), len(df), pose.name)
         return df
 

@@ -39,6 +39,12 @@ log = logging.getLogger(__name__)
 # a body frame is due once this share of its period has passed (frame times jitter)
 _DUE_SHARE = 0.99
 
+#: The whole body's rate, Hz, wherever the head-pose stream can carry it between
+#: (``--body-fps`` of run, keypoints, detect and eval realdata; the ROS node's
+#: ``body_fps``): chosen on real footage and the frame loop's CPU (bench/RESULTS.md,
+#: "Issue 17, session 8"). 0 is the body on every pose frame.
+DEFAULT_BODY_FPS = 0.0
+
 
 class FaceFinder(Protocol):
     """What :class:`HeadLedPose` needs of a head-pose estimator
@@ -117,4 +123,4 @@ def _moved(person: PersonObservation, dx: float, dy: float, w: int, h: int) -> P
     return dataclasses.replace(person, bbox_xyxy_px=box, keypoints_xy_px=xy)
 
 
-__all__ = ["FaceFinder", "HeadLedPose"]
+__all__ = ["DEFAULT_BODY_FPS", "FaceFinder", "HeadLedPose"]

@@ -249,6 +249,24 @@ def default_estimator(backend: str) -> str | None:
     return DEFAULT_ESTIMATORS.get(backend)
 
 
+def body_rate(estimator: str | None, body_fps: float | None = None) -> float:
+    """The whole body's rate in Hz for keypoints with the head-pose stream ``estimator``
+    (0: the body on every pose frame), the one rule of ``run``, ``keypoints``, ``detect``,
+    ``eval realdata`` and the ROS node. ``body_fps`` None is the default:
+    :data:`~.head_led.DEFAULT_BODY_FPS` where the estimator finds the faces that carry
+    the body between body frames, else every pose frame; a rate given is kept (a stream
+    that cannot carry it refuses it when built, :func:`with_head_pose`)."""
+    if body_fps is not None:
+        if body_fps < 0:
+            raise ConfigError(f"body at {body_fps:g} fps: use a rate in Hz, or 0 for every frame")
+        return float(body_fps)
+    from .head_led import DEFAULT_BODY_FPS
+
+    if estimator is None or not hasattr(HEAD_POSE_ESTIMATORS.factory(estimator), "find_faces"):
+        return 0.0
+    return DEFAULT_BODY_FPS
+
+
 def estimator_identity(name: str | None) -> dict[str, Any] | None:
     """What a keypoints file's head-pose columns depend on: the estimator and its
     ``revision`` (None: no stream)."""
@@ -361,6 +379,7 @@ __all__ = [
     "FaceMeshOptions",
     "HeadPoseEstimator",
     "WithHeadPose",
+    "body_rate",
     "create_estimator",
     "cut_square",
     "default_estimator",

@@ -110,6 +110,21 @@ def head_pose_rows(dataset: Dataset, episodes: Collection[EpisodeEntry]) -> tupl
     return with_pose, total
 
 
+def body_rates(dataset: Dataset, episodes: Collection[EpisodeEntry]) -> list[float]:
+    """The whole-body rates, Hz, the keypoints files of ``episodes`` record
+    (``body_fps``, perception.extract; 0: every frame), distinct and sorted; files made
+    by no pose (the simulator's) record none. Reads the files' metadata, not the rows."""
+    from readtheroom.formats.keypoints import read_keypoints_metadata
+
+    rates = set()
+    for e in episodes:
+        if "keypoints" in e.files:
+            rate = read_keypoints_metadata(dataset.path(e, "keypoints")).get("body_fps")
+            if isinstance(rate, (int, float)):
+                rates.add(float(rate))
+    return sorted(rates)
+
+
 def build_training_set(
     dataset: Dataset | str | os.PathLike[str],
     config: GateConfig | None = None,

@@ -272,6 +272,10 @@ class GazeShiftDetector(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
             f"trained on {what or 'unrecorded data'}"
             + (f", {extra} extra negatives per positive" if extra is not None else "")
             + ("" if share is None else f", head pose on {share:.0%} of its keypoint rows")
+            + "".join(
+                f", body {'on every frame' if not r else f'at {r:g} Hz'}"
+                for r in meta.get("body_fps") or ()
+            )
         )
 
     # -- persistence ---------------------------------------------------------------
@@ -293,7 +297,7 @@ class GazeShiftDetector(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
         trained = {
             k: v
             for k, v in getattr(self, "metadata_", {}).items()
-            if k in ("trained_on", "extra_negatives", "head_pose_fraction")
+            if k in ("trained_on", "extra_negatives", "head_pose_fraction", "body_fps")
         }
         payload = {
             "metadata": {**trained, **self.metadata(), **(extra or {})},

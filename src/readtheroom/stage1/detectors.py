@@ -65,8 +65,49 @@ def head_pose_mismatch(detector: Detector, with_head_pose: bool) -> str | None:
     )
 
 
+def body_rate_mismatch(detector: Detector, body_fps: float | None) -> str | None:
+    """One line when ``detector`` was trained on keypoints made with the whole body at
+    other rates (perception.head_led) than ``body_fps``, the rate of a run's keypoints
+    (None: unknown; no line either when the detector's file does not say). Between body
+    frames the head keypoints move with the face, so their velocities, which the trained
+    detector reads, differ."""
+    rates = getattr(detector, "metadata_", {}).get("body_fps")
+    if not rates or body_fps is None or float(body_fps) in rates:
+        return None
+    trained = " or ".join(_hz(r) for r in rates)
+    return (
+        f"warning: the detector was trained on keypoints with the body {trained} and "
+        f"these have it {_hz(body_fps)}; pass --body-fps {rates[0]:g}, or retrain it on "
+        f"keypoints from `readtheroom keypoints --body-fps {body_fps:g}`"
+    )
+
+
+def mixed_body_rates(rates: list[float]) -> str | None:
+    """One line when a detector's training keypoints were made at several body rates
+    (``train`` says it; a run has one)."""
+    if len(rates) < 2:
+        return None
+    return (
+        f"warning: the training keypoints were made with the body "
+        f"{' and '.join(_hz(r) for r in rates)}; a run makes them at one rate: make them "
+        "again with one `readtheroom keypoints --body-fps HZ`"
+    )
+
+
+def _hz(rate: float) -> str:
+    return f"at {rate:g} Hz" if rate else "on every frame"
+
+
 # The training-free detectors register themselves as their module is imported (light:
 # no scikit-learn); trained ones are files.
 from readtheroom.stage1 import geometric as _geometric  # noqa: E402, F401
 
-__all__ = ["DEFAULT_DETECTOR", "DETECTORS", "Detector", "head_pose_mismatch", "load_detector"]
+__all__ = [
+    "DEFAULT_DETECTOR",
+    "DETECTORS",
+    "Detector",
+    "body_rate_mismatch",
+    "head_pose_mismatch",
+    "load_detector",
+    "mixed_body_rates",
+]

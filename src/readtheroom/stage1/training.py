@@ -18,7 +18,12 @@ from sklearn.model_selection import GridSearchCV, StratifiedKFold
 from readtheroom.errors import StageOneError
 from readtheroom.formats.manifest import Dataset, read_dataset
 from readtheroom.stage1.config import GateConfig
-from readtheroom.stage1.dataset import TrainingSet, build_training_set, head_pose_rows
+from readtheroom.stage1.dataset import (
+    TrainingSet,
+    body_rates,
+    build_training_set,
+    head_pose_rows,
+)
 from readtheroom.stage1.detector import GazeShiftDetector
 from readtheroom.stage1.detectors import Detector
 
@@ -143,6 +148,7 @@ def train_detector(
     trained_on: list[dict[str, Any]] = []
     skipped = 0
     posed_rows = keypoint_rows = 0
+    rates: set[float] = set()
     for ds in datasets:
         d_train, d_test = split_days(ds)
         tr_days = sorted(train_days) if train_days is not None else d_train
@@ -159,6 +165,7 @@ def train_detector(
         posed, rows = head_pose_rows(ds, [e for e in ds.episodes if e.day in set(tr_days)])
         posed_rows += posed
         keypoint_rows += rows
+        rates.update(body_rates(ds, [e for e in ds.episodes if e.day in set(tr_days)]))
         trained_on.append(
             {
                 "path": str(ds.root),
@@ -209,6 +216,8 @@ def train_detector(
         "test_days": trained_on[0]["test_days"],
         "trained_on": trained_on,
         "head_pose_fraction": head_pose_fraction,
+        # the body rates its keypoints were made at (run and detect warn at another one)
+        "body_fps": sorted(rates),
         "fit_seconds": round(time.perf_counter() - t0, 2),
     }
     # kept with the model (saved in its file's metadata; describe() prints it)
@@ -217,6 +226,7 @@ def train_detector(
         "trained_on": trained_on,
         "extra_negatives": extra_negatives,
         "head_pose_fraction": head_pose_fraction,
+        "body_fps": sorted(rates),
     }
     log.info("trained gaze-shift detector: %s", metrics)
     return TrainResult(det, metrics)

@@ -94,6 +94,14 @@ def engine_param_specs() -> tuple[ParamSpec, ...]:
             min=-1.0,
             max=240.0,
         ),
+        scalar_param(
+            "body_fps",
+            -1.0,
+            "rate the whole body runs at, Hz, carried by the face mesh between (-1: the "
+            f"default, {_default_body()}; 0: every pose frame)",
+            min=-1.0,
+            max=240.0,
+        ),
         scalar_param("vlm", base.vlm, "VLM backend", choices=_registry_names(VLM_BACKENDS)),
         scalar_param(
             "strategy", base.strategy, "prompting strategy", choices=_registry_names(STRATEGIES)
@@ -166,6 +174,14 @@ def _plugin_values(
     return out
 
 
+def _default_body() -> str:
+    from readtheroom.perception.head_led import DEFAULT_BODY_FPS
+
+    if not DEFAULT_BODY_FPS:
+        return "every pose frame"
+    return f"{DEFAULT_BODY_FPS:g} Hz with the face mesh (mediapipe), else every pose frame"
+
+
 def _pose_width(px: int) -> int | None:
     if 0 < px < 16:
         raise ConfigError(f"parameter pose_width {px}: use at least 16 px, or 0 for the frame's")
@@ -221,6 +237,7 @@ def engine_config_from(values: Mapping[str, Any], **fixed: Any) -> EngineConfig:
         keypoints_path=_path(values["keypoints"]),
         pose_width_px=_pose_width(values["pose_width"]),
         pose_fps=None if values["pose_fps"] < 0 else float(values["pose_fps"]),
+        body_fps=None if values["body_fps"] < 0 else float(values["body_fps"]),
         vlm_options=vlm_options,
         trigger=trigger,
         cache_path=_path(values["cache"]),
