@@ -134,3 +134,24 @@ def test_a_detector_trained_at_another_body_rate_is_named_once(
     assert main(argv) == 0
     warnings = [w for w in capsys.readouterr().err.splitlines() if "body" in w]
     assert warnings == [f"readtheroom detect: {line}"]
+
+
+def test_a_datasets_kept_keypoints_at_another_body_rate_are_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from tests.own_footage import own_folder
+
+    from readtheroom.formats.discover import init_dataset
+
+    root = own_folder(tmp_path, ("day1/a.mp4",))
+    init_dataset(root)
+    flags = ["--pose", "precomputed", "--option", f"path={tmp_path / 'pose.parquet'}"]
+    assert main(["keypoints", str(root), *flags, "--no-progress"]) == 0
+    made = root / "day1" / "a.keypoints.parquet"
+    write_keypoints(made, read_keypoints(made), {"body_fps": 0.0})  # as made before
+    capsys.readouterr()
+    assert main(["keypoints", str(root), *flags, "--no-progress", "--body-fps", "0"]) == 0
+    assert "day1/a.keypoints.parquet: kept (--force recomputes)" in capsys.readouterr().out
+    assert main(["keypoints", str(root), *flags, "--no-progress", "--body-fps", "3"]) == 0
+    said = capsys.readouterr().out
+    assert "kept, made with the body on every frame, not at 3 Hz (--force remakes it)" in said

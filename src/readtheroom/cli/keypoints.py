@@ -162,9 +162,11 @@ def run(args: argparse.Namespace) -> int:
 def body_note(df: Any) -> str:
     """``, body at 3 Hz``: the whole body's rate the keypoints were made with."""
     rate = df.attrs.get("body_fps")
-    if rate is None:
-        return ""
-    return f", body at {rate:g} Hz" if rate else ", body on every frame"
+    return "" if rate is None else f", body {_body_hz(rate)}"
+
+
+def _body_hz(rate: float) -> str:
+    return f"at {rate:g} Hz" if rate else "on every frame"
 
 
 def head_pose_note(df: Any, estimator: str | None) -> str:
@@ -191,6 +193,9 @@ def _dataset(args: argparse.Namespace, options: dict[str, Any]) -> int:
     )
     for ep in done:
         what = "kept (--force recomputes)" if ep.kept else f"{ep.rows} rows, {ep.tracks} track(s)"
+        if ep.kept_body_fps is not None:
+            made, asked = _body_hz(ep.kept_body_fps), _body_hz(options["body_fps"])
+            what = f"kept, made with the body {made}, not {asked} (--force remakes it)"
         print(f"{ep.episode_id}: {ep.path}: {what}")
     print(f"next: readtheroom review --annotate {args.recording}")
     return 0

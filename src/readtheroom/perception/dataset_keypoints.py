@@ -29,6 +29,8 @@ class EpisodeKeypoints:
     rows: int  # 0 and ``kept`` when the file was there already
     tracks: int
     kept: bool = False
+    # a kept file's body rate, Hz, when not the one asked for (None: the same, or unsaid)
+    kept_body_fps: float | None = None
 
 
 def dataset_keypoints(
@@ -46,8 +48,9 @@ def dataset_keypoints(
     done: list[EpisodeKeypoints] = []
     for i, episode in enumerate(dataset.episodes):
         if "keypoints" in episode.files and not force:
+            other = _other_body_rate(dataset.path(episode, "keypoints"), options)
             done.append(
-                EpisodeKeypoints(episode.episode_id, episode.files["keypoints"], 0, 0, True)
+                EpisodeKeypoints(episode.episode_id, episode.files["keypoints"], 0, 0, True, other)
             )
             continue
         rel = keypoints_path(episode.files["bag"]) if "bag" in episode.files else None
@@ -68,3 +71,15 @@ def dataset_keypoints(
         log.info("%s: %d rows, %d track(s)", rel, len(df), tracks)
         done.append(EpisodeKeypoints(episode.episode_id, rel, len(df), tracks))
     return done
+
+
+def _other_body_rate(path: Any, options: dict[str, Any]) -> float | None:
+    """The body rate a kept keypoints file records when it is not ``options``' (None:
+    the same, or a file that does not say: the simulator's, or one from before)."""
+    from readtheroom.formats.keypoints import read_keypoints_metadata
+
+    asked = options.get("body_fps")
+    made = read_keypoints_metadata(path).get("body_fps") if path.is_file() else None
+    if asked is None or not isinstance(made, (int, float)) or float(made) == asked:
+        return None
+    return float(made)
