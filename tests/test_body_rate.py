@@ -1,7 +1,7 @@
 """One body rate across the pipeline (``--body-fps``, perception.head_pose.body_rate):
 the same flag and default in every command that runs pose, the ROS parameter, the run's
 fingerprint, the rate stored with keypoints, and the warning when a detector was
-trained at another rate."""
+trained at another rate; eval realdata at run's own pose rate."""
 
 from __future__ import annotations
 
@@ -155,3 +155,14 @@ def test_a_datasets_kept_keypoints_at_another_body_rate_are_named(
     assert main(["keypoints", str(root), *flags, "--no-progress", "--body-fps", "3"]) == 0
     said = capsys.readouterr().out
     assert "kept, made with the body on every frame, not at 3 Hz (--force remakes it)" in said
+
+
+def test_eval_realdata_can_read_a_clip_at_runs_pose_rate(tmp_path: Path) -> None:
+    from readtheroom.evaluation.realdata_keypoints import cache_path, clip_keypoints
+
+    video = write_solid_video(tmp_path / "grey.mp4", 8, fps=30, size=(64, 48), level=lambda i: 90)
+    cache = tmp_path / "cache"
+    every = clip_keypoints(video, cache_dir=cache, head_pose="facemesh", pose_fps=15)
+    assert every.attrs["frames"] == 4  # every other frame of 30 fps, as run reads it
+    assert cache_path(video, "native", "mediapipe", cache, every=2).is_file()
+    assert clip_keypoints(video, cache_dir=cache, pose_fps=0).attrs["frames"] == 8

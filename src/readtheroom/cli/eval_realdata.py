@@ -51,18 +51,27 @@ def register(sub: Any) -> None:
     from readtheroom.cli.run import add_body_fps_argument
 
     add_body_fps_argument(parser)
+    parser.add_argument(
+        "--pose-fps",
+        type=float,
+        default=0.0,
+        metavar="HZ",
+        help="pose on the frames `run --pose-fps` reads only (15: every other frame of a "
+        "30 fps clip, as run by default; default: 0, every frame)",
+    )
     parser.add_argument("--threshold", type=float, default=0.5, help="gaze probability threshold")
     parser.add_argument("--tolerance-s", type=float, default=0.5, help="label time tolerance")
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from readtheroom.cli.run import body_fps, pose_width
+    from readtheroom.cli.run import body_fps, pose_fps, pose_width
     from readtheroom.evaluation.realdata import evaluate_realdata, read_labels, write_realdata
     from readtheroom.stage1 import DEFAULT_DETECTOR, GateConfig, load_detector
 
     width = pose_width(args.pose_width)  # a bad flag fails before anything is read
     body = body_fps(args.body_fps)
+    rate = pose_fps(args.pose_fps)
     detectors = {}
     for spec in args.detector or [DEFAULT_DETECTOR]:
         name, _, target = spec.rpartition("=") if "=" in spec else ("", "", spec)
@@ -83,6 +92,7 @@ def run(args: argparse.Namespace) -> int:
         head_pose=None if args.head_pose == "none" else args.head_pose,
         pose_width_px=width,
         body_fps=body,
+        pose_fps=rate,
     )
     written = write_realdata(result, labels, args.out, config, args.tolerance_s)
     print(result)

@@ -298,6 +298,7 @@ def evaluate_realdata(
     head_pose: str | None = "facemesh",
     pose_width_px: int | None = None,
     body_fps: float | None = None,
+    pose_fps: float | None = None,
 ) -> RealdataResult:
     """Every labelled clip of ``clips_dir`` at every size, for every detector.
 
@@ -307,7 +308,8 @@ def evaluate_realdata(
     ``pose_width_px`` is the working width pose runs at (as ``run --pose-width``;
     None: each size's own). ``body_fps``: the whole body at that rate only, carried by
     the face between (as ``run --body-fps``; needs ``head_pose``; None: the default,
-    perception.head_pose.body_rate; 0: every frame).
+    perception.head_pose.body_rate; 0: every frame). ``pose_fps``: pose on the frames
+    ``run --pose-fps`` reads only (None or 0: every frame).
     """
     from readtheroom.evaluation.realdata_keypoints import clip_keypoints, parse_size
 
@@ -349,6 +351,7 @@ def evaluate_realdata(
                 head_pose,
                 pose_width_px=pose_width_px,
                 body_fps=body_fps,
+                pose_fps=pose_fps,
             )
             for name, det in detectors.items():
                 results.append(

@@ -57,12 +57,14 @@ def fitted_size(width_px: int, height_px: int, box: tuple[int, int] | None) -> t
 
 
 class ResizedVideo:
-    """A video's frames fitted inside a box (a FrameSource for ``extract_keypoints``)."""
+    """A video's frames fitted inside a box (a FrameSource for ``extract_keypoints``);
+    with ``every`` n, only every n-th frame, as ``run`` reads a recording at pose's rate
+    (frame indices and times stay the video's)."""
 
-    def __init__(self, path: Path, box: tuple[int, int] | None) -> None:
+    def __init__(self, path: Path, box: tuple[int, int] | None, every: int = 1) -> None:
         from readtheroom.recordings import open_recording
 
-        self.path = path
+        self.path, self.every = path, every
         with open_recording(path) as rec:
             self.fps = rec.fps
             self.duration_s = rec.duration_s
@@ -73,7 +75,7 @@ class ResizedVideo:
         from readtheroom.recordings import open_recording
 
         with open_recording(self.path) as rec:
-            for frame in rec.frames(start_s=start_s, end_s=end_s):
+            for frame in rec.frames(start_s=start_s, end_s=end_s, every=self.every):
                 rgb = frame.rgb
                 if rgb.shape[1] != self.width_px or rgb.shape[0] != self.height_px:
                     size = (self.width_px, self.height_px)
@@ -101,17 +103,23 @@ def content_digest(video: Path) -> str:
 
 
 def cache_path(
-    video: Path, size: str, backend: str, cache_dir: Path, pose_width_px: int | None = None
+    video: Path,
+    size: str,
+    backend: str,
+    cache_dir: Path,
+    pose_width_px: int | None = None,
+    every: int = 1,
 ) -> Path:
     """The cache file of ``video`` at ``size``: its name carries the clip's byte length,
     the start of its content's sha256, the backend's ``revision`` (a fixed backend
-    re-runs) and the working width pose ran at (``pose_width_px``; None: the frames' own
-    size)."""
+    re-runs), the working width pose ran at (``pose_width_px``; None: the frames' own
+    size) and, pose on every n-th frame only, ``every``."""
     from readtheroom.perception.base import POSE_BACKENDS
 
     rev = getattr(POSE_BACKENDS.factory(backend), "revision", 1)
     key = f"{video.stat().st_size}-{content_digest(video)[:16]}"
     width = "" if pose_width_px is None else f".pose{pose_width_px}"
+    width += "" if every == 1 else f".every{every}"
     return cache_dir / f"{video.stem}.{size}{width}.{backend}-r{rev}.{key}.parquet"
 
 
@@ -123,6 +131,7 @@ def clip_keypoints(
     head_pose: str | None = None,
     pose_width_px: int | None = None,
     body_fps: float | None = None,
+    pose_fps: float | None = None,
 ) -> pd.DataFrame:
     """Keypoints of ``video`` at ``size``; read from ``cache_dir`` when computed before.
 
@@ -137,13 +146,21 @@ def clip_keypoints(
 
     ``body_fps`` (as ``run --body-fps``, perception.head_led): the whole body at that
     rate only, carried by the face mesh between; keypoints and head pose are
-    then made together and cached in one file (needs ``head_pose``).
+    then made together and cached in one file (needs ``head_pose``; None or 0: the
+    body on every frame; :func:`~.realdata.evaluate_realdata` resolves the default).
+
+    ``pose_fps`` (as ``run --pose-fps``, perception.pose_rate): pose on every n-th frame
+    only, n the whole frames per step of that rate (2 on a 30 fps clip at 15), the
+    table holding those frames; None or 0: every frame.
     """
-    from readtheroom.perception import extract_keypoints
+    from readtheroom.perception import extract_keypoints, frames_per_pose
 
     path = Path(video)
     box = parse_size(size)
     source = ResizedVideo(path, box)
+    every = frames_per_pose(source.fps, pose_fps)
+    if every > 1:
+        source = ResizedVideo(path, box, every)
     if pose_width_px is not None and pose_width_px >= source.width_px:
         pose_width_px = None  # pose would see the very same pixels
     if body_fps:
@@ -151,7 +168,7 @@ def clip_keypoints(
             path, size, source, cache_dir, backend, head_pose, pose_width_px, body_fps
         )
     cached = (
-        cache_path(path, size, backend, Path(cache_dir), pose_width_px)
+        cache_path(path, size, backend, Path(cache_dir), pose_width_px, every)
         if cache_dir is not None
         else None
     )
@@ -167,7 +184,8 @@ def clip_keypoints(
             df = read_keypoints(cached)  # the same dtypes and attrs as a later cached read
     if head_pose is None:
         return df
-    return with_head_pose_columns(df, clip_head_pose(path, box, df, head_pose, cached))
+    poses = clip_head_pose(path, box, df, head_pose, cached, every)
+    return with_head_pose_columns(df, poses)
 
 
 def _head_led_keypoints(
@@ -188,7 +206,7 @@ def _head_led_keypoints(
         raise ConfigError(f"body at {body_fps:g} fps is carried by the head pose: drop 'none'")
     cached = None
     if cache_dir is not None:
-        plain = cache_path(path, size, backend, Path(cache_dir), pose_width_px)
+        plain = cache_path(path, size, backend, Path(cache_dir), pose_width_px, source.every)
         rev = getattr(HEAD_POSE_ESTIMATORS.factory(head_pose), "revision", 1)
         cached = plain.with_name(
             plain.name.removesuffix(".parquet") + f".body{body_fps:g}.{head_pose}-r{rev}.parquet"
@@ -223,6 +241,7 @@ def clip_head_pose(
     keypoints: pd.DataFrame,
     estimator: str,
     keypoints_cache: Path | None,
+    every: int = 1,
 ) -> pd.DataFrame:
     from readtheroom.perception.head_pose import create_estimator, head_pose_table
 
@@ -232,7 +251,7 @@ def clip_head_pose(
     log.info("head pose (%s) on %s", estimator, path.name)
     est = create_estimator(estimator)
     try:
-        poses = head_pose_table(ResizedVideo(path, box).frames(), keypoints, est)
+        poses = head_pose_table(ResizedVideo(path, box, every).frames(), keypoints, est)
     finally:
         est.close()
     if sidecar is not None:
