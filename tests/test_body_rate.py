@@ -68,10 +68,10 @@ def test_runs_default_is_in_its_fingerprint_resolved(tmp_path: Path) -> None:
     default = fingerprint(config(), tmp_path / "clip.mp4")
     # the rate itself, not "the default": a run made before the default changed is then
     # neither resumed nor its kept keypoints replayed
-    assert default["config"]["body_fps"] == DEFAULT_BODY_FPS
-    assert pose_made_by(default)["body_fps"] == DEFAULT_BODY_FPS
+    assert default["config"]["body_fps"] == (DEFAULT_BODY_FPS or None)
+    assert pose_made_by(default)["body_fps"] == (DEFAULT_BODY_FPS or None)
     every = fingerprint(config("--body-fps", "0"), tmp_path / "clip.mp4")
-    assert every["config"]["body_fps"] == 0.0
+    assert every["config"]["body_fps"] is None  # as runs before the default recorded it
     other = fingerprint(config("--body-fps", "7"), tmp_path / "clip.mp4")
     assert pose_made_by(other)["body_fps"] == 7.0
     assert pose_made_by(other) != pose_made_by(default)

@@ -70,7 +70,7 @@ def keep_keypoints(
         "height_px": height_px,
         "source": made_by.get("pose"),
         "pose_width_px": made_by.get("pose_width_px"),
-        "body_fps": made_by.get("body_fps"),  # as `keypoints` records it
+        "body_fps": float(made_by.get("body_fps") or 0.0),  # as `keypoints` records it
         "made_by": made_by,
     }
     write_keypoints(path, table_from_observations(frames), metadata=metadata)

@@ -63,8 +63,10 @@ def fingerprint(config: EngineConfig, recording: Path) -> dict[str, Any]:
         if f.name not in RUNTIME_ONLY
     }
     # the body rate as it runs, not "the default": a run made before a default changed
-    # is then not resumed, nor its kept keypoints replayed (kept_keypoints.POSE_FIELDS)
-    cfg["body_fps"] = config.body_rate_fps
+    # is then not resumed, nor its kept keypoints replayed (kept_keypoints.POSE_FIELDS).
+    # The body on every pose frame stays None, as runs recorded it before the rate was
+    # resolved: those (a dataset's stored keypoints, the demo's) resume as they were
+    cfg["body_fps"] = config.body_rate_fps or None
     # credentials change no output and must never be written into the run directory
     cfg["vlm_options"] = {
         k: v for k, v in config.vlm_options.items() if not any(w in k for w in SECRET_WORDS)
