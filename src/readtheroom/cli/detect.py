@@ -69,6 +69,10 @@ def run(args: argparse.Namespace) -> int:
     detector = load_detector(str(args.detector))  # before perception, which takes long
     print(f"detector: {detector.describe()}")
     pose = args.pose or DEFAULT_BACKEND
+    from readtheroom.cli.run import body_fps
+    from readtheroom.perception.head_pose import body_rate, default_estimator
+
+    body = body_rate(default_estimator(pose), body_fps(args.body_fps))  # as run's
     line = startup_line(
         "detect",
         Path(args.recording),
@@ -76,14 +80,12 @@ def run(args: argparse.Namespace) -> int:
         detector=Path(args.detector).name,
         keypoints=Path(args.keypoints) if args.keypoints else None,
         has_distance=None if keypoints is None else bool(keypoints["distance_m"].notna().any()),
+        body_fps=body,
     )
     print(line, file=sys.stderr)
     warn_head_pose_mismatch("detect", detector, pose, keypoints)
-    from readtheroom.cli.run import body_fps
-    from readtheroom.perception.head_pose import body_rate, default_estimator
-
-    body = body_rate(default_estimator(pose), body_fps(args.body_fps))  # as run's
-    warn_body_rate_mismatch("detect", detector, keypoints, body)
+    made_at = body if keypoints is None else keypoints.attrs.get("body_fps")
+    warn_body_rate_mismatch("detect", detector, made_at)
     if keypoints is None:
         from readtheroom.cli.run import pose_width
         from readtheroom.perception import extract_keypoints
@@ -139,13 +141,13 @@ def warn_head_pose_mismatch(command: str, detector: Any, pose: str, keypoints: A
         print(f"readtheroom {command}: {mismatch}", file=sys.stderr)
 
 
-def warn_body_rate_mismatch(command: str, detector: Any, keypoints: Any, body_fps: float) -> None:
+def warn_body_rate_mismatch(command: str, detector: Any, body_fps: Any) -> None:
     """One stderr line when the detector's training keypoints were made at another body
-    rate than these (a table: the rate its file records; None: ``body_fps``, the rate
-    pose will run at) (stage1.detectors.body_rate_mismatch)."""
+    rate than ``body_fps``, these keypoints' (the rate pose will run at, or the one a
+    keypoints file records; None: unknown) (stage1.detectors.body_rate_mismatch)."""
     from readtheroom.stage1.detectors import body_rate_mismatch
 
-    rate = body_fps if keypoints is None else keypoints.attrs.get("body_fps")
+    rate = body_fps if isinstance(body_fps, (int, float)) else None
     mismatch = body_rate_mismatch(detector, rate)
     if mismatch:
         print(f"readtheroom {command}: {mismatch}", file=sys.stderr)

@@ -265,6 +265,7 @@ def run(args: Any) -> int:
     split = None if args.split == "all" else args.split
     items = plan_items(args.recording, config, split=split, use_dataset_keypoints=args.pose is None)
     warn_head_pose_mismatch(detector, config)  # once the recordings are known to be there
+    warn_body_rate_mismatch(detector, config)
 
     def report(name: str, message: str) -> None:
         print(f"readtheroom run: {name}: error: {message} (skipped)", file=sys.stderr)
@@ -278,7 +279,13 @@ def run(args: Any) -> int:
             detector, kp = Path(cfg.model_path).name, cfg.keypoints_path
             reused = keypoints_to_replay(path, cfg, args.out)
             line = startup_line(
-                "run", path, pose=cfg.pose, detector=detector, keypoints=kp, reused=reused
+                "run",
+                path,
+                pose=cfg.pose,
+                detector=detector,
+                keypoints=kp,
+                reused=reused,
+                body_fps=cfg.body_rate_fps,
             )
             print(line, file=sys.stderr)
 
@@ -375,8 +382,7 @@ def format_counts(counts: Any) -> str:
 
 def warn_head_pose_mismatch(detector: Any, config: Any) -> None:
     """One stderr line when the detector's training keypoints and this run's differ in
-    the head-pose stream, one when in the body rate (``detect`` says the same)."""
-    from readtheroom.cli.detect import warn_body_rate_mismatch
+    the head-pose stream (``detect`` says the same)."""
     from readtheroom.cli.detect import warn_head_pose_mismatch as warn
 
     keypoints = None
@@ -385,4 +391,16 @@ def warn_head_pose_mismatch(detector: Any, config: Any) -> None:
 
         keypoints = read_keypoints(config.keypoints_path)
     warn("run", detector, config.pose_backend, keypoints)
-    warn_body_rate_mismatch("run", detector, keypoints, config.body_rate_fps)
+
+
+def warn_body_rate_mismatch(detector: Any, config: Any) -> None:
+    """One stderr line when the detector was trained on keypoints made at another body
+    rate than this run's (pose's, or the one its --keypoints file records)."""
+    from readtheroom.cli.detect import warn_body_rate_mismatch as warn
+
+    rate: Any = config.body_rate_fps
+    if config.keypoints_path is not None:
+        from readtheroom.formats.keypoints import read_keypoints_metadata
+
+        rate = read_keypoints_metadata(config.keypoints_path).get("body_fps")
+    warn("run", detector, rate)

@@ -18,13 +18,14 @@ def startup_line(
     keypoints: Path | None = None,
     has_distance: bool | None = None,
     reused: Path | None = None,
+    body_fps: float = 0.0,
 ) -> str:
     """``readtheroom COMMAND: NAME: streams ...; pose ...; detector ...[; ... off: why]``.
 
     With ``keypoints``, perception does not run; ``has_distance`` then says whether the
     keypoints carry any distance (None: not known yet, nothing is claimed). With
     ``reused`` (what an earlier run kept), pose does not run either: its keypoints are
-    replayed.
+    replayed. ``body_fps``: the whole body's rate when pose runs, if not every frame.
     """
     from readtheroom.errors import RecordingError
     from readtheroom.recordings import open_recording
@@ -46,7 +47,10 @@ def startup_line(
         if has_distance is False:
             off.append("proxemic trigger off: the keypoints hold no distance")
     else:
-        parts.append(f"pose {pose}" if reused is None else f"keypoints reused from {reused}")
+        if reused is not None:
+            parts.append(f"keypoints reused from {reused}")
+        else:
+            parts.append(f"pose {pose}" + (f", body at {body_fps:g} Hz" if body_fps else ""))
         if no_depth:
             off.append("proxemic trigger off: no depth stream")
     parts.append(f"detector {detector}")
