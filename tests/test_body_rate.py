@@ -34,11 +34,19 @@ def _body_flag(words: tuple[str, ...]) -> argparse.Action:
     return next(a for a in parser._actions if "--body-fps" in a.option_strings)
 
 
+def test_the_default_is_the_measured_rate() -> None:
+    # bench/RESULTS.md, "Issue 17, session 8": the lowest-CPU rate that kept 6/6 hits and
+    # no new false alarm on the real clips at both sizes; reverting it fails here
+    assert DEFAULT_BODY_FPS == 3.0
+    assert EngineConfig(model_path=Path("geometric")).body_rate_fps == 3.0
+
+
 @pytest.mark.parametrize("words", COMMANDS, ids=" ".join)
 def test_every_command_that_runs_pose_has_the_same_body_flag(words: tuple[str, ...]) -> None:
     flag, run = _body_flag(words), _body_flag(("run",))
     assert flag.default is None and flag.type is float and flag.metavar == "HZ"
     assert flag.help == run.help
+    assert "default: 3 Hz where the face mesh carries the body" in str(flag.help)
     assert "0: every pose frame" in str(flag.help)
 
 
@@ -166,3 +174,18 @@ def test_eval_realdata_can_read_a_clip_at_runs_pose_rate(tmp_path: Path) -> None
     assert every.attrs["frames"] == 4  # every other frame of 30 fps, as run reads it
     assert cache_path(video, "native", "mediapipe", cache, every=2).is_file()
     assert clip_keypoints(video, cache_dir=cache, pose_fps=0).attrs["frames"] == 8
+
+
+def test_run_names_a_detector_trained_at_another_body_rate(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from readtheroom.cli.run import warn_body_rate_mismatch
+
+    detector = SimpleNamespace(metadata_={"body_fps": [0.0]})
+    warn_body_rate_mismatch(detector, SimpleNamespace(keypoints_path=None, body_rate_fps=3.0))
+    (line,) = capsys.readouterr().err.splitlines()
+    assert line.startswith("readtheroom run: warning:") and "--body-fps 0" in line
+    kp = tmp_path / "kp.parquet"  # --keypoints: the rate its file records, not the run's
+    write_keypoints(kp, table_from_observations([FramePeople(0, 0.0, ())]), {"body_fps": 0.0})
+    warn_body_rate_mismatch(detector, SimpleNamespace(keypoints_path=kp, body_rate_fps=3.0))
+    assert capsys.readouterr().err == ""

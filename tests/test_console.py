@@ -191,7 +191,7 @@ def test_the_start_up_line_says_the_kept_keypoints_are_reused(
         return lines[0]
 
     first = start_up_line("--detector", str(sim_model))
-    assert "; pose mediapipe;" in first and "reused" not in first
+    assert "; pose mediapipe, body at 3 Hz;" in first and "reused" not in first
     # another detector (--force: the outputs go, the kept keypoints stay), the same pose
     again = start_up_line("--detector", "geometric", "--force")
     assert f"; keypoints reused from {out / 'keypoints.parquet'};" in again

@@ -43,7 +43,7 @@ _DUE_SHARE = 0.99
 #: (``--body-fps`` of run, keypoints, detect and eval realdata; the ROS node's
 #: ``body_fps``): chosen on real footage and the frame loop's CPU (bench/RESULTS.md,
 #: "Issue 17, session 8"). 0 is the body on every pose frame.
-DEFAULT_BODY_FPS = 0.0
+DEFAULT_BODY_FPS = 3.0
 
 
 class FaceFinder(Protocol):

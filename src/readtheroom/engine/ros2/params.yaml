@@ -28,7 +28,7 @@
     keypoints: ""  # precomputed keypoints Parquet (replaces pose); '' for none
     pose_width: 640  # width pose runs at, px, aspect kept (0: the frame's own size)
     pose_fps: -1.0  # rate pose runs at, Hz (-1: the detector's grid, trigger.fps; 0: every frame)
-    body_fps: -1.0  # rate the whole body runs at, Hz, carried by the face mesh between (-1: the default, every pose frame; 0: every pose frame)
+    body_fps: -1.0  # rate the whole body runs at, Hz, carried by the face mesh between (-1: the default, 3 Hz with the face mesh (mediapipe), else every pose frame; 0: every pose frame)
     vlm: "heuristic"  # VLM backend
     strategy: "consistency"  # prompting strategy
     prompts: "paper"  # prompt set name (paper, explicit) or folder
