@@ -189,3 +189,28 @@ def test_run_names_a_detector_trained_at_another_body_rate(
     write_keypoints(kp, table_from_observations([FramePeople(0, 0.0, ())]), {"body_fps": 0.0})
     warn_body_rate_mismatch(detector, SimpleNamespace(keypoints_path=kp, body_rate_fps=3.0))
     assert capsys.readouterr().err == ""
+
+
+def test_train_keeps_the_body_rates_of_its_keypoints_in_the_detector(
+    sim_model: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import shutil
+
+    from readtheroom.formats import read_dataset
+    from readtheroom.stage1 import load_detector
+
+    # the simulated cafe sim_model was trained on (conftest), its keypoints stamped
+    shutil.copytree(sim_model.parent / "kp", tmp_path / "kp")
+    dataset = read_dataset(tmp_path / "kp")
+    for i, episode in enumerate(dataset.episodes):  # as `keypoints` would have made them
+        path = dataset.path(episode, "keypoints")
+        write_keypoints(path, read_keypoints(path), {"body_fps": 3.0 if i % 2 else 0.0})
+    model = tmp_path / "model.skops"
+    argv = ["train", str(tmp_path / "kp"), "--grid", "tiny", "--folds", "3", "--out", str(model)]
+    assert main(argv) == 0
+    err = capsys.readouterr().err
+    assert "readtheroom train: warning: the training keypoints were made with the body " in err
+    detector = load_detector(str(model))
+    assert detector.metadata_["body_fps"] == [0.0, 3.0]
+    assert "body on every frame, body at 3 Hz" in detector.describe()
+    assert body_rate_mismatch(detector, 3.0) is None and body_rate_mismatch(detector, 5.0)
