@@ -112,7 +112,7 @@ def main() -> None:
 def clip_stub() -> Clip:
     from readtheroom.records import TriggerKind
 
-    return Clip("ev1", "/none.mp4", TriggerKind.GAZE, 0.0, 6.0, FPS, "0" * 64)
+    return Clip("ev1", "/none.mp4", TriggerKind.GAZE, 0.0, 6.0, FPS, "0" * 64, "0" * 64)
 
 
 if __name__ == "__main__":

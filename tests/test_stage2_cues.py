@@ -89,7 +89,8 @@ async def test_samples_unanimous_when_clear_split_when_borderline() -> None:
 
     from readtheroom.records import Clip, TriggerKind
 
-    clip = Clip("ev1", "/nonexistent.mp4", TriggerKind.GAZE, 0.0, 6.0, FPS, media_sha256="0" * 64)
+    no_file = "0" * 64  # media_sha256 and frames_sha256 of a clip that is not there
+    clip = Clip("ev1", "/nonexistent.mp4", TriggerKind.GAZE, 0.0, 6.0, FPS, no_file, no_file)
     reasoner = Reasoner(create_backend("heuristic"), k=5, seed=0)
     clear = await reasoner.reason(clip, ctx(synthetic_track("wave")))
     assert set(clear.analysis_intents) == {Intent.INTERACT} and clear.uncertainty == 0.0

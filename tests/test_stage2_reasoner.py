@@ -32,7 +32,8 @@ FPS = 15.0
 
 def fake_clip(event_id: str = "ev1", kind: TriggerKind = TriggerKind.GAZE) -> Clip:
     # The heuristic reads the keypoints, not the pixels: no file needed.
-    return Clip(event_id, "/nonexistent.mp4", kind, 0.0, 6.0, FPS, media_sha256="0" * 64)
+    no_file = "0" * 64  # media_sha256 and frames_sha256 of a clip that is not there
+    return Clip(event_id, "/nonexistent.mp4", kind, 0.0, 6.0, FPS, no_file, no_file)
 
 
 def ctx(behaviour: str, **kw: object) -> ClipContext:

@@ -182,7 +182,14 @@ class PreambleEvent:
 
 @dataclass(frozen=True, slots=True)
 class Clip:
-    """A video clip cut around an event, the focal person highlighted."""
+    """A video clip cut around an event, the focal person highlighted.
+
+    ``media_sha256`` is the hash of the file's bytes (integrity, metadata);
+    ``frames_sha256`` the hash of what the clip shows: the pictures handed to the encoder
+    and the encoder's settings (:class:`~readtheroom.stage2.clips.ClipEncoder`). The
+    response cache keys a clip by the latter: the same pictures can come out of x264 as
+    other bytes.
+    """
 
     event_id: str
     path: str
@@ -191,6 +198,7 @@ class Clip:
     t_end_s: float
     fps: float
     media_sha256: str
+    frames_sha256: str
     mime_type: str = "video/mp4"
 
     @property

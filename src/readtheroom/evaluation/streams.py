@@ -181,9 +181,8 @@ async def _episode_streams(
 
     async def answer(ctx: Any) -> ReasoningResult | None:
         ev = ctx.event
-        clip = Clip(
-            ev.event_id, "", ev.kind, ctx.t_start_s, ctx.t_end_s, fps, f"keypoints:{ev.event_id}"
-        )
+        no_video = f"keypoints:{ev.event_id}"  # no file, no frames: the keypoints stand in
+        clip = Clip(ev.event_id, "", ev.kind, ctx.t_start_s, ctx.t_end_s, fps, no_video, no_video)
         try:
             result: ReasoningResult = await reasoner.reason(clip, ctx)
         except ReadTheRoomError as err:

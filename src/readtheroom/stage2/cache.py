@@ -1,8 +1,10 @@
 """A content-addressed SQLite store of VLM requests and replies.
 
 The key hashes everything that decides a reply: backend, model, purpose, prompt text,
-media hash, temperature, sample index and the backend's output-relevant options, never
-an API key. Each write is one transaction (SQLite commits atomically; WAL keeps readers
+the clip's ``frames_sha256`` (what it shows, not its file's bytes: x264 can turn the same
+pictures into other bytes), temperature, sample index and the backend's output-relevant
+options, never an API key or a path. Caches written before clips had ``frames_sha256``
+(keyed by the file's hash) miss their video replies once; text-only replies still hit. Each write is one transaction (SQLite commits atomically; WAL keeps readers
 going), so a crash leaves either the whole row or none of it.
 
 Only answers are stored in ``replies``: a reply that is empty or that its purpose's
@@ -60,11 +62,12 @@ CREATE TABLE IF NOT EXISTS failures (
 
 
 def content_key(
-    *, purpose: str, prompt: str, media_sha256: str, temperature: float, sample_index: int
+    *, purpose: str, prompt: str, frames_sha256: str, temperature: float, sample_index: int
 ) -> str:
-    """The hash of a request's content alone (what ``replay`` matches on)."""
+    """The hash of a request's content alone (what ``replay`` matches on):
+    ``frames_sha256`` is the clip's (``Clip.frames_sha256``), "" for a text-only prompt."""
     blob = json.dumps(
-        [purpose, prompt, media_sha256, round(float(temperature), 6), int(sample_index)]
+        [purpose, prompt, frames_sha256, round(float(temperature), 6), int(sample_index)]
     )
     return hashlib.sha256(blob.encode()).hexdigest()
 

@@ -1,6 +1,9 @@
 """Cutting an event's clip: draw the focal person's box, blur bystanders' faces on
 request, encode H.264 (yuv420p, +faststart) with PyAV's bundled libx264.
 
+The clip's ``frames_sha256`` hashes the yuv420p pictures handed to x264 (and its
+settings), not the file: it is the response cache's media key.
+
 H.264 in MP4 with the moov atom first is what Gemini, vLLM and browsers all read;
 OpenCV's mp4v is refused by browsers and misread by Qwen-VL. The box is blue for a gaze
 event, orange for a proxemic one, green on frames the gaze detector flagged, and only the
@@ -11,6 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import json
 import logging
 import os
 import tempfile
@@ -120,6 +124,10 @@ class ClipEncoder:
     The streaming engine feeds it while the clip's padding is still being recorded, so the
     clip is ready the moment its last frame is in; :func:`cut_clip` is the batch form.
     Written to a temporary file beside ``out_path`` and renamed on :meth:`close`.
+
+    Each frame is converted to yuv420p here (one thread) and hashed as it goes to x264:
+    ``Clip.frames_sha256`` is that hash, with the size, rate, frame count and encoder
+    settings, so it names what the clip shows whatever bytes x264 makes of it.
     """
 
     def __init__(
@@ -152,6 +160,7 @@ class ClipEncoder:
         self.first_t: float | None = None
         self.last_t = 0.0
         self.n = 0
+        self._frames = hashlib.sha256()
 
     def add(
         self,
@@ -187,15 +196,34 @@ class ClipEncoder:
             self.stream.pix_fmt = "yuv420p"
             # One encoder thread: x264's output depends on its thread count, which by
             # default follows the CPUs the process may use (the same clip cut on one CPU
-            # and on two gave other bytes). The clip's hash keys the response cache, so
-            # a clip must be the same bytes on every machine and every run.
-            self.stream.options = {"crf": str(self.crf), "preset": self.preset, "threads": "1"}
+            # and on two gave other bytes). No macroblock tree: with it, x264 reads
+            # memory it never wrote, and the same frames came out as other bytes (and
+            # at times other pixels) depending on what the process had freed before.
+            self.stream.options = {
+                "crf": str(self.crf),
+                "preset": self.preset,
+                "threads": "1",
+                "mbtree": "0",
+            }
+            settings = {
+                "codec": "libx264",
+                "pix_fmt": "yuv420p",
+                "width_px": img.shape[1],
+                "height_px": img.shape[0],
+                "rate_fps": str(self.rate),
+                **self.stream.options,
+            }
+            self._frames.update(json.dumps(settings, sort_keys=True).encode())
         elif (img.shape[1], img.shape[0]) != (self.stream.width, self.stream.height):
             raise StageTwoError(
                 f"{self.out}: frame {frame.index} is {img.shape[1]}x{img.shape[0]}, "
                 f"the clip is {self.stream.width}x{self.stream.height}; frames must share one size"
             )
-        vf = av.VideoFrame.from_ndarray(img, format="rgb24")
+        # converted here, not inside encode(), so the pictures hashed are the ones x264 gets
+        vf = av.VideoFrame.from_ndarray(img, format="rgb24").reformat(format="yuv420p", threads=1)
+        # to_ndarray: the Y, U and V planes one after another, without their line padding
+        # (memory nobody wrote)
+        self._frames.update(np.ascontiguousarray(vf.to_ndarray()).data)
         vf.pts = self.n
         vf.time_base = 1 / self.rate
         self.container.mux(self.stream.encode(vf))
@@ -204,7 +232,8 @@ class ClipEncoder:
         self.n += 1
 
     def close(self) -> Clip:
-        """Finish the file and return its record (``media_sha256`` of the bytes)."""
+        """Finish the file and return its record (``media_sha256`` of the bytes,
+        ``frames_sha256`` of the pictures)."""
         try:
             if self.stream is None:
                 raise StageTwoError(
@@ -229,7 +258,13 @@ class ClipEncoder:
             t_end_s=self.last_t + 1.0 / self.fps,
             fps=self.fps,
             media_sha256=hashlib.sha256(data).hexdigest(),
+            frames_sha256=self._frames_digest(),
         )
+
+    def _frames_digest(self) -> str:
+        digest = self._frames.copy()
+        digest.update(f"frames={self.n}".encode())
+        return digest.hexdigest()
 
     def abort(self) -> None:
         with contextlib.suppress(Exception):
@@ -258,7 +293,8 @@ def cut_clip(
     ``max_side_px`` are scaled down first: VLMs see about that much anyway (Gemini's
     default media resolution, Qwen2.5-VL's pixel budget) and libx264 at 720p costs ~50 ms
     a frame on two cores. Written atomically;
-    ``Clip.media_sha256`` is the hash of the file's bytes.
+    ``Clip.media_sha256`` is the hash of the file's bytes, ``Clip.frames_sha256`` that of
+    the pictures encoded (the response cache's key).
     """
     tol_s = 0.5 / fps
     focal_t, focal_g = _rows_by_time(focal_track)

@@ -104,7 +104,12 @@ async def reason_events(
                 log.error("event %s: %s", event.event_id, err)
                 summary.failed.append((event.event_id, str(err)))
                 continue
-            row = {"event": event.to_dict(), "clip": clip.path, "clip_sha256": clip.media_sha256}
+            row = {
+                "event": event.to_dict(),
+                "clip": clip.path,
+                "clip_sha256": clip.media_sha256,
+                "clip_frames_sha256": clip.frames_sha256,
+            }
             row.update(result_to_dict(result))
             rows = [r for r in rows if str(r["event"]["event_id"]) != event.event_id]
             rows.append(row)

@@ -79,12 +79,13 @@ class Reasoner:
         async def ask(
             purpose: str, prompt: str, indices: tuple[int, ...], video: bool, **fields: Any
         ) -> list[VLMCall]:
-            media = clip.media_sha256 if video else ""
+            # what the clip shows, not its file's bytes (see stage2.cache)
+            media = clip.frames_sha256 if video else ""
             contents = tuple(
                 content_key(
                     purpose=purpose,
                     prompt=prompt,
-                    media_sha256=media,
+                    frames_sha256=media,
                     temperature=self.temperature,
                     sample_index=i,
                 )

@@ -83,6 +83,7 @@ class CachedBackend:
             return
         answer = Answer(
             temperature=request.temperature,
+            # the file's hash, for the record: the key holds the frames' (stage2.cache)
             media_sha256=request.clip.media_sha256 if request.clip else "",
             prompt=request.prompt,
             text=reply.text,

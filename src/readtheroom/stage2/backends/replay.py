@@ -1,6 +1,7 @@
 """``replay``: answers from the response cache alone, to re-run an evaluation at no cost.
 
-It matches a request's content (purpose, prompt, media hash, temperature, sample index)
+It matches a request's content (purpose, prompt, the clip's frames hash, temperature,
+sample index)
 against replies any backend stored, newest first (``model`` narrows it to one model).
 """
 
