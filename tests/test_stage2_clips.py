@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import struct
 from pathlib import Path
@@ -13,6 +14,7 @@ import pytest
 from readtheroom.records import TriggerKind
 from readtheroom.stage2 import clip_window, cut_clip
 from readtheroom.stage2.testing.tracks import synthetic_event, synthetic_frames, synthetic_track
+from videos import encode_clip
 
 FPS = 15.0
 
@@ -201,36 +203,78 @@ def test_clip_job_holds_flags_and_contexts_one_way() -> None:
     assert ctx.green_t_s == flagged and len(ctx.focal_track) == len(job.rows(table)) == 90
 
 
-def test_a_clip_is_the_same_bytes_on_one_cpu_and_on_two(tmp_path: Path) -> None:
-    # The clip's hash keys the response cache: a clip cut on a one-CPU worker must hit
-    # the answers a two-CPU machine stored (x264's default thread count follows the CPUs).
+#: Cuts one clip in a child process and prints its media_sha256 and frames_sha256;
+#: argv: one-cpu|all-cpus, noise|flat, the clip's path.
+_CUT_IN_CHILD = (
+    "import os, sys\n"
+    "import numpy as np\n"
+    "from readtheroom.stage2 import cut_clip\n"
+    "from readtheroom.stage2.testing.tracks import synthetic_event, synthetic_frames, "
+    "synthetic_track\n"
+    "if sys.argv[1] == 'one-cpu': os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})\n"
+    "frames = synthetic_frames(60, size=(240, 320))\n"
+    "rng = np.random.default_rng(0)\n"
+    "for i, f in enumerate(frames):\n"
+    "    f.rgb[:] = rng.integers(0, 255, f.rgb.shape) if sys.argv[2] == 'noise' else 100 + i\n"
+    "clip = cut_clip(frames, synthetic_event(), synthetic_track('facing', n_frames=60, "
+    "x_px=100.0), sys.argv[3], fps=15.0)\n"
+    "print(clip.media_sha256, clip.frames_sha256)\n"
+)
+
+
+def cut_in_child(
+    out: Path, cpus: str, frames: str, env: dict[str, str] | None = None
+) -> tuple[str, str]:
     import os
     import subprocess
     import sys
 
+    proc = subprocess.run(
+        [sys.executable, "-c", _CUT_IN_CHILD, cpus, frames, str(out)],
+        capture_output=True,
+        text=True,
+        check=True,
+        env={**os.environ, **(env or {})},
+    )
+    media, pictures = proc.stdout.split()
+    return media, pictures
+
+
+def test_a_clip_is_the_same_bytes_on_one_cpu_and_on_two(tmp_path: Path) -> None:
+    # A clip cut on a one-CPU worker should be the file a two-CPU machine cut (x264's
+    # default thread count follows the CPUs).
+    import os
+
     if len(os.sched_getaffinity(0)) < 2:
         pytest.skip("needs two CPUs to compare with one")
-    code = (
-        "import os, sys\n"
-        "from readtheroom.stage2 import cut_clip\n"
-        "from readtheroom.stage2.testing.tracks import synthetic_event, synthetic_frames, "
-        "synthetic_track\n"
-        "import numpy as np\n"
-        "if sys.argv[1] == 'one': os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})\n"
-        "frames = synthetic_frames(60, size=(480, 640))\n"
-        "rng = np.random.default_rng(0)\n"
-        "for f in frames: f.rgb[:] = rng.integers(0, 255, size=(480, 640, 3), dtype=np.uint8)\n"
-        "clip = cut_clip(frames, synthetic_event(), synthetic_track('facing', n_frames=60, "
-        "x_px=200.0), sys.argv[2], fps=15.0)\n"
-        "print(clip.media_sha256)\n"
-    )
-    hashes = [
-        subprocess.run(
-            [sys.executable, "-c", code, cpus, str(tmp_path / f"{cpus}.mp4")],
-            capture_output=True,
-            text=True,
-            check=True,
-        ).stdout.strip()
-        for cpus in ("one", "all")
+    one, two = (cut_in_child(tmp_path / f"{c}.mp4", c, "noise") for c in ("one-cpu", "all-cpus"))
+    assert one == two and len(one[0]) == 64
+
+
+def test_a_clip_is_the_same_bytes_whatever_memory_the_process_freed(tmp_path: Path) -> None:
+    # The flaky `reason` test: the same flat frames cut twice in one pytest worker came
+    # out as other bytes. x264's macroblock tree reads memory it never wrote; glibc
+    # filling every allocation with 0xfe (MALLOC_PERTURB_=1, from the heap, not fresh
+    # zeroed pages) made it choose otherwise, so clips are encoded without it.
+    dirty = {"MALLOC_PERTURB_": "1", "MALLOC_MMAP_THRESHOLD_": str(32 * 2**20)}
+    clean = cut_in_child(tmp_path / "clean.mp4", "all-cpus", "flat", {"MALLOC_PERTURB_": "0"})
+    assert cut_in_child(tmp_path / "dirty.mp4", "all-cpus", "flat", dirty) == clean
+
+
+def test_frames_sha256_names_the_pictures_not_the_file(tmp_path: Path) -> None:
+    event = synthetic_event()
+    frames = synthetic_frames(20, size=(240, 320))
+    plain = encode_clip(tmp_path / "a.mp4", frames, event, fps=FPS)
+    tagged = encode_clip(tmp_path / "b.mp4", frames, event, fps=FPS, metadata={"comment": "x"})
+    assert Path(plain.path).read_bytes() != Path(tagged.path).read_bytes()
+    assert plain.media_sha256 != tagged.media_sha256
+    assert plain.frames_sha256 == tagged.frames_sha256 and len(plain.frames_sha256) == 64
+    # one pixel, one frame fewer, another quality: other pictures
+    touched = [*frames[:-1], dataclasses.replace(frames[-1], rgb=frames[-1].rgb.copy())]
+    touched[-1].rgb[10, 10] = 0
+    others = [
+        encode_clip(tmp_path / "c.mp4", touched, event, fps=FPS),
+        encode_clip(tmp_path / "d.mp4", frames[:-1], event, fps=FPS),
+        encode_clip(tmp_path / "e.mp4", frames, event, fps=FPS, crf=30),
     ]
-    assert hashes[0] == hashes[1] and len(hashes[0]) == 64
+    assert len({plain.frames_sha256, *(c.frames_sha256 for c in others)}) == 4

@@ -25,7 +25,8 @@ from readtheroom.stage2 import (
     result_to_dict,
 )
 from readtheroom.stage2.parsing import parse_evidence
-from readtheroom.stage2.testing.tracks import synthetic_event, synthetic_track
+from readtheroom.stage2.testing.tracks import synthetic_event, synthetic_frames, synthetic_track
+from videos import encode_clip
 
 FPS = 15.0
 
@@ -140,6 +141,23 @@ async def test_result_round_trip_and_heuristic_cache(tmp_path: Path) -> None:
     )
     assert all(c.cached for c in again.calls) and again.action is r.action
     assert STRATEGIES.names() == ["consistency", "critique", "single"]
+
+
+async def test_replay_answers_a_clip_of_the_same_pictures_in_other_bytes(tmp_path: Path) -> None:
+    # The cache keys a clip by what it shows: a clip whose file differs (here its
+    # container metadata; in the flaky reason test, x264's choices) hits the answers.
+    event = synthetic_event()
+    frames = synthetic_frames(30, size=(240, 320))
+    first = encode_clip(tmp_path / "a.mp4", frames, event, fps=FPS)
+    again = encode_clip(tmp_path / "b.mp4", frames, event, fps=FPS, metadata={"comment": "x"})
+    assert first.media_sha256 != again.media_sha256
+    cache = ResponseCache(tmp_path / "c.sqlite")
+    asked = await Reasoner(create_backend("heuristic"), cache=cache).reason(first, ctx("wave"))
+    replay = create_backend("replay", cache=cache)
+    replayed = await Reasoner(replay).reason(again, ctx("wave"))
+    assert replayed.calls and all(c.cached for c in replayed.calls)
+    assert [c.text for c in replayed.calls] == [c.text for c in asked.calls]
+    assert replayed.action is asked.action is Action.APPROACH
 
 
 def write_video(path: Path, n: int, size: tuple[int, int] = (240, 320)) -> None:

@@ -1,12 +1,16 @@
-"""Tiny test videos: solid frames, one encoder loop for every test that needs a file."""
+"""Tiny test videos: solid frames, one encoder loop for every test that needs a file, and
+clips of given frames."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import av
 import numpy as np
+
+from readtheroom.records import Clip, Frame, PreambleEvent
+from readtheroom.stage2.clips import ClipEncoder
 
 
 def write_solid_video(
@@ -30,3 +34,21 @@ def write_solid_video(
         for packet in stream.encode():
             out.mux(packet)
     return path
+
+
+def encode_clip(
+    path: Path,
+    frames: Sequence[Frame],
+    event: PreambleEvent,
+    *,
+    fps: float,
+    metadata: Mapping[str, str] | None = None,
+    crf: int = 23,
+) -> Clip:
+    """``frames`` through one :class:`ClipEncoder` (no boxes), with ``metadata`` in the
+    container: the same pictures can be made into other file bytes."""
+    encoder = ClipEncoder(path, event, fps=fps, crf=crf)
+    encoder.container.metadata.update(metadata or {})
+    for frame in frames:
+        encoder.add(frame, None)
+    return encoder.close()
