@@ -251,14 +251,18 @@ def test_a_clip_is_the_same_bytes_on_one_cpu_and_on_two(tmp_path: Path) -> None:
     assert one == two and len(one[0]) == 64
 
 
-def test_a_clip_is_the_same_bytes_whatever_memory_the_process_freed(tmp_path: Path) -> None:
+def test_a_clips_frames_sha256_is_the_same_whatever_memory_the_process_freed(
+    tmp_path: Path,
+) -> None:
     # The flaky `reason` test: the same flat frames cut twice in one pytest worker came
-    # out as other bytes. x264's macroblock tree reads memory it never wrote; glibc
-    # filling every allocation with 0xfe (MALLOC_PERTURB_=1, from the heap, not fresh
-    # zeroed pages) made it choose otherwise, so clips are encoded without it.
+    # out as other bytes, so the replay found no answer. x264's macroblock tree reads
+    # memory it never wrote; glibc filling every allocation with 0xfe (MALLOC_PERTURB_=1,
+    # from the heap rather than fresh zeroed pages) makes it choose otherwise. What the
+    # clip shows, its cache key, does not change.
     dirty = {"MALLOC_PERTURB_": "1", "MALLOC_MMAP_THRESHOLD_": str(32 * 2**20)}
-    clean = cut_in_child(tmp_path / "clean.mp4", "all-cpus", "flat", {"MALLOC_PERTURB_": "0"})
-    assert cut_in_child(tmp_path / "dirty.mp4", "all-cpus", "flat", dirty) == clean
+    _, clean = cut_in_child(tmp_path / "clean.mp4", "all-cpus", "flat", {"MALLOC_PERTURB_": "0"})
+    _, after_dirt = cut_in_child(tmp_path / "dirty.mp4", "all-cpus", "flat", dirty)
+    assert after_dirt == clean and len(clean) == 64
 
 
 def test_frames_sha256_names_the_pictures_not_the_file(tmp_path: Path) -> None:

@@ -196,15 +196,12 @@ class ClipEncoder:
             self.stream.pix_fmt = "yuv420p"
             # One encoder thread: x264's output depends on its thread count, which by
             # default follows the CPUs the process may use (the same clip cut on one CPU
-            # and on two gave other bytes). No macroblock tree: with it, x264 reads
-            # memory it never wrote, and the same frames came out as other bytes (and
-            # at times other pixels) depending on what the process had freed before.
-            self.stream.options = {
-                "crf": str(self.crf),
-                "preset": self.preset,
-                "threads": "1",
-                "mbtree": "0",
-            }
+            # and on two gave other bytes). Even so the bytes are not a clip's identity:
+            # x264's macroblock tree reads memory it never wrote, so the same frames can
+            # come out as other bytes after the process freed other data there (the
+            # cache keys frames_sha256 instead). Without the tree the bytes are stable,
+            # but a 6 s 960x540 clip takes twice the bytes (bench/RESULTS.md, session 8).
+            self.stream.options = {"crf": str(self.crf), "preset": self.preset, "threads": "1"}
             settings = {
                 "codec": "libx264",
                 "pix_fmt": "yuv420p",
