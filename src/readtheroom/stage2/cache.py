@@ -4,8 +4,9 @@ The key hashes everything that decides a reply: backend, model, purpose, prompt 
 the clip's ``frames_sha256`` (what it shows, not its file's bytes: x264 can turn the same
 pictures into other bytes), temperature, sample index and the backend's output-relevant
 options, never an API key or a path. Caches written before clips had ``frames_sha256``
-(keyed by the file's hash) miss their video replies once; text-only replies still hit. Each write is one transaction (SQLite commits atomically; WAL keeps readers
-going), so a crash leaves either the whole row or none of it.
+(keyed by the file's hash) miss their video replies once; text-only replies still hit.
+Each write is one transaction (SQLite commits atomically; WAL keeps readers going), so a
+crash leaves either the whole row or none of it.
 
 Only answers are stored in ``replies``: a reply that is empty or that its purpose's
 parser cannot read (:func:`~readtheroom.stage2.parsing.readable`) goes to ``failures``

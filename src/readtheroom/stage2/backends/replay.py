@@ -1,8 +1,8 @@
 """``replay``: answers from the response cache alone, to re-run an evaluation at no cost.
 
-It matches a request's content (purpose, prompt, the clip's frames hash, temperature,
-sample index)
-against replies any backend stored, newest first (``model`` narrows it to one model).
+It matches a request's content (purpose, prompt, the clip's ``frames_sha256``,
+temperature, sample index) against replies any backend stored, newest first (``model``
+narrows it to one model).
 """
 
 from __future__ import annotations
