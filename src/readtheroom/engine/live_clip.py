@@ -13,7 +13,7 @@ import queue
 import threading
 from pathlib import Path
 
-from readtheroom.engine.ring import RingFrame, unpack
+from readtheroom.engine.ring import PackedFrame, RingFrame
 from readtheroom.formats.keypoints import row_of
 from readtheroom.records import Clip, FramePeople, PersonObservation, PreambleEvent
 from readtheroom.stage2.clips import ClipEncoder
@@ -75,7 +75,10 @@ class LiveClip:
                     else []
                 )
                 row = None if focal is None else self._row(focal)
-                self._encoder.add(unpack(frame), row, others, flagged)  # on this thread
+                if isinstance(frame, PackedFrame):  # annotated in I420 as the ring keeps it
+                    self._encoder.add_i420(frame.index, frame.t_s, frame.i420, row, others, flagged)
+                else:
+                    self._encoder.add(frame, row, others, flagged)
             self.future.set_result(self._encoder.close())
         except BaseException as err:  # handed to whoever awaits the clip
             self._encoder.abort()

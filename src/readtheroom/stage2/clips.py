@@ -4,6 +4,11 @@ request, encode H.264 (yuv420p, +faststart) with PyAV's bundled libx264.
 The clip's ``frames_sha256`` hashes the yuv420p pictures handed to x264 (and its
 settings), not the file: it is the response cache's media key.
 
+Frames are annotated in I420 (Y, then U and V at half size): the engine's ring already
+holds them so, and x264 takes them as they are; an RGB frame is converted once, with the
+same cv2 conversion as the ring's. A box drawn on RGB then subsampled cost a round trip
+(I420 -> RGB -> yuv420p, ~9 ms a 960x540 frame) for a few lines.
+
 H.264 in MP4 with the moov atom first is what Gemini, vLLM and browsers all read;
 OpenCV's mp4v is refused by browsers and misread by Qwen-VL. The box is blue for a gaze
 event, orange for a proxemic one, green on frames the gaze detector flagged, and only the
@@ -13,6 +18,7 @@ focal person gets one (set-of-marks prompting: one referent per video).
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
 import json
 import logging
@@ -91,6 +97,32 @@ def face_box(
     return (bx1, by1, bx2, by2) if bx2 > bx1 and by2 > by1 else None
 
 
+def i420_planes(i420: ImageArray) -> tuple[ImageArray, ImageArray, ImageArray]:
+    """Views of an I420 picture's Y, U and V planes (``1.5 H x W`` uint8, contiguous)."""
+    h, w = i420.shape[0] * 2 // 3, i420.shape[1]
+    flat = i420.reshape(-1)  # a view: U and V straddle rows when H / 2 is odd
+    if not np.shares_memory(flat, i420):
+        raise ValueError("i420_planes needs a contiguous picture (views are drawn on)")
+    n = h * w
+    u = flat[n : n + n // 4].reshape(h // 2, w // 2)
+    v = flat[n + n // 4 :].reshape(h // 2, w // 2)
+    return i420[:h], u, v
+
+
+def rgb_to_i420(rgb: ImageArray) -> ImageArray:
+    """An even-sized RGB picture as I420 (BT.601 limited range, like swscale's yuv420p)."""
+    return np.asarray(cv2.cvtColor(rgb, cv2.COLOR_RGB2YUV_I420), np.uint8)
+
+
+@functools.cache
+def ycbcr(rgb: tuple[int, int, int]) -> tuple[int, int, int]:
+    """An RGB colour's Y', Cb, Cr by the conversion the pictures get (so a box on I420 is
+    the colour a box drawn on RGB would be)."""
+    i420 = rgb_to_i420(np.full((2, 2, 3), rgb, np.uint8))
+    y, u, v = i420_planes(i420)
+    return int(y[0, 0]), int(u[0, 0]), int(v[0, 0])
+
+
 def blur_region(img: ImageArray, box: tuple[int, int, int, int]) -> None:
     """Pixelate then blur ``box`` in place: unrecognisable, still reads as a face."""
     x1, y1, x2, y2 = box
@@ -112,6 +144,34 @@ def draw_box(
     cv2.rectangle(img, (int(x1), int(y1)), (int(x2), int(y2)), rgb, thickness)
 
 
+def blur_region_i420(i420: ImageArray, box: tuple[int, int, int, int]) -> None:
+    """:func:`blur_region` on each plane of an I420 picture (``box`` in Y's pixels)."""
+    y, u, v = i420_planes(i420)
+    blur_region(y, box)
+    x1, y1, x2, y2 = box
+    half = (x1 // 2, y1 // 2, max(x1 // 2 + 1, (x2 + 1) // 2), max(y1 // 2 + 1, (y2 + 1) // 2))
+    blur_region(u, half)
+    blur_region(v, half)
+
+
+def draw_box_i420(
+    i420: ImageArray, row: Mapping[str, Any], rgb: tuple[int, int, int], scale: float = 1.0
+) -> None:
+    """:func:`draw_box` on an I420 picture: the lines on Y at full resolution, on U and V
+    at half (where 4:2:0 would have put the RGB box's colour)."""
+    x1, y1, x2, y2 = (float(row[c]) * scale for c in ("bbox_x1", "bbox_y1", "bbox_x2", "bbox_y2"))
+    if not all(np.isfinite(v) for v in (x1, y1, x2, y2)):
+        return
+    y, u, v = i420_planes(i420)
+    thickness = max(3, round(min(y.shape) / 120))  # thin lines blur away in 4:2:0
+    luma, cb, cr = ycbcr(rgb)
+    cv2.rectangle(y, (int(x1), int(y1)), (int(x2), int(y2)), luma, thickness)
+    corners = ((int(x1) // 2, int(y1) // 2), (int(x2) // 2, int(y2) // 2))
+    half = max(1, round(thickness / 2))
+    cv2.rectangle(u, *corners, cb, half)
+    cv2.rectangle(v, *corners, cr, half)
+
+
 def _even(img: ImageArray) -> ImageArray:
     """yuv420p needs even width and height: drop a last odd row / column."""
     h, w = img.shape[:2]
@@ -125,7 +185,7 @@ class ClipEncoder:
     clip is ready the moment its last frame is in; :func:`cut_clip` is the batch form.
     Written to a temporary file beside ``out_path`` and renamed on :meth:`close`.
 
-    Each frame is converted to yuv420p here (one thread) and hashed as it goes to x264:
+    Each frame is annotated in I420 here (one thread) and hashed as it goes to x264:
     ``Clip.frames_sha256`` is that hash, with the size, rate, frame count and encoder
     settings, so it names what the clip shows whatever bytes x264 makes of it.
     """
@@ -169,30 +229,69 @@ class ClipEncoder:
         others: Iterable[Mapping[str, Any]] = (),
         flagged: bool = False,
     ) -> None:
-        """Annotate and encode one frame: the focal person's row (or None when not seen;
-        keypoints-Parquet column names, e.g. ``bbox_x1`` and ``nose_x``), everyone else's
-        rows (faces blurred on request), green when ``flagged``."""
-        img = np.array(frame.rgb, dtype=np.uint8, copy=True)
+        """Annotate and encode one RGB frame: the focal person's row (or None when not
+        seen; keypoints-Parquet column names, e.g. ``bbox_x1`` and ``nose_x``), everyone
+        else's rows (faces blurred on request), green when ``flagged``. Scaled down to
+        ``max_side_px`` first, then converted to I420 once (:meth:`add_i420`)."""
+        img = frame.rgb
         side = max(img.shape[:2])
         mx = self.max_side_px
         scale = 1.0 if not mx or side <= mx else mx / side
         if scale < 1.0:
             size = (round(img.shape[1] * scale), round(img.shape[0] * scale))
             img = np.asarray(cv2.resize(img, size, interpolation=cv2.INTER_AREA), np.uint8)
-        h, w = img.shape[:2]
+        i420 = rgb_to_i420(np.ascontiguousarray(_even(img)))
+        self._add(frame.index, frame.t_s, i420, scale, focal, others, flagged)
+
+    def add_i420(
+        self,
+        index: int,
+        t_s: float,
+        i420: ImageArray,
+        focal: Mapping[str, Any] | None,
+        others: Iterable[Mapping[str, Any]] = (),
+        flagged: bool = False,
+    ) -> None:
+        """:meth:`add` for a picture already in I420 (the engine's ring), left untouched
+        (annotated on a copy). Larger than ``max_side_px``, its planes are scaled down."""
+        h, w = i420.shape[0] * 2 // 3, i420.shape[1]
+        mx = self.max_side_px
+        scale = 1.0 if not mx or max(h, w) <= mx else mx / max(h, w)
+        if scale < 1.0:
+            size = (round(w * scale) // 2 * 2, round(h * scale) // 2 * 2)
+            small = np.empty((size[1] * 3 // 2, size[0]), np.uint8)
+            for src, dst, div in zip(i420_planes(i420), i420_planes(small), (1, 2, 2), strict=True):
+                dst[:] = cv2.resize(
+                    src, (size[0] // div, size[1] // div), interpolation=cv2.INTER_AREA
+                )
+            i420 = small
+        else:
+            i420 = np.array(i420, dtype=np.uint8, copy=True)
+        self._add(index, t_s, i420, scale, focal, others, flagged)
+
+    def _add(
+        self,
+        index: int,
+        t_s: float,
+        i420: ImageArray,
+        scale: float,
+        focal: Mapping[str, Any] | None,
+        others: Iterable[Mapping[str, Any]],
+        flagged: bool,
+    ) -> None:
+        h, w = i420.shape[0] * 2 // 3, i420.shape[1]
         if self.blur_bystanders:
             for row in others:
                 if int(row["track_id"]) == self.event.track_id:
                     continue
                 box = face_box(row, w, h, scale)
                 if box is not None:
-                    blur_region(img, box)
+                    blur_region_i420(i420, box)
         if focal is not None:
-            draw_box(img, focal, GREEN if flagged else self.colour, scale)
-        img = _even(img)
+            draw_box_i420(i420, focal, GREEN if flagged else self.colour, scale)
         if self.stream is None:
             self.stream = self.container.add_stream("libx264", rate=self.rate)
-            self.stream.width, self.stream.height = img.shape[1], img.shape[0]
+            self.stream.width, self.stream.height = w, h
             self.stream.pix_fmt = "yuv420p"
             # One encoder thread: x264's output depends on its thread count, which by
             # default follows the CPUs the process may use (the same clip cut on one CPU
@@ -205,27 +304,26 @@ class ClipEncoder:
             settings = {
                 "codec": "libx264",
                 "pix_fmt": "yuv420p",
-                "width_px": img.shape[1],
-                "height_px": img.shape[0],
+                "width_px": w,
+                "height_px": h,
                 "rate_fps": str(self.rate),
                 **self.stream.options,
             }
             self._frames.update(json.dumps(settings, sort_keys=True).encode())
-        elif (img.shape[1], img.shape[0]) != (self.stream.width, self.stream.height):
+        elif (w, h) != (self.stream.width, self.stream.height):
             raise StageTwoError(
-                f"{self.out}: frame {frame.index} is {img.shape[1]}x{img.shape[0]}, "
+                f"{self.out}: frame {index} is {w}x{h}, "
                 f"the clip is {self.stream.width}x{self.stream.height}; frames must share one size"
             )
-        # converted here, not inside encode(), so the pictures hashed are the ones x264 gets
-        vf = av.VideoFrame.from_ndarray(img, format="rgb24").reformat(format="yuv420p", threads=1)
-        # to_ndarray: the Y, U and V planes one after another, without their line padding
-        # (memory nobody wrote)
-        self._frames.update(np.ascontiguousarray(vf.to_ndarray()).data)
+        # the planes x264 gets, one after another, without the frame's line padding
+        # (memory nobody wrote); already yuv420p, so no swscale on the way
+        self._frames.update(i420.data)
+        vf = av.VideoFrame.from_ndarray(i420, format="yuv420p")
         vf.pts = self.n
         vf.time_base = 1 / self.rate
         self.container.mux(self.stream.encode(vf))
-        self.first_t = frame.t_s if self.first_t is None else self.first_t
-        self.last_t = frame.t_s
+        self.first_t = t_s if self.first_t is None else self.first_t
+        self.last_t = t_s
         self.n += 1
 
     def close(self) -> Clip:
