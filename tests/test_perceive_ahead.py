@@ -171,3 +171,28 @@ def test_leaving_early_stops_perceiving_before_the_frames_are_closed() -> None:
     assert len(pose.seen) <= 5 and not closed.is_set()
     frames.close()  # the caller's to close, now that nobody else iterates it
     assert closed.is_set()
+
+
+def test_the_ring_frame_is_made_on_the_perceiving_thread_as_the_loop_would() -> None:
+    from readtheroom.engine.engine import ring_frame
+    from readtheroom.engine.ring import PackedFrame
+
+    rng = np.random.default_rng(3)
+    frames = [
+        Frame(index=i, t_s=i / 15, rgb=rng.integers(0, 256, (720, 1280, 3), dtype=np.uint8))
+        for i in range(4)
+    ]
+    threads: set[str] = set()
+
+    def keep(frame: Frame) -> PackedFrame | Frame:
+        threads.add(threading.current_thread().name)
+        return ring_frame(frame)
+
+    got = list(perceived_ahead(_Counting(), iter(frames), keep=keep))
+    assert threads == {"readtheroom-perceive"}
+    for p, frame in zip(got, frames, strict=True):
+        want = ring_frame(frame)  # on this thread: the same pixels
+        assert isinstance(p.kept, PackedFrame) and isinstance(want, PackedFrame)
+        assert (p.kept.width_px, p.kept.height_px) == (960, 540)
+        assert np.array_equal(p.kept.i420, want.i420) and p.kept.index == frame.index
+    assert all(p.kept is None for p in perceived_ahead(_Counting(), _frames(3)))

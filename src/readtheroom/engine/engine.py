@@ -29,7 +29,7 @@ import pandas as pd
 from readtheroom.decisions.layer import DecisionLayer, clip_complete, load_decision_model
 from readtheroom.engine.config import EngineConfig
 from readtheroom.engine.live_clip import LiveClip
-from readtheroom.engine.ring import FrameRing, pack
+from readtheroom.engine.ring import FrameRing, RingFrame, pack
 from readtheroom.engine.worker import BackgroundLoop
 from readtheroom.errors import ConfigError
 from readtheroom.formats.keypoints import table_from_observations
@@ -142,7 +142,7 @@ class Engine:
         self.latest_people: FramePeople | None = None
         self.latest_action: dict[int, Action] = {}
         self.frame_times_s: deque[float] = deque(maxlen=keep)
-        self._clip_scale = 1.0  # ring frame pixels per frame pixel (_clip_frame)
+        self._clip_scale = 1.0  # ring frame pixels per frame pixel (ring_frame)
         # Offline (not paced to real time): wait, at the start of each frame, for the
         # answers launched so far and apply them in launch order, as if every answer came
         # when its clip ended; otherwise which calls a gate makes and what the belief is
@@ -154,12 +154,20 @@ class Engine:
 
     # -- the frame loop -------------------------------------------------------------
     def process_frame(
-        self, frame: Frame, people: FramePeople | None = None, *, perception_s: float = 0.0
+        self,
+        frame: Frame,
+        people: FramePeople | None = None,
+        *,
+        perception_s: float = 0.0,
+        kept: RingFrame | None = None,
     ) -> list[Decision]:
         """Take one frame (with its ``people`` when pose ran elsewhere, ``perception_s``
-        the seconds it took there: a frame's time counts its perception wherever it ran)."""
+        the seconds it took there: a frame's time counts its perception wherever it ran;
+        ``kept``, the frame as the ring keeps it (:func:`ring_frame`) when made there)."""
         t0 = time.perf_counter() - perception_s
-        kept = pack(self._clip_frame(frame))  # clips get the ring's pixels, whichever way
+        if kept is None:
+            kept = ring_frame(frame)  # clips get the ring's pixels, whichever way
+        self._clip_scale = kept.width_px / frame.width_px
         self.ring.push(kept)
         if people is None:
             people = self.pose.process(frame)
@@ -263,21 +271,6 @@ class Engine:
         # ring, people and scores are appended together every frame: aligned by position
         for frame, people, (_t, scores) in zip(self.ring, self._people, self._scores, strict=True):
             live.feed(frame, people, scores.get(event.track_id, 0.0))
-
-    def _clip_frame(self, frame: Frame) -> Frame:
-        """The frame as the ring keeps it: at the clips' size (at most CLIP_MAX_SIDE_PX
-        on its long side) and without depth, which no clip shows; the ring packs it as
-        I420 (``ring.pack``). A 1280x720 stream's ring then holds 28% of the bytes."""
-        h, w = frame.rgb.shape[:2]
-        scale = min(1.0, CLIP_MAX_SIDE_PX / max(h, w))
-        if scale == 1.0:
-            self._clip_scale = 1.0
-            return frame if frame.depth_m is None else replace(frame, depth_m=None)
-        size = (round(w * scale), round(h * scale))
-        self._clip_scale = size[0] / w
-        # bilinear: INTER_AREA at a 0.75 ratio costs ~10x more, on every frame
-        small = cv2.resize(frame.rgb, size, interpolation=cv2.INTER_LINEAR)
-        return replace(frame, rgb=np.asarray(small, np.uint8), depth_m=None)
 
     def _launch_due(self, now_s: float) -> None:
         # the clip [start, end) is complete once the frame just before ``end`` is in
@@ -450,3 +443,18 @@ def build_reasoner(config: EngineConfig) -> ClipReasoner:
         eta=config.eta,
         seed=config.seed,
     )
+
+
+def ring_frame(frame: Frame) -> RingFrame:
+    """The frame as the ring keeps it: at the clips' size (at most CLIP_MAX_SIDE_PX on
+    its long side) and without depth, which no clip shows, packed as I420 (``ring.pack``).
+    A 1280x720 stream's ring then holds 28% of the bytes. No engine state: the offline
+    run makes it on the perceiving thread, off the loop (``perceive_ahead``)."""
+    h, w = frame.rgb.shape[:2]
+    scale = min(1.0, CLIP_MAX_SIDE_PX / max(h, w))
+    if scale == 1.0:
+        return pack(frame)
+    size = (round(w * scale), round(h * scale))
+    # bilinear: INTER_AREA at a 0.75 ratio costs ~10x more, on every frame
+    small = cv2.resize(frame.rgb, size, interpolation=cv2.INTER_LINEAR)
+    return pack(replace(frame, rgb=np.asarray(small, np.uint8), depth_m=None))

@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Any
 
 from readtheroom.atomic import write_json, write_jsonl
 from readtheroom.engine.config import EngineConfig
-from readtheroom.engine.engine import CallRecord, Engine
+from readtheroom.engine.engine import CallRecord, Engine, ring_frame
 from readtheroom.engine.kept_keypoints import keep_keypoints, pose_made_by, reusable_keypoints
 from readtheroom.engine.outdir import (
     LOCK,
@@ -40,6 +40,7 @@ from readtheroom.engine.outdir import (
 )
 from readtheroom.engine.perceive_ahead import perceived_ahead
 from readtheroom.engine.prefetch import prefetched
+from readtheroom.engine.ring import RingFrame
 from readtheroom.errors import ConfigError
 from readtheroom.perception.pose_rate import frames_per_pose
 from readtheroom.records import Decision, Frame, FramePeople, ReasoningStatus
@@ -186,10 +187,10 @@ def _run_recording(
         wall0 = time.perf_counter()
         n = 0
         last_t = 0.0
-        for frame, people, perception_s in frames:
+        for frame, people, perception_s, kept_frame in frames:
             if realtime:
                 _pace(wall0, frame.t_s)
-            ready = engine.process_frame(frame, people, perception_s=perception_s)
+            ready = engine.process_frame(frame, people, perception_s=perception_s, kept=kept_frame)
             if seen is not None and engine.latest_people is not None:
                 seen.append(engine.latest_people)
             if realtime:
@@ -213,15 +214,15 @@ def _run_recording(
 
 def _perceived(
     engine: Engine, frames: Iterator[Frame], *, ahead: bool
-) -> Generator[tuple[Frame, FramePeople | None, float], None, None]:
-    """Each frame with its people and pose's seconds when pose runs ahead, or with None
-    (the engine runs pose itself when the frame's turn comes)."""
+) -> Generator[tuple[Frame, FramePeople | None, float, RingFrame | None], None, None]:
+    """Each frame with its people, pose's seconds and its ring frame when pose runs
+    ahead, or with None (the engine runs pose itself when the frame's turn comes)."""
     if not ahead:
-        yield from ((frame, None, 0.0) for frame in frames)
+        yield from ((frame, None, 0.0, None) for frame in frames)
         return
-    with contextlib.closing(perceived_ahead(engine.pose, frames)) as ahead_of_loop:
+    with contextlib.closing(perceived_ahead(engine.pose, frames, keep=ring_frame)) as ahead_of_loop:
         for p in ahead_of_loop:
-            yield p.frame, p.people, p.perception_s
+            yield p.frame, p.people, p.perception_s, p.kept
 
 
 def _replay(keypoints: Path) -> Any:
