@@ -7,7 +7,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import av
 import cv2
 import numpy as np
 import pandas as pd
@@ -16,6 +15,7 @@ import pytest
 from readtheroom.formats import write_keypoints
 from readtheroom.records import COCO17
 from stage1_synth import person_frames, turn
+from videos import write_frames
 
 FPS = 15
 DURATION_S = 8.0
@@ -73,21 +73,20 @@ def _draw(xy: np.ndarray, img: np.ndarray) -> None:
 
 def write_video(path: Path) -> Path:
     t, people = scene()
-    w, h = SIZE
     path.parent.mkdir(parents=True, exist_ok=True)
-    with av.open(str(path), "w") as container:
-        stream = container.add_stream("libx264", rate=FPS, options={"preset": "ultrafast"})
-        stream.width, stream.height, stream.pix_fmt = w, h, "yuv420p"
-        for i in range(len(t)):
-            img = np.full((h, w, 3), (205, 195, 180), np.uint8)
-            img[int(h * 0.75) :] = (150, 130, 110)  # the floor
-            for _tid, (xy, _c, _d) in sorted(people.items(), reverse=True):
-                _draw(xy[i], img)
-            for packet in stream.encode(av.VideoFrame.from_ndarray(img, format="rgb24")):
-                container.mux(packet)
-        for packet in stream.encode():
-            container.mux(packet)
-    return path
+    images = (_scene_frame(people, i) for i in range(len(t)))
+    return write_frames(path, images, fps=FPS, size=SIZE, options={"preset": "ultrafast"})
+
+
+def _scene_frame(
+    people: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]], i: int
+) -> np.ndarray:
+    w, h = SIZE
+    img = np.full((h, w, 3), (205, 195, 180), np.uint8)
+    img[int(h * 0.75) :] = (150, 130, 110)  # the floor
+    for _tid, (xy, _c, _d) in sorted(people.items(), reverse=True):
+        _draw(xy[i], img)
+    return img
 
 
 def own_folder(

@@ -3,7 +3,7 @@ clips of given frames."""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 
 import av
@@ -24,11 +24,25 @@ def write_solid_video(
 ) -> Path:
     """``n_frames`` frames of ``size`` (width, height), frame ``i`` one grey ``level(i)``."""
     w, h = size
+    greys = (np.full((h, w, 3), level(i), np.uint8) for i in range(n_frames))
+    return write_frames(path, greys, fps=fps, size=size, codec=codec)
+
+
+def write_frames(
+    path: Path,
+    images: Iterable[np.ndarray],
+    *,
+    fps: int,
+    size: tuple[int, int],
+    codec: str = "libx264",
+    options: Mapping[str, str] | None = None,
+) -> Path:
+    """A video of ``images`` (RGB, ``size`` = width, height), encoded as they come."""
+    w, h = size
     with av.open(str(path), "w") as out:
-        stream = out.add_stream(codec, rate=fps)
+        stream = out.add_stream(codec, rate=fps, options=dict(options or {}))
         stream.width, stream.height, stream.pix_fmt = w, h, "yuv420p"
-        for i in range(n_frames):
-            img = np.full((h, w, 3), level(i), np.uint8)
+        for img in images:
             for packet in stream.encode(av.VideoFrame.from_ndarray(img, format="rgb24")):
                 out.mux(packet)
         for packet in stream.encode():

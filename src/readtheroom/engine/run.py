@@ -163,7 +163,8 @@ def _run_recording(
     # pose is kept in the folder and replayed when recording and pose settings match
     pose_by = pose_made_by(made_by)
     own_pose = engine_factory is None and config.keypoints_path is None
-    kept = reusable_keypoints(out, pose_by) if own_pose else None  # keypoints_to_replay's test
+    # keypoints_to_replay's test, on the fingerprint made above (made once per run)
+    kept = reusable_keypoints(out, pose_by) if own_pose else None
     seen: list[FramePeople] | None = [] if own_pose and kept is None else None
     with contextlib.ExitStack() as stack:
         rec = stack.enter_context(open_recording(recording))

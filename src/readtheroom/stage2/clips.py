@@ -134,14 +134,28 @@ def blur_region(img: ImageArray, box: tuple[int, int, int, int]) -> None:
     img[y1:y2, x1:x2] = cv2.GaussianBlur(coarse, (k, k), 0)
 
 
+def _box_corners(
+    row: Mapping[str, Any], scale: float
+) -> tuple[tuple[int, int], tuple[int, int]] | None:
+    """A keypoints row's box in the picture's pixels (None: no box on this row)."""
+    x1, y1, x2, y2 = (float(row[c]) * scale for c in ("bbox_x1", "bbox_y1", "bbox_x2", "bbox_y2"))
+    if not all(np.isfinite(v) for v in (x1, y1, x2, y2)):
+        return None
+    return (int(x1), int(y1)), (int(x2), int(y2))
+
+
+def _line_px(height_px: int, width_px: int) -> int:
+    """The box's line width: thin lines blur away in 4:2:0."""
+    return max(3, round(min(height_px, width_px) / 120))
+
+
 def draw_box(
     img: ImageArray, row: Mapping[str, Any], rgb: tuple[int, int, int], scale: float = 1.0
 ) -> None:
-    x1, y1, x2, y2 = (float(row[c]) * scale for c in ("bbox_x1", "bbox_y1", "bbox_x2", "bbox_y2"))
-    if not all(np.isfinite(v) for v in (x1, y1, x2, y2)):
-        return
-    thickness = max(3, round(min(img.shape[:2]) / 120))  # thin lines blur away in 4:2:0
-    cv2.rectangle(img, (int(x1), int(y1)), (int(x2), int(y2)), rgb, thickness)
+    """The focal box on an RGB picture (the reference :func:`draw_box_i420` matches)."""
+    corners = _box_corners(row, scale)
+    if corners is not None:
+        cv2.rectangle(img, *corners, rgb, _line_px(*img.shape[:2]))
 
 
 def blur_region_i420(i420: ImageArray, box: tuple[int, int, int, int]) -> None:
@@ -159,17 +173,18 @@ def draw_box_i420(
 ) -> None:
     """:func:`draw_box` on an I420 picture: the lines on Y at full resolution, on U and V
     at half (where 4:2:0 would have put the RGB box's colour)."""
-    x1, y1, x2, y2 = (float(row[c]) * scale for c in ("bbox_x1", "bbox_y1", "bbox_x2", "bbox_y2"))
-    if not all(np.isfinite(v) for v in (x1, y1, x2, y2)):
+    corners = _box_corners(row, scale)
+    if corners is None:
         return
     y, u, v = i420_planes(i420)
-    thickness = max(3, round(min(y.shape) / 120))  # thin lines blur away in 4:2:0
+    thickness = _line_px(*y.shape)
     luma, cb, cr = ycbcr(rgb)
-    cv2.rectangle(y, (int(x1), int(y1)), (int(x2), int(y2)), luma, thickness)
-    corners = ((int(x1) // 2, int(y1) // 2), (int(x2) // 2, int(y2) // 2))
+    cv2.rectangle(y, *corners, luma, thickness)
+    (x1, y1), (x2, y2) = corners
+    half_corners = ((x1 // 2, y1 // 2), (x2 // 2, y2 // 2))
     half = max(1, round(thickness / 2))
-    cv2.rectangle(u, *corners, cb, half)
-    cv2.rectangle(v, *corners, cr, half)
+    cv2.rectangle(u, *half_corners, cb, half)
+    cv2.rectangle(v, *half_corners, cr, half)
 
 
 def _even(img: ImageArray) -> ImageArray:
@@ -234,9 +249,7 @@ class ClipEncoder:
         else's rows (faces blurred on request), green when ``flagged``. Scaled down to
         ``max_side_px`` first, then converted to I420 once (:meth:`add_i420`)."""
         img = frame.rgb
-        side = max(img.shape[:2])
-        mx = self.max_side_px
-        scale = 1.0 if not mx or side <= mx else mx / side
+        scale = self._scale_for(max(img.shape[:2]))
         if scale < 1.0:
             size = (round(img.shape[1] * scale), round(img.shape[0] * scale))
             img = np.asarray(cv2.resize(img, size, interpolation=cv2.INTER_AREA), np.uint8)
@@ -255,8 +268,7 @@ class ClipEncoder:
         """:meth:`add` for a picture already in I420 (the engine's ring), left untouched
         (annotated on a copy). Larger than ``max_side_px``, its planes are scaled down."""
         h, w = i420.shape[0] * 2 // 3, i420.shape[1]
-        mx = self.max_side_px
-        scale = 1.0 if not mx or max(h, w) <= mx else mx / max(h, w)
+        scale = self._scale_for(max(h, w))
         if scale < 1.0:
             size = (round(w * scale) // 2 * 2, round(h * scale) // 2 * 2)
             small = np.empty((size[1] * 3 // 2, size[0]), np.uint8)
@@ -268,6 +280,11 @@ class ClipEncoder:
         else:
             i420 = np.array(i420, dtype=np.uint8, copy=True)
         self._add(index, t_s, i420, scale, focal, others, flagged)
+
+    def _scale_for(self, side_px: int) -> float:
+        """How much a picture whose long side is ``side_px`` is scaled down (1: not)."""
+        mx = self.max_side_px
+        return 1.0 if not mx or side_px <= mx else mx / side_px
 
     def _add(
         self,
