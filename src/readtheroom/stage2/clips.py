@@ -1,8 +1,9 @@
 """Cutting an event's clip: draw the focal person's box, blur bystanders' faces on
 request, encode H.264 (yuv420p, +faststart) with PyAV's bundled libx264.
 
-The clip's ``frames_sha256`` hashes the yuv420p pictures handed to x264 (and its
-settings), not the file: it is the response cache's media key.
+The clip's ``frames_sha256`` hashes the yuv420p pictures handed to x264 (a SHA-256 of its
+settings and each picture's BLAKE2b, :func:`picture_digest`), not the file: it is the
+response cache's media key.
 
 Frames are annotated in I420 (Y, then U and V at half size): the engine's ring already
 holds them so, and x264 takes them as they are; an RGB frame is converted once, with the
@@ -187,6 +188,16 @@ def draw_box_i420(
     cv2.rectangle(v, *half_corners, cr, half)
 
 
+def picture_digest(i420: ImageArray) -> bytes:
+    """What ``frames_sha256`` takes of one picture: the BLAKE2b-256 of its I420 planes,
+    one after another, without line padding (memory nobody wrote). Without SHA extensions
+    in the CPU, SHA-256 of a 960x540 picture cost ~3 ms, BLAKE2b about half that
+    (bench/RESULTS.md, session 9); the clip's digest stays SHA-256 over these."""
+    if not i420.flags.c_contiguous:
+        raise ValueError("picture_digest needs a contiguous I420 picture")
+    return hashlib.blake2b(i420.data, digest_size=32).digest()
+
+
 def _even(img: ImageArray) -> ImageArray:
     """yuv420p needs even width and height: drop a last odd row / column."""
     h, w = img.shape[:2]
@@ -200,9 +211,10 @@ class ClipEncoder:
     clip is ready the moment its last frame is in; :func:`cut_clip` is the batch form.
     Written to a temporary file beside ``out_path`` and renamed on :meth:`close`.
 
-    Each frame is annotated in I420 here (one thread) and hashed as it goes to x264:
-    ``Clip.frames_sha256`` is that hash, with the size, rate, frame count and encoder
-    settings, so it names what the clip shows whatever bytes x264 makes of it.
+    Each frame is annotated in I420 here (one thread) and hashed as it goes to x264, from
+    the one buffer x264 reads: ``Clip.frames_sha256`` is SHA-256 over the encoder
+    settings (size and rate included), each picture's :func:`picture_digest` and the
+    frame count, so it names what the clip shows whatever bytes x264 makes of it.
     """
 
     def __init__(
@@ -332,10 +344,11 @@ class ClipEncoder:
                 f"{self.out}: frame {index} is {w}x{h}, "
                 f"the clip is {self.stream.width}x{self.stream.height}; frames must share one size"
             )
-        # the planes x264 gets, one after another, without the frame's line padding
-        # (memory nobody wrote); already yuv420p, so no swscale on the way
-        self._frames.update(i420.data)
-        vf = av.VideoFrame.from_ndarray(i420, format="yuv420p")
+        self._frames.update(picture_digest(i420))
+        # x264 reads the planes from this array, which is ours (a copy, a conversion or a
+        # scaled picture) and contiguous (``strides[0]`` is Y's line, half that U's and
+        # V's): from_ndarray would copy it twice more (bytes, then line by line)
+        vf = av.VideoFrame.from_numpy_buffer(i420, format="yuv420p")
         vf.pts = self.n
         vf.time_base = 1 / self.rate
         self.container.mux(self.stream.encode(vf))
