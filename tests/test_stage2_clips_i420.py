@@ -181,3 +181,49 @@ def test_a_live_clip_and_a_cut_clip_of_the_same_frames_show_the_same_pictures(
         preset="ultrafast",  # the live clip's preset (the settings are in the hash)
     )
     assert live_clip.frames_sha256 == batch.frames_sha256
+
+
+@pytest.mark.parametrize("size", [(240, 320), (186, 250)])  # 250: U and V rows of 125 bytes
+def test_x264_encodes_the_very_planes_annotated_and_hashed(
+    tmp_path: Path, size: tuple[int, int]
+) -> None:
+    # x264 reads the annotated array itself (no copy into an AVFrame): lossless, the
+    # decoded planes are the planes the box was drawn on, rows and chroma strides alike
+    import av
+
+    h, w = size
+    event = synthetic_event(TriggerKind.GAZE)
+    row = {"bbox_x1": 41.0, "bbox_y1": 31.0, "bbox_x2": 151.0, "bbox_y2": 141.0}
+    ring = [rgb_to_i420(textured(h, w, seed=i)) for i in range(4)]
+    enc = ClipEncoder(tmp_path / "c.mp4", event, fps=FPS, crf=0, preset="ultrafast")
+    for i, i420 in enumerate(ring):
+        enc.add_i420(i, i / FPS, i420, row, flagged=i == 2)
+    clip = enc.close()
+    want = [i420.copy() for i420 in ring]
+    for i, i420 in enumerate(want):
+        draw_box_i420(i420, row, GREEN if i == 2 else BLUE)
+    with av.open(clip.path) as f:
+        got = [fr.to_ndarray(format="yuv420p") for fr in f.decode(video=0)]
+    assert len(got) == len(want)
+    for g, wnt, raw in zip(got, want, ring, strict=True):
+        assert not np.array_equal(wnt, raw)  # the box is in the picture
+        assert np.array_equal(g, wnt)
+
+
+def test_frames_sha256_covers_every_plane_to_the_last_byte(tmp_path: Path) -> None:
+    event = synthetic_event(TriggerKind.GAZE)
+    pictures = [rgb_to_i420(textured(120, 160, seed=i)) for i in range(3)]
+
+    def key(frames: list[np.ndarray]) -> str:
+        enc = ClipEncoder(tmp_path / "k.mp4", event, fps=FPS, preset="ultrafast")
+        for i, i420 in enumerate(frames):
+            enc.add_i420(i, i / FPS, i420, None)
+        return enc.close().frames_sha256
+
+    plain = key(pictures)
+    assert key([p.copy() for p in pictures]) == plain
+    for plane in range(3):  # the last byte of Y, U and V of the middle picture
+        touched = [p.copy() for p in pictures]
+        last = i420_planes(touched[1])[plane]
+        last[-1, -1] ^= 1
+        assert key(touched) != plain

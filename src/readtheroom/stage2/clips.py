@@ -290,7 +290,7 @@ class ClipEncoder:
                 )
             i420 = small
         else:
-            i420 = np.array(i420, dtype=np.uint8, copy=True)
+            i420 = np.array(i420, dtype=np.uint8, copy=True, order="C")
         self._add(index, t_s, i420, scale, focal, others, flagged)
 
     def _scale_for(self, side_px: int) -> float:
