@@ -2,7 +2,7 @@
 request, encode H.264 (yuv420p, +faststart) with PyAV's bundled libx264.
 
 The clip's ``frames_sha256`` hashes the yuv420p pictures handed to x264 (a SHA-256 of its
-settings and each picture's BLAKE2b, :func:`picture_digest`), not the file: it is the
+settings and each picture's BLAKE3, :func:`picture_digest`), not the file: it is the
 response cache's media key.
 
 Frames are annotated in I420 (Y, then U and V at half size): the engine's ring already
@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any, cast
 
 import av
+import blake3
 import cv2
 import numpy as np
 import pandas as pd
@@ -189,13 +190,14 @@ def draw_box_i420(
 
 
 def picture_digest(i420: ImageArray) -> bytes:
-    """What ``frames_sha256`` takes of one picture: the BLAKE2b-256 of its I420 planes,
-    one after another, without line padding (memory nobody wrote). Without SHA extensions
-    in the CPU, SHA-256 of a 960x540 picture cost ~3 ms, BLAKE2b about half that
-    (bench/RESULTS.md, session 9); the clip's digest stays SHA-256 over these."""
+    """What ``frames_sha256`` takes of one picture: the BLAKE3 of its I420 planes, one
+    after another, without line padding (memory nobody wrote). Without SHA extensions in
+    the CPU, SHA-256 of a 960x540 picture cost ~3 ms, hashlib's BLAKE2b ~2 ms, BLAKE3
+    (one thread, its SIMD code) ~0.3 ms (bench/RESULTS.md, session 9); the clip's digest
+    stays SHA-256 over these."""
     if not i420.flags.c_contiguous:
         raise ValueError("picture_digest needs a contiguous I420 picture")
-    return hashlib.blake2b(i420.data, digest_size=32).digest()
+    return blake3.blake3(i420.data).digest()
 
 
 def _even(img: ImageArray) -> ImageArray:
