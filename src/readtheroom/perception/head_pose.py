@@ -19,6 +19,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import queue
 from collections.abc import Iterable
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Protocol
@@ -120,16 +121,26 @@ def cut_square(rgb: ImageArray, x0: int, y0: int, side: int) -> ImageArray:
     return out
 
 
+#: How :class:`FaceMeshHeadPose` runs the face mesh's models.
+RUNTIMES = ("litert", "graph")
+
+
 @dataclasses.dataclass(frozen=True)
 class FaceMeshOptions(PluginOptions):
     min_face_score: float = option(
         0.3, "face detection threshold inside the head crop", min=0.0, max=1.0
     )
     num_threads: int = option(2, "people whose faces are meshed at once", min=1)
+    runtime: str = option(
+        "litert",
+        "how the face mesh's two models run: litert calls them directly (face_models), "
+        "graph through MediaPipe's solution graph (slower; the same faces)",
+        choices=RUNTIMES,
+    )
     tracking: bool = option(
         False,
         "keep each person's face landmarks from one frame to the next (one mesh per "
-        "track id; its face detector runs only when the face is lost)",
+        "track id; its face detector runs only when the face is lost; runtime graph only)",
     )
 
 
@@ -143,58 +154,87 @@ class FaceFound:
 
 
 @HEAD_POSE_ESTIMATORS.register(
-    "facemesh", options=FaceMeshOptions, extra="mediapipe", requires=("mediapipe",)
+    "facemesh",
+    options=FaceMeshOptions,
+    extra="mediapipe",
+    requires=("mediapipe", "ai_edge_litert"),
 )
 class FaceMeshHeadPose:
-    """MediaPipe's face mesh on each head crop; each track id has a mesh of its own, and
-    the people of a frame are meshed in parallel threads (MediaPipe releases the GIL).
+    """MediaPipe's face mesh on each head crop; the people of a frame are meshed in
+    parallel threads (LiteRT and MediaPipe release the GIL).
 
     By default each mesh sees one image at a time (static mode: no state, so what a
-    person's mesh finds does not depend on the frames before). With ``tracking`` a
-    person's mesh places the face from the last frame's landmarks and runs its face
-    detector only when the face is lost: 10.2 instead of 14.6 ms of CPU per face on the
-    two_girls_turns.mp4 crops, and the crop following the head keypoints does not lose
-    the face (207 of 214 found, against 210 in static mode), but its poses differ by up
-    to 3 deg and the geometric detector then missed a turn there (bench/RESULTS.md,
-    issue 17 session 7): off by default.
+    person's mesh finds does not depend on the frames before), and its two models run
+    through LiteRT (``runtime="litert"``, :class:`~.face_models.LiteFaceMesh`): the
+    graph's steps written out, 5-6 instead of about 15 ms of CPU a face, the same
+    landmarks to a fraction of a pixel (bench/RESULTS.md, issue 17 session 9). Each
+    thread meshes with one of ``num_threads`` meshes made at the start (an interpreter
+    is used by one thread at a time). ``runtime="graph"`` runs MediaPipe's solution
+    graph instead, one per track id.
+
+    With ``tracking`` (graph only) a person's mesh places the face from the last
+    frame's landmarks and runs its face detector only when the face is lost: 10.2
+    instead of 14.6 ms of CPU per face on the two_girls_turns.mp4 crops, and the crop
+    following the head keypoints does not lose the face (207 of 214 found, against 210
+    in static mode), but its poses differ by up to 3 deg and the geometric detector then
+    missed a turn there (bench/RESULTS.md, issue 17 session 7): off by default.
     """
 
     name = "facemesh"
     # Bumped whenever the same frames and keypoints would give other poses (the
-    # real-clip caches key on it: evaluation.realdata_keypoints).
-    revision = 1
+    # real-clip caches key on it: evaluation.realdata_keypoints). 2: LiteRT by default.
+    revision = 2
 
     def __init__(self, options: FaceMeshOptions | None = None) -> None:
         o = options or FaceMeshOptions()
-        self._face_mesh = import_mediapipe(
-            "the facemesh head-pose estimator", "mediapipe.python.solutions.face_mesh"
-        )
-        self._min_face_score = o.min_face_score
-        self.tracking = o.tracking
-        self._meshes: dict[int, Any] = {}  # track id -> its mesh
-        self._spare = [self._new_mesh()]  # started now, so TFLite prints before any frame
-        self._pool = ThreadPoolExecutor(max_workers=o.num_threads, thread_name_prefix="facemesh")
-
-    def _new_mesh(self) -> Any:
-        with quiet_native_logs():
-            mesh = self._face_mesh.FaceMesh(
-                static_image_mode=not self.tracking,
-                max_num_faces=1,
-                refine_landmarks=False,
-                min_detection_confidence=self._min_face_score,
+        if o.tracking and o.runtime != "graph":
+            raise ConfigError(
+                f"facemesh tracking runs on MediaPipe's graph, not {o.runtime}: "
+                "add runtime=graph, or drop tracking"
             )
-            mesh.process(np.zeros((64, 64, 3), dtype=np.uint8))  # starts TFLite quietly
-        return mesh
+        self.runtime = o.runtime
+        self.tracking = o.tracking
+        self._min_face_score = o.min_face_score
+        self._meshes: dict[int, Any] = {}  # graph: track id -> its mesh
+        self._spare: list[Any] = []
+        self._free: queue.SimpleQueue[Any] = queue.SimpleQueue()  # litert: idle meshes
+        if self.runtime == "litert":
+            from .face_models import LiteFaceMesh
+
+            for _ in range(o.num_threads):
+                self._free.put(LiteFaceMesh(self._min_face_score))
+        else:
+            # started now, so TFLite prints before any frame
+            self._spare.append(GraphFaceMesh(self.tracking, self._min_face_score))
+        self._pool = ThreadPoolExecutor(max_workers=o.num_threads, thread_name_prefix="facemesh")
 
     def _mesh_for(self, track_id: int) -> Any:
         if track_id not in self._meshes:
-            self._meshes[track_id] = self._spare.pop() if self._spare else self._new_mesh()
+            self._meshes[track_id] = (
+                self._spare.pop()
+                if self._spare
+                else GraphFaceMesh(self.tracking, self._min_face_score)
+            )
         return self._meshes[track_id]
+
+    def _find_with_a_free_mesh(
+        self, rgb: ImageArray, person: PersonObservation
+    ) -> FaceFound | None:
+        mesh = self._free.get()
+        try:
+            return _find_face(mesh, rgb, person)
+        finally:
+            self._free.put(mesh)
 
     def find_faces(
         self, rgb: ImageArray, people: tuple[PersonObservation, ...]
     ) -> list[FaceFound | None]:
         """One face per person (None where no face is found), from the frame's pixels."""
+        if self.runtime == "litert":
+            if len(people) < 2:
+                return [self._find_with_a_free_mesh(rgb, p) for p in people]
+            jobs = [self._pool.submit(self._find_with_a_free_mesh, rgb, p) for p in people]
+            return [job.result() for job in jobs]
         ids = [p.track_id for p in people]
         for tid in set(self._meshes) - set(ids):
             # a person no longer seen lets go of their mesh: a tracking mesh restarts
@@ -222,6 +262,38 @@ class FaceMeshHeadPose:
         for mesh in [*self._meshes.values(), *self._spare]:
             mesh.close()
         self._meshes, self._spare = {}, []
+        while not self._free.empty():
+            self._free.get()  # LiteRT interpreters are freed with their last reference
+
+
+class GraphFaceMesh:
+    """MediaPipe's face-mesh solution graph on one image at a time (``tracking``: on a
+    video's frames, the face placed from the last frame's landmarks), returning what
+    :class:`~.face_models.LiteFaceMesh` returns."""
+
+    def __init__(self, tracking: bool, min_face_score: float) -> None:
+        face_mesh = import_mediapipe(
+            "the facemesh head-pose estimator", "mediapipe.python.solutions.face_mesh"
+        )
+        with quiet_native_logs():
+            self._mesh = face_mesh.FaceMesh(
+                static_image_mode=not tracking,
+                max_num_faces=1,
+                refine_landmarks=False,
+                min_detection_confidence=min_face_score,
+            )
+            self._mesh.process(np.zeros((64, 64, 3), dtype=np.uint8))  # starts TFLite quietly
+
+    def process(self, rgb: ImageArray) -> npt.NDArray[np.float64] | None:
+        """The face's 468 landmarks ``(468, 3)``, x and y over the image's width and
+        height, z over its width; None where no face is found."""
+        result = self._mesh.process(rgb)
+        if not result.multi_face_landmarks:
+            return None
+        return landmarks_xyz(result.multi_face_landmarks[0])
+
+    def close(self) -> None:
+        self._mesh.close()
 
 
 def _find_face(mesh: Any, rgb: ImageArray, person: PersonObservation) -> FaceFound | None:
@@ -229,10 +301,10 @@ def _find_face(mesh: Any, rgb: ImageArray, person: PersonObservation) -> FaceFou
     if box is None:
         return None
     x0, y0, side = box
-    result = mesh.process(cut_square(rgb, *box))
-    if not result.multi_face_landmarks:
+    landmarks = mesh.process(cut_square(rgb, *box))
+    if landmarks is None:
         return None
-    pts = landmarks_xyz(result.multi_face_landmarks[0]) * side
+    pts = landmarks * side
     cx, cy = pts[:, :2].mean(axis=0)
     return FaceFound(head_pose_from_landmarks(pts), (x0 + float(cx), y0 + float(cy)))
 
@@ -406,9 +478,11 @@ __all__ = [
     "DEFAULT_ESTIMATORS",
     "HEAD_POSE_COLUMNS",
     "HEAD_POSE_ESTIMATORS",
+    "RUNTIMES",
     "FaceFound",
     "FaceMeshHeadPose",
     "FaceMeshOptions",
+    "GraphFaceMesh",
     "HeadPoseEstimator",
     "WithHeadPose",
     "body_rate",

@@ -1,0 +1,318 @@
+"""MediaPipe's static-mode face mesh without its graph: the two models through LiteRT.
+
+``FaceMesh(static_image_mode=True, max_num_faces=1, refine_landmarks=False)`` runs two
+small models on each image: the short-range face detector (128x128) and the 468-point
+face landmarks (192x192). Invoked directly they cost 2.4 and 2.9 ms of CPU; inside the
+solution graph a face costs about 15 ms, the rest being packets, image copies, threads
+and protobuf (bench/RESULTS.md, issue 17 session 9). Here the graph's steps are written
+out in numpy and OpenCV around ``ai_edge_litert``'s interpreter, with the same
+constants: each step names the MediaPipe calculator it stands for, and the constants
+come from the graphs the ``mediapipe==0.10.14`` wheel was built from
+(``modules/face_detection/face_detection_short_range.pbtxt`` and ``face_detection.pbtxt``,
+``modules/face_landmark/face_landmark_front_cpu.pbtxt``,
+``face_detection_front_detection_to_roi.pbtxt``, ``face_landmark_cpu.pbtxt``;
+``python/solutions/face_mesh.py`` for the two thresholds the solution sets).
+
+A :class:`LiteFaceMesh` holds one interpreter per model and is used by one thread at a
+time (LiteRT interpreters are not thread-safe).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import importlib.util
+import math
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from readtheroom.errors import MissingExtraError
+from readtheroom.records import ImageArray
+
+from .native_logs import quiet_native_logs
+
+FloatArray = npt.NDArray[np.float64]
+
+DETECTOR_MODEL = "face_detection/face_detection_short_range.tflite"
+LANDMARKS_MODEL = "face_landmark/face_landmark.tflite"
+
+# FaceDetectionShortRange's FaceDetectionOptions and FaceDetection's SsdAnchorsCalculator.
+_DETECTOR_SIZE = 128
+_ANCHOR_STRIDES = (8, 16, 16, 16)
+_ANCHOR_OFFSET = 0.5
+# TensorsToDetectionsCalculator: 16 coordinates a box (x, y, w, h, then 6 keypoints),
+# all in input pixels (x_scale = y_scale = w_scale = h_scale = 128).
+_NUM_KEYPOINTS = 6
+_COORD_SCALE = 128.0
+_SCORE_CLIP = 100.0
+# NonMaxSuppressionCalculator: weighted, IoU.
+_NMS_MIN_IOU = 0.3
+# FaceDetectionFrontDetectionToRoi: DetectionsToRectsCalculator rotates the box so the
+# eyes (keypoints 0 and 1) are level; RectTransformationCalculator squares it on its
+# long side and scales it by 1.5.
+_LEFT_EYE, _RIGHT_EYE = 0, 1
+_ROI_SCALE = 1.5
+# FaceLandmarkCpu: the 192x192 input in [0, 1], 468 landmarks, and the face-presence
+# ThresholdingCalculator, whose threshold the solution sets to min_tracking_confidence
+# (0.5 by default; it applies in static mode too).
+_LANDMARKS_SIZE = 192
+_NUM_LANDMARKS = 468
+MIN_FACE_PRESENCE = 0.5
+
+
+def load_litert(feature: str) -> Any:
+    """``ai_edge_litert.interpreter``, or :class:`MissingExtraError` naming the extra."""
+    try:
+        return importlib.import_module("ai_edge_litert.interpreter")
+    except ImportError as err:
+        raise MissingExtraError(feature, "mediapipe", "ai-edge-litert==2.3.0") from err
+
+
+def mediapipe_model(relative: str, feature: str) -> Path:
+    """A ``.tflite`` file shipped in the mediapipe wheel, found without importing
+    mediapipe (its import costs start-up time and nothing here needs its graphs)."""
+    spec = importlib.util.find_spec("mediapipe")
+    if spec is None or not spec.submodule_search_locations:
+        raise MissingExtraError(feature, "mediapipe", "mediapipe==0.10.14")
+    path = Path(next(iter(spec.submodule_search_locations))) / "modules" / relative
+    if not path.is_file():
+        raise MissingExtraError(f"{feature} ({path} is missing)", "mediapipe", "mediapipe==0.10.14")
+    return path
+
+
+@dataclasses.dataclass(frozen=True)
+class RotatedRect:
+    """A rectangle in image pixels turned by ``rotation_rad`` about its centre
+    (clockwise on screen, y pointing down: MediaPipe's ``NormalizedRect`` in pixels)."""
+
+    centre_x_px: float
+    centre_y_px: float
+    width_px: float
+    height_px: float
+    rotation_rad: float = 0.0
+
+    def corners(self) -> FloatArray:
+        """Bottom-left, top-left, top-right and bottom-right corners ``(4, 2)``: the
+        order of ``cv::boxPoints``, which ImageToTensorCalculator maps to the tensor's."""
+        c, s = math.cos(self.rotation_rad), math.sin(self.rotation_rad)
+        half = np.array([[-0.5, 0.5], [-0.5, -0.5], [0.5, -0.5], [0.5, 0.5]])
+        u = half[:, 0] * self.width_px
+        v = half[:, 1] * self.height_px
+        return np.stack(
+            [self.centre_x_px + c * u - s * v, self.centre_y_px + s * u + c * v], axis=1
+        )
+
+    def to_image(self, uv: FloatArray) -> FloatArray:
+        """Points ``(n, 2)`` given in [0, 1] of the rectangle, in image pixels."""
+        c, s = math.cos(self.rotation_rad), math.sin(self.rotation_rad)
+        u = (uv[:, 0] - 0.5) * self.width_px
+        v = (uv[:, 1] - 0.5) * self.height_px
+        return np.stack(
+            [self.centre_x_px + c * u - s * v, self.centre_y_px + s * u + c * v], axis=1
+        )
+
+
+def image_to_tensor(
+    rgb: ImageArray, roi: RotatedRect, size: int, border: int, value_range: tuple[float, float]
+) -> npt.NDArray[np.float32]:
+    """ImageToTensorCalculator on CPU: the ROI's corners mapped onto the tensor's
+    corners, bilinear on the 8-bit pixels, then scaled to ``value_range``."""
+    src = roi.corners()[:3].astype(np.float32)
+    dst = np.array([[0, size], [0, 0], [size, 0]], dtype=np.float32)
+    matrix = cv2.getAffineTransform(src, dst)
+    warped = cv2.warpAffine(rgb, matrix, (size, size), flags=cv2.INTER_LINEAR, borderMode=border)
+    lo, hi = value_range
+    out = warped.astype(np.float32) * np.float32((hi - lo) / 255.0) + np.float32(lo)
+    return out[np.newaxis]
+
+
+def letterboxed(width_px: int, height_px: int) -> RotatedRect:
+    """The whole image padded to a square (``keep_aspect_ratio``, image_to_tensor_utils'
+    PadRoi for a square tensor): the padding is the letterbox."""
+    side = float(max(width_px, height_px))
+    return RotatedRect(width_px / 2.0, height_px / 2.0, side, side)
+
+
+def ssd_anchor_centres() -> FloatArray:
+    """SsdAnchorsCalculator for the short-range detector: ``(896, 2)`` anchor centres in
+    [0, 1] (fixed_anchor_size: every anchor is 1 x 1, so only centres matter). Layers of
+    the same stride share a grid; each layer has one aspect ratio plus the interpolated
+    one, so two anchors a cell at stride 8 and six at stride 16."""
+    centres: list[tuple[float, float]] = []
+    layer = 0
+    while layer < len(_ANCHOR_STRIDES):
+        stride = _ANCHOR_STRIDES[layer]
+        same = sum(1 for s in _ANCHOR_STRIDES[layer:] if s == stride)
+        cells = math.ceil(_DETECTOR_SIZE / stride)
+        for y in range(cells):
+            for x in range(cells):
+                centre = ((x + _ANCHOR_OFFSET) / cells, (y + _ANCHOR_OFFSET) / cells)
+                centres.extend([centre] * (2 * same))
+        layer += same
+    return np.array(centres, dtype=np.float64)
+
+
+@dataclasses.dataclass(frozen=True)
+class FaceDetection:
+    """The best face of an image: its box ``(xmin, ymin, xmax, ymax)`` and six keypoints
+    ``(6, 2)`` (eyes, nose tip, mouth, ear tragions) in image pixels, and its score."""
+
+    box_px: tuple[float, float, float, float]
+    keypoints_px: FloatArray
+    score: float
+
+
+def _iou(box: FloatArray, boxes: FloatArray) -> FloatArray:
+    """Intersection over union of ``box`` (4,) with each of ``boxes`` (n, 4), as xyxy."""
+    lo = np.maximum(box[:2], boxes[:, :2])
+    hi = np.minimum(box[2:], boxes[:, 2:])
+    inter = np.prod(np.clip(hi - lo, 0.0, None), axis=1)
+    area = np.prod(box[2:] - box[:2])
+    areas = np.prod(boxes[:, 2:] - boxes[:, :2], axis=1)
+    union = area + areas - inter
+    return np.where(union > 0, inter / np.where(union > 0, union, 1.0), 0.0)
+
+
+class FaceDetector:
+    """FaceDetectionShortRangeCpu: the best face found in an image (None below
+    ``min_score``), as the face mesh's first (and, with one face, only) detection."""
+
+    def __init__(self, litert: Any, model: Path, min_score: float) -> None:
+        self._it = litert.Interpreter(model_path=str(model), num_threads=1)
+        self._it.allocate_tensors()
+        self._input = self._it.get_input_details()[0]["index"]
+        outputs = {d["shape"][-1]: d["index"] for d in self._it.get_output_details()}
+        self._boxes, self._scores = outputs[4 + 2 * _NUM_KEYPOINTS], outputs[1]
+        self._anchors = ssd_anchor_centres()
+        self.min_score = min_score
+
+    def detect(self, rgb: ImageArray) -> FaceDetection | None:
+        h, w = rgb.shape[:2]
+        roi = letterboxed(w, h)
+        # ImageToTensorCalculator: keep_aspect_ratio, BORDER_ZERO, values in [-1, 1]
+        tensor = image_to_tensor(rgb, roi, _DETECTOR_SIZE, cv2.BORDER_CONSTANT, (-1.0, 1.0))
+        self._it.set_tensor(self._input, tensor)
+        self._it.invoke()
+        raw = self._it.get_tensor(self._boxes)[0].astype(np.float64)
+        logits = self._it.get_tensor(self._scores)[0, :, 0].astype(np.float64)
+        # TensorsToDetectionsCalculator: sigmoid of the clipped logit, kept at min_score
+        scores = 1.0 / (1.0 + np.exp(-np.clip(logits, -_SCORE_CLIP, _SCORE_CLIP)))
+        keep = np.flatnonzero(scores >= self.min_score)
+        if keep.size == 0:
+            return None
+        # ... boxes and keypoints decoded from the anchors (x before y: reverse order)
+        anchors = self._anchors[keep]
+        coords = raw[keep] / _COORD_SCALE
+        centre = coords[:, :2] + anchors
+        half = coords[:, 2:4] / 2.0
+        boxes = np.concatenate([centre - half, centre + half], axis=1)
+        points = coords[:, 4:].reshape(-1, _NUM_KEYPOINTS, 2) + anchors[:, np.newaxis]
+        valid = (half >= 0).all(axis=1)  # negative sizes are dropped (b/171391719)
+        boxes, points, scores = boxes[valid], points[valid], scores[keep][valid]
+        if not len(scores):
+            return None
+        # NonMaxSuppressionCalculator (WEIGHTED): the first detection out is the best
+        # box's, its corners and keypoints the score-weighted mean of every box
+        # overlapping it by more than the IoU threshold; the face mesh keeps only it
+        # (ClipDetectionVectorSizeCalculator, num_faces = 1).
+        best = int(np.argmax(scores))
+        near = _iou(boxes[best], boxes) > _NMS_MIN_IOU
+        weights = scores[near] / scores[near].sum()
+        box = weights @ boxes[near]
+        kps = np.einsum("n,nkd->kd", weights, points[near])
+        # DetectionProjectionCalculator: from the letterboxed tensor back to the image
+        (x0, y0), (x1, y1) = roi.to_image(box.reshape(2, 2))
+        return FaceDetection(
+            box_px=(float(x0), float(y0), float(x1), float(y1)),
+            keypoints_px=roi.to_image(kps),
+            score=float(scores[best]),
+        )
+
+
+def landmarks_roi(face: FaceDetection) -> RotatedRect:
+    """FaceDetectionFrontDetectionToRoi: the detection's box turned so the eyes are
+    level (DetectionsToRectsCalculator, target angle 0), squared on its long side and
+    scaled by 1.5 about its centre (RectTransformationCalculator)."""
+    x0, y0, x1, y1 = face.box_px
+    (lx, ly), (rx, ry) = face.keypoints_px[_LEFT_EYE], face.keypoints_px[_RIGHT_EYE]
+    rotation = -math.atan2(-(ry - ly), rx - lx)
+    rotation -= 2 * math.pi * math.floor((rotation + math.pi) / (2 * math.pi))  # NormalizeRadians
+    side = _ROI_SCALE * max(x1 - x0, y1 - y0)
+    return RotatedRect((x0 + x1) / 2.0, (y0 + y1) / 2.0, side, side, rotation)
+
+
+class FaceLandmarks:
+    """FaceLandmarkCpu: the 468 landmarks of the face in a ROI, in image pixels with z
+    on the scale of x (None when the face-presence score is below ``min_presence``)."""
+
+    def __init__(self, litert: Any, model: Path, min_presence: float = MIN_FACE_PRESENCE) -> None:
+        self._it = litert.Interpreter(model_path=str(model), num_threads=1)
+        self._it.allocate_tensors()
+        self._input = self._it.get_input_details()[0]["index"]
+        outputs = {d["shape"][-1]: d["index"] for d in self._it.get_output_details()}
+        self._points, self._flag = outputs[3 * _NUM_LANDMARKS], outputs[1]
+        self.min_presence = min_presence
+
+    def landmarks(self, rgb: ImageArray, roi: RotatedRect) -> FloatArray | None:
+        # ImageToTensorCalculator: the rotated ROI, border replicated, values in [0, 1]
+        tensor = image_to_tensor(rgb, roi, _LANDMARKS_SIZE, cv2.BORDER_REPLICATE, (0.0, 1.0))
+        self._it.set_tensor(self._input, tensor)
+        self._it.invoke()
+        # TensorsToFloatsCalculator (sigmoid) and ThresholdingCalculator
+        logit = float(self._it.get_tensor(self._flag).reshape(-1)[0])
+        if 1.0 / (1.0 + math.exp(-logit)) < self.min_presence:
+            return None
+        raw = self._it.get_tensor(self._points).reshape(_NUM_LANDMARKS, 3).astype(np.float64)
+        # TensorsToLandmarksCalculator: [0, 1] of the ROI, z scaled as x (normalize_z 1);
+        # LandmarkProjectionCalculator: rotated and scaled into the image, z by its width
+        uvz = raw / _LANDMARKS_SIZE
+        xy = roi.to_image(uvz[:, :2])
+        return np.column_stack([xy, uvz[:, 2] * roi.width_px])
+
+
+class LiteFaceMesh:
+    """The static-mode face mesh on one image: the best face's 468 landmarks as the
+    solution returns them, x and y over the image's width and height, z over its width
+    (``(468, 3)``), or None where no face is found. One thread at a time."""
+
+    def __init__(self, min_face_score: float, feature: str = "the facemesh head-pose estimator"):
+        litert = load_litert(feature)
+        detector = mediapipe_model(DETECTOR_MODEL, feature)
+        landmarks = mediapipe_model(LANDMARKS_MODEL, feature)
+        with quiet_native_logs():  # "INFO: Created TensorFlow Lite XNNPACK delegate for CPU."
+            self.detector = FaceDetector(litert, detector, min_face_score)
+            self.landmarker = FaceLandmarks(litert, landmarks)
+            # the first invoke of each sets itself up: not on a frame's time
+            blank = np.zeros((64, 64, 3), dtype=np.uint8)
+            self.detector.detect(blank)
+            self.landmarker.landmarks(blank, RotatedRect(32.0, 32.0, 64.0, 64.0))
+
+    def process(self, rgb: ImageArray) -> FloatArray | None:
+        face = self.detector.detect(rgb)
+        if face is None:
+            return None
+        points = self.landmarker.landmarks(rgb, landmarks_roi(face))
+        if points is None:
+            return None
+        h, w = rgb.shape[:2]
+        return points / np.array([w, h, w], dtype=np.float64)
+
+
+__all__ = [
+    "MIN_FACE_PRESENCE",
+    "FaceDetection",
+    "FaceDetector",
+    "FaceLandmarks",
+    "LiteFaceMesh",
+    "RotatedRect",
+    "image_to_tensor",
+    "landmarks_roi",
+    "letterboxed",
+    "load_litert",
+    "mediapipe_model",
+    "ssd_anchor_centres",
+]
