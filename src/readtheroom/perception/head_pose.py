@@ -7,7 +7,8 @@ face's left-right axis (eye and mouth corners), its up-down axis (forehead to ch
 their normal, the direction the face points (:func:`head_pose_from_landmarks`).
 
 Estimators are plug-ins of :data:`HEAD_POSE_ESTIMATORS`; ``facemesh`` is MediaPipe's
-468-point face mesh, shipped in the ``mediapipe==0.10.14`` wheel (nothing downloaded).
+468-point face mesh, its models shipped in the ``mediapipe==0.10.14`` wheel (nothing
+downloaded) and run through LiteRT (:mod:`.face_models`) or MediaPipe's graph.
 :class:`WithHeadPose` wraps any pose backend that reads pixels, so the head pose rides
 on :class:`~readtheroom.records.PersonObservation` (``head_pose``) into the keypoints
 table (:data:`HEAD_POSE_COLUMNS`) and the streaming gate. The crop is cut from the
