@@ -2,9 +2,10 @@
 
 ``FaceMesh(static_image_mode=True, max_num_faces=1, refine_landmarks=False)`` runs two
 small models on each image: the short-range face detector (128x128) and the 468-point
-face landmarks (192x192). Invoked directly they cost 2.4 and 2.9 ms of CPU; inside the
-solution graph a face costs about 15 ms, the rest being packets, image copies, threads
-and protobuf (bench/RESULTS.md, issue 17 session 9). Here the graph's steps are written
+face landmarks (192x192). Invoked directly they cost 2.4-2.5 and 2.9-3.0 ms of CPU;
+through the solution graph, in ``run``, a face cost 13.8 ms, here 8.6 ms (packets,
+image copies and the graph's threads saved; bench/RESULTS.md, issue 17 session 9).
+Here the graph's steps are written
 out in numpy and OpenCV around ``ai_edge_litert``'s interpreter, with the same
 constants: each step names the MediaPipe calculator it stands for, and the constants
 come from the graphs the ``mediapipe==0.10.14`` wheel was built from
