@@ -168,10 +168,10 @@ class FaceMeshHeadPose:
     person's mesh finds does not depend on the frames before), and its two models run
     through LiteRT (``runtime="litert"``, :class:`~.face_models.LiteFaceMesh`): the
     graph's steps written out, 8.6 instead of 13.8 ms of CPU a face in ``run`` on
-    two_girls_turns.mp4, the same landmarks to a fraction of a pixel (bench/RESULTS.md, issue 17 session 9). Each
-    thread meshes with one of ``num_threads`` meshes made at the start (an interpreter
-    is used by one thread at a time). ``runtime="graph"`` runs MediaPipe's solution
-    graph instead, one per track id.
+    two_girls_turns.mp4, the same landmarks to a fraction of a pixel (bench/RESULTS.md,
+    issue 17 session 9). Each thread meshes with one of ``num_threads`` meshes made at
+    the start (an interpreter is used by one thread at a time). ``runtime="graph"`` runs
+    MediaPipe's solution graph instead, one per track id.
 
     With ``tracking`` (graph only) a person's mesh places the face from the last
     frame's landmarks and runs its face detector only when the face is lost: 10.2
