@@ -36,12 +36,12 @@ CROPS = {
 }
 # bench/RESULTS.md, issue 17 session 9: over the 5,943 real crops where both find a face
 # (every clip, native and 640x360) the two runtimes' landmarks differ by 0.02-0.03 px
-# (median) and 0.07-0.13 px (95th percentile); their poses by 0.03 deg (median), at most
-# 2.1 deg on a few profile crops, under 0.3 deg on two_girls_turns' 142 faces (every
-# third frame, native). The ROI is the graph's to a few tenths of a pixel (the test
-# below); the rest is, most likely, rounding inside the two builds (OpenCV, TFLite). Fifteen times the median and a
-# max well above the p95 leave room for another CPU's rounding, yet catch any step done
-# otherwise (a wrong ROI scale, rotation or letterbox moves landmarks by pixels).
+# (median) and 0.07-0.13 px (95th percentile); their poses by 0.03 deg (median) and at
+# most 2.1 deg, under 0.3 deg on two_girls_turns' 142 faces (every third frame, native).
+# The ROI is the graph's to a few tenths of a pixel (the test below); the rest is, most
+# likely, rounding inside the two builds (OpenCV, TFLite). Fifteen times the median and
+# a max well above the p95 leave room for another CPU's rounding, yet catch any step
+# done otherwise (a wrong ROI scale, rotation or letterbox moves landmarks by pixels).
 MEDIAN_PX, WORST_PX, POSE_DEG = 0.5, 3.0, 1.5
 
 
