@@ -259,6 +259,8 @@ class FaceLandmarks:
         self.min_presence = min_presence
 
     def landmarks(self, rgb: ImageArray, roi: RotatedRect) -> FloatArray | None:
+        if not roi.width_px > 0:  # the graph refuses an empty ROI (ValidateRoi)
+            return None
         # ImageToTensorCalculator: the rotated ROI, border replicated, values in [0, 1]
         tensor = image_to_tensor(rgb, roi, _LANDMARKS_SIZE, cv2.BORDER_REPLICATE, (0.0, 1.0))
         self._it.set_tensor(self._input, tensor)
