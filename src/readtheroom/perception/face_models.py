@@ -3,16 +3,15 @@
 ``FaceMesh(static_image_mode=True, max_num_faces=1, refine_landmarks=False)`` runs two
 small models on each image: the short-range face detector (128x128) and the 468-point
 face landmarks (192x192). Invoked directly they cost 2.4-2.5 and 2.9-3.0 ms of CPU;
-through the solution graph, in ``run``, a face cost 13.8 ms, here 8.6 ms (packets,
-image copies and the graph's threads saved; bench/RESULTS.md, issue 17 session 9).
-Here the graph's steps are written
+through the solution graph, in ``run`` on two_girls_turns.mp4, a face cost 13.8 ms, and
+8.6 ms here (bench/RESULTS.md, issue 17 session 9). Here the graph's steps are written
 out in numpy and OpenCV around ``ai_edge_litert``'s interpreter, with the same
 constants: each step names the MediaPipe calculator it stands for, and the constants
-come from the graphs the ``mediapipe==0.10.14`` wheel was built from
-(``modules/face_detection/face_detection_short_range.pbtxt`` and ``face_detection.pbtxt``,
-``modules/face_landmark/face_landmark_front_cpu.pbtxt``,
-``face_detection_front_detection_to_roi.pbtxt``, ``face_landmark_cpu.pbtxt``;
-``python/solutions/face_mesh.py`` for the two thresholds the solution sets).
+come from the graphs the ``mediapipe==0.10.14`` wheel was built from (MediaPipe's
+sources: ``modules/face_detection/face_detection_short_range.pbtxt``,
+``face_detection.pbtxt``, ``modules/face_landmark/face_landmark_front_cpu.pbtxt``,
+``face_detection_front_detection_to_roi.pbtxt``, ``face_landmark_cpu.pbtxt``, and the
+calculators' own code for their defaults; ``python/solutions/face_mesh.py`` for the two thresholds the solution sets).
 
 A :class:`LiteFaceMesh` holds one interpreter per model and is used by one thread at a
 time (LiteRT interpreters are not thread-safe).
