@@ -11,7 +11,8 @@ come from the graphs the ``mediapipe==0.10.14`` wheel was built from (MediaPipe'
 sources: ``modules/face_detection/face_detection_short_range.pbtxt``,
 ``face_detection.pbtxt``, ``modules/face_landmark/face_landmark_front_cpu.pbtxt``,
 ``face_detection_front_detection_to_roi.pbtxt``, ``face_landmark_cpu.pbtxt``, and the
-calculators' own code for their defaults; ``python/solutions/face_mesh.py`` for the two thresholds the solution sets).
+calculators' own code for their defaults; ``python/solutions/face_mesh.py`` for the
+two thresholds the solution sets).
 
 A :class:`LiteFaceMesh` holds one interpreter per model and is used by one thread at a
 time (LiteRT interpreters are not thread-safe).
