@@ -40,7 +40,8 @@ from .coco import blazepose_to_coco
 from .distance import DEFAULT_RADIUS_PX, shoulder_distance_m
 from .head_pose import cut_square
 from .native_logs import ignore_mediapipe_protobuf_warning, import_mediapipe, quiet_native_logs
-from .task_bundle import pose_landmarker_bundle
+from .pose_models import LitePoseTracker, PoseModels, read_models
+from .task_bundle import mediapipe_modules_dir, pose_landmarker_bundle
 from .tracking import ByteTracker, iou_matrix
 
 log = logging.getLogger(__name__)
@@ -68,6 +69,9 @@ class _Follower:
     vis: FloatArray | None = None  # 33
 
 
+RUNTIMES = ("litert", "graph")
+
+
 @dataclass(frozen=True)
 class MediaPipeOptions(PluginOptions):
     detect_every: int = option(5, "frames between face-detector runs", min=1)
@@ -82,7 +86,13 @@ class MediaPipeOptions(PluginOptions):
     num_threads: int = option(2, "worker threads", min=1)
     max_lost_frames: int = option(30, "frames a hidden person keeps their track id", min=0)
     depth_radius_px: float = option(DEFAULT_RADIUS_PX, "depth sampling radius", unit="px", min=0.0)
-    cache_dir: str | None = option(None, "where the .task bundle is built")
+    cache_dir: str | None = option(None, "where the .task bundle is built (graph runtime)")
+    runtime: str = option(
+        "litert",
+        "how each follower runs BlazePose: litert (the two models through ai-edge-litert) "
+        "or graph (MediaPipe's PoseLandmarker)",
+        choices=RUNTIMES,
+    )
 
 
 @POSE_BACKENDS.register(
@@ -95,13 +105,16 @@ class MediaPipeBackend:
     ``min_face_score``, ``min_pose_score`` (BlazePose detection / presence / tracking
     thresholds), ``min_keypoint_conf`` (visibility below which a keypoint is dropped),
     ``num_threads``, ``max_lost_frames`` (how long ByteTrack keeps a hidden person's id),
-    ``depth_radius_px``, ``cache_dir`` (where the .task bundle is built).
+    ``depth_radius_px``, ``cache_dir`` (where the .task bundle is built), ``runtime``
+    (``litert``: :mod:`.pose_models` runs the two models without MediaPipe's graph;
+    ``graph``: a Tasks PoseLandmarker per follower).
     """
 
     name = "mediapipe"
     # Bumped whenever the same frames would give other keypoints (caches of real-clip
     # keypoints key on it: evaluation.realdata_keypoints). 2: one follower per head.
-    revision = 2
+    # 3: the followers run BlazePose through LiteRT by default (pose_models).
+    revision = 3
 
     def __init__(self, options: MediaPipeOptions | None = None) -> None:
         o = options or MediaPipeOptions()
@@ -122,7 +135,17 @@ class MediaPipeBackend:
         self.min_pose_score = o.min_pose_score
         self.min_keypoint_conf = o.min_keypoint_conf
         self.depth_radius_px = o.depth_radius_px
-        self._bundle = str(pose_landmarker_bundle(o.cache_dir))
+        if o.runtime not in RUNTIMES:
+            raise PerceptionError(
+                f"mediapipe backend: runtime {o.runtime!r} is not one of {', '.join(RUNTIMES)}"
+            )
+        self.runtime = o.runtime
+        self._lite: PoseModels | None = None
+        self._bundle = ""
+        if o.runtime == "litert":
+            self._lite = PoseModels(*read_models(mediapipe_modules_dir()), o.min_pose_score)
+        else:
+            self._bundle = str(pose_landmarker_bundle(o.cache_dir))
         # model_selection=1 is the full-range (up to ~5 m) model, shipped in the wheel.
         with quiet_native_logs():
             self._faces = face_detection.FaceDetection(
@@ -238,6 +261,8 @@ class MediaPipeBackend:
         return new
 
     def _new_landmarker(self) -> Any:
+        if self._lite is not None:
+            return LitePoseTracker(self._lite)
         v = self._vision
         opts = v.PoseLandmarkerOptions(
             base_options=self._base_options(model_asset_path=self._bundle),
@@ -256,16 +281,13 @@ class MediaPipeBackend:
         crop = cut_square(rgb, round(x0), round(y0), max(round(side), 16))
         n = crop.shape[0]
         f.last_ms = max(t_ms, f.last_ms + 1)  # VIDEO mode wants strictly rising stamps
-        image = self._mp.Image(image_format=self._mp.ImageFormat.SRGB, data=crop)
-        result = f.landmarker.detect_for_video(image, f.last_ms)
-        if not result.pose_landmarks:
+        found = self._landmarks(f, crop, f.last_ms)
+        if found is None:
             f.misses += 1
             f.xy_px = f.vis = None
             return f.misses <= 1  # one miss may be a blink of the tracker; two drop it
-        marks = result.pose_landmarks[0]
-        xy = np.array([[m.x, m.y] for m in marks], dtype=np.float32) * n
-        xy += np.array([round(x0), round(y0)], dtype=np.float32)
-        vis = np.array([m.visibility or 0.0 for m in marks], dtype=np.float32)
+        xy = found[0] * n + np.array([round(x0), round(y0)], dtype=np.float32)
+        vis = found[1]
         if f.xy_px is not None and iou_matrix(_extent(xy), _extent(f.xy_px))[0, 0] < _MIN_IOU_STEP:
             # A skeleton that jumps between frames is the tracker clinging to something
             # else (the person walked out or was covered), not the person.
@@ -275,6 +297,22 @@ class MediaPipeBackend:
         f.xy_px, f.vis, f.misses = xy, vis, 0
         f.window = _follow_window(f.window, xy, vis)
         return True
+
+    def _landmarks(
+        self, f: _Follower, crop: ImageArray, t_ms: int
+    ) -> tuple[FloatArray, FloatArray] | None:
+        """The follower's pose on its crop: x, y normalized to the crop (33 x 2) and
+        visibility (33), or None when BlazePose finds no one."""
+        if self._lite is not None:
+            pose = f.landmarker.detect_for_video(crop, t_ms)
+            return None if pose is None else (pose.xy, pose.visibility)
+        image = self._mp.Image(image_format=self._mp.ImageFormat.SRGB, data=crop)
+        result = f.landmarker.detect_for_video(image, t_ms)
+        if not result.pose_landmarks:
+            return None
+        marks = result.pose_landmarks[0]
+        xy = np.array([[m.x, m.y] for m in marks], dtype=np.float32)
+        return xy, np.array([m.visibility or 0.0 for m in marks], dtype=np.float32)
 
     def _drop_duplicates(self) -> None:
         """Two followers that have locked on the same person: keep the older one."""
