@@ -135,10 +135,6 @@ class MediaPipeBackend:
         self.min_pose_score = o.min_pose_score
         self.min_keypoint_conf = o.min_keypoint_conf
         self.depth_radius_px = o.depth_radius_px
-        if o.runtime not in RUNTIMES:
-            raise PerceptionError(
-                f"mediapipe backend: runtime {o.runtime!r} is not one of {', '.join(RUNTIMES)}"
-            )
         self.runtime = o.runtime
         self._lite: PoseModels | None = None
         self._bundle = ""

@@ -88,9 +88,10 @@ def new_interpreter(model: bytes) -> Any:
     return interpreter
 
 
-def _sigmoid(x: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
+def _sigmoid(x: npt.NDArray[np.floating[Any]]) -> npt.NDArray[np.float64]:
     with np.errstate(over="ignore"):  # exp overflows to inf for very negative x: 1 / inf = 0
-        return 1.0 / (1.0 + np.exp(-x))  # type: ignore[no-any-return]
+        out: npt.NDArray[np.float64] = 1.0 / (1.0 + np.exp(-x.astype(np.float64)))
+    return out
 
 
 def _warp(rgb: ImageArray, roi: Roi, size: int, border: int) -> ImageArray:
@@ -106,9 +107,10 @@ def _warp(rgb: ImageArray, roi: Roi, size: int, border: int) -> ImageArray:
     src = (local @ rot.T + [roi.cx * w, roi.cy * h]).astype(np.float32)
     dst = np.array([[0, size], [0, 0], [size, 0], [size, size]], dtype=np.float32)
     m = cv2.getPerspectiveTransform(src, dst)
-    return cv2.warpPerspective(  # type: ignore[no-any-return]
+    out = cv2.warpPerspective(
         rgb, m, (size, size), flags=cv2.INTER_LINEAR, borderMode=border, borderValue=(0, 0, 0)
     )
+    return np.asarray(out, np.uint8)
 
 
 def _roi_from_points(
@@ -182,7 +184,9 @@ class PoseDetector:
 
 
 def _weighted_nms_first(
-    boxes: npt.NDArray[np.float32], points: npt.NDArray[np.float32], scores: FloatArray
+    boxes: npt.NDArray[np.float32],
+    points: npt.NDArray[np.float32],
+    scores: npt.NDArray[np.float64],
 ) -> npt.NDArray[np.float64]:
     """The keypoints of NonMaxSuppressionCalculator's first (best) WEIGHTED detection:
     the score-weighted mean over the detections overlapping the best one (IoU > 0.5)."""
@@ -259,7 +263,7 @@ def _refine_from_heatmap(
             continue
         r0, r1 = max(0, row - off), min(hm_h, row + off + 1)
         c0, c1 = max(0, col - off), min(hm_w, col + off + 1)
-        conf = _sigmoid(heatmap[r0:r1, c0:c1, i].astype(np.float64))  # type: ignore[arg-type]
+        conf = _sigmoid(heatmap[r0:r1, c0:c1, i])
         total = float(conf.sum())
         if conf.max() >= _HEATMAP_MIN_CONF and total > 0:
             rows, cols = np.mgrid[r0:r1, c0:c1]
