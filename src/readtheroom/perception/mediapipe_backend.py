@@ -139,7 +139,9 @@ class MediaPipeBackend:
         self._lite: PoseModels | None = None
         self._bundle = ""
         if o.runtime == "litert":
-            self._lite = PoseModels(*read_models(mediapipe_modules_dir()), o.min_pose_score)
+            # One pair of interpreters per worker thread: the followers run in parallel.
+            models = read_models(mediapipe_modules_dir())
+            self._lite = PoseModels(*models, o.min_pose_score, copies=o.num_threads)
         else:
             self._bundle = str(pose_landmarker_bundle(o.cache_dir))
         # model_selection=1 is the full-range (up to ~5 m) model, shipped in the wheel.

@@ -14,14 +14,16 @@
   a one-euro filter on the coordinates, scaled by the ROI's size.
 
 The graph's own calls cost 51-53 ms of CPU on a crop; the two models alone 33 + 22 ms
-(bench/RESULTS.md, issue 17 session 9). Each tracker owns its interpreters (LiteRT
-interpreters are not to be shared across threads).
+(bench/RESULTS.md, issue 17 session 9). The trackers hold only their state between
+frames; :class:`PoseModels` lends them the interpreters.
 """
 
 from __future__ import annotations
 
 import math
-import threading
+import queue
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -306,26 +308,30 @@ class _OneEuro:
 
 
 class PoseModels:
-    """The detector and landmark interpreters, one pair per thread that asks for them:
-    LiteRT interpreters must not be shared across threads, and building one (XNNPACK
-    packs the weights) costs ~0.2 CPU-s, so trackers share their thread's pair."""
+    """``copies`` pairs of detector and landmark interpreters, lent to one call at a time:
+    a LiteRT interpreter must not run in two threads at once, and building one (XNNPACK
+    packs the weights) costs ~0.2 CPU-s, so the trackers share them and they are all
+    built here, at start-up (quietly, while nothing else writes to stderr)."""
 
-    def __init__(self, detector_model: bytes, landmark_model: bytes, min_score: float) -> None:
-        litert_interpreter_class()  # a missing extra fails here, not on the first frame
-        self._detector_model = detector_model
-        self._landmark_model = landmark_model
-        self.min_score = min_score
-        self._local = threading.local()
-
-    def here(self) -> tuple[PoseDetector, PoseLandmarkModel]:
-        pair: tuple[PoseDetector, PoseLandmarkModel] | None = getattr(self._local, "pair", None)
-        if pair is None:
+    def __init__(
+        self, detector_model: bytes, landmark_model: bytes, min_score: float, copies: int = 1
+    ) -> None:
+        litert_interpreter_class()  # a missing extra fails here with its message
+        self._free: queue.SimpleQueue[tuple[PoseDetector, PoseLandmarkModel]] = queue.SimpleQueue()
+        for _ in range(copies):
             pair = (
-                PoseDetector(self._detector_model, self.min_score),
-                PoseLandmarkModel(self._landmark_model, self.min_score),
+                PoseDetector(detector_model, min_score),
+                PoseLandmarkModel(landmark_model, min_score),
             )
-            self._local.pair = pair
-        return pair
+            self._free.put(pair)
+
+    @contextmanager
+    def borrow(self) -> Iterator[tuple[PoseDetector, PoseLandmarkModel]]:
+        pair = self._free.get()  # waits while every copy is in use
+        try:
+            yield pair
+        finally:
+            self._free.put(pair)
 
 
 class LitePoseTracker:
@@ -352,9 +358,9 @@ class LitePoseTracker:
         if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
             raise PerceptionError(f"pose tracker: need H x W x 3 uint8, got {rgb.shape}")
         h, w = rgb.shape[:2]
-        detector, landmarks = self._models.here()
-        roi = self._roi if self._roi is not None else detector.detect(rgb)
-        out = landmarks.run(rgb, roi) if roi is not None else None
+        with self._models.borrow() as (detector, landmarks):
+            roi = self._roi if self._roi is not None else detector.detect(rgb)
+            out = landmarks.run(rgb, roi) if roi is not None else None
         if out is None:
             # No rect loops back, so the next frame runs the detector; the smoothing
             # calculators reset on a frame without landmarks.
