@@ -348,7 +348,7 @@ class LitePoseTracker:
         self.reset_smoothing()
 
     def close(self) -> None:
-        """Nothing to free (the interpreters belong to the threads); for the graph's API."""
+        """Nothing to free (the interpreters are PoseModels'); the graph's API has it."""
 
     def reset_smoothing(self) -> None:
         self._filter = _OneEuro()
