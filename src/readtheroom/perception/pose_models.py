@@ -41,6 +41,7 @@ _DETECTOR_SIZE = 224
 _LANDMARKS_SIZE = 256
 _NUM_LANDMARKS = 39  # 33 pose + 2 auxiliary (ROI) + 4 unused
 _POSE_LANDMARKS = 33
+_USED_LANDMARKS = 35  # and the 2 auxiliary ones the next ROI comes from
 _HEATMAP_KERNEL = 7  # RefineLandmarksFromHeatmapCalculator kernel_size
 _HEATMAP_MIN_CONF = 0.5  # its min_confidence_to_refine (proto default)
 _NMS_IOU = 0.5  # PoseDetectorGraphOptions.min_suppression_threshold default
@@ -208,9 +209,9 @@ def _weighted_nms_first(
 
 @dataclass(frozen=True)
 class _LandmarkOutput:
-    xy: npt.NDArray[np.float64]  # 39 x 2, normalized in the image
-    z: npt.NDArray[np.float64]  # 39
-    visibility: FloatArray  # 39
+    xy: npt.NDArray[np.float64]  # 35 x 2, normalized in the image
+    z: npt.NDArray[np.float64]  # 35
+    visibility: FloatArray  # 35
 
 
 class PoseLandmarkModel:
@@ -234,7 +235,8 @@ class PoseLandmarkModel:
         if not float(self._it.get_tensor(self._presence).ravel()[0]) > self.min_presence:
             return None
         raw = self._it.get_tensor(self._landmarks).reshape(_NUM_LANDMARKS, 5)
-        local = raw[:, 0:2].astype(np.float64) / _LANDMARKS_SIZE
+        # The 4 landmarks after the auxiliary ones are unused: decoded, never refined.
+        local = raw[:_USED_LANDMARKS, 0:2].astype(np.float64) / _LANDMARKS_SIZE
         local = _refine_from_heatmap(local, self._it.get_tensor(self._heatmap)[0])
         # LandmarkProjectionCalculator: tensor-normalized -> ROI -> image-normalized.
         cos, sin = math.cos(roi.rotation_rad), math.sin(roi.rotation_rad)
@@ -246,31 +248,40 @@ class PoseLandmarkModel:
             ],
             axis=1,
         )
-        z = raw[:, 2].astype(np.float64) / _LANDMARKS_SIZE * roi.width
-        return _LandmarkOutput(xy=xy, z=z, visibility=_sigmoid(raw[:, 3]).astype(np.float32))
+        z = raw[:_USED_LANDMARKS, 2].astype(np.float64) / _LANDMARKS_SIZE * roi.width
+        vis = _sigmoid(raw[:_USED_LANDMARKS, 3]).astype(np.float32)
+        return _LandmarkOutput(xy=xy, z=z, visibility=vis)
 
 
 def _refine_from_heatmap(
     xy: npt.NDArray[np.float64], heatmap: npt.NDArray[np.float32]
 ) -> npt.NDArray[np.float64]:
     """RefineLandmarksFromHeatmapCalculator: each landmark inside the heatmap moves to the
-    sigmoid-weighted mean cell of the 7 x 7 window around it, if that window's peak is
-    at least 0.5 (cell indices / size, no half-cell offset, as MediaPipe does)."""
+    sigmoid-weighted mean cell of the 7 x 7 window around it (cut at the heatmap's edges),
+    if that window's peak is at least 0.5; cell indices / size, no half-cell offset, as
+    MediaPipe does. Only the landmarks ``xy`` holds are refined."""
     hm_h, hm_w, _ = heatmap.shape
-    out = xy.copy()
     off = (_HEATMAP_KERNEL - 1) // 2
-    for i in range(xy.shape[0]):
-        col, row = int(xy[i, 0] * hm_w), int(xy[i, 1] * hm_h)  # C++ float->int truncation
-        if not (0 <= col < hm_w and 0 <= row < hm_h):
-            continue
-        r0, r1 = max(0, row - off), min(hm_h, row + off + 1)
-        c0, c1 = max(0, col - off), min(hm_w, col + off + 1)
-        conf = _sigmoid(heatmap[r0:r1, c0:c1, i])
-        total = float(conf.sum())
-        if conf.max() >= _HEATMAP_MIN_CONF and total > 0:
-            rows, cols = np.mgrid[r0:r1, c0:c1]
-            out[i, 0] = float((cols * conf).sum()) / hm_w / total
-            out[i, 1] = float((rows * conf).sum()) / hm_h / total
+    n = xy.shape[0]
+    # C++ float -> int conversion truncates toward zero.
+    col = np.trunc(xy[:, 0] * hm_w).astype(np.int64)
+    row = np.trunc(xy[:, 1] * hm_h).astype(np.int64)
+    inside = (col >= 0) & (col < hm_w) & (row >= 0) & (row < hm_h)
+    # Windows of every landmark at once: cells off the heatmap get weight 0 (sigmoid of
+    # -inf), which is the calculator's cut window.
+    padded = np.pad(heatmap[:, :, :n], ((off, off), (off, off), (0, 0)), constant_values=-np.inf)
+    steps = np.arange(-off, off + 1)
+    rows = np.clip(row, 0, hm_h - 1)[:, None] + steps  # n x 7, heatmap rows
+    cols = np.clip(col, 0, hm_w - 1)[:, None] + steps
+    conf = _sigmoid(
+        padded[rows[:, :, None] + off, cols[:, None, :] + off, np.arange(n)[:, None, None]]
+    )
+    total = conf.sum(axis=(1, 2))
+    refine = inside & (conf.max(axis=(1, 2)) >= _HEATMAP_MIN_CONF) & (total > 0)
+    safe = np.where(total > 0, total, 1.0)
+    out = xy.copy()
+    out[refine, 0] = ((conf.sum(axis=1) * cols).sum(axis=1) / hm_w / safe)[refine]
+    out[refine, 1] = ((conf.sum(axis=2) * rows).sum(axis=1) / hm_h / safe)[refine]
     return out
 
 
