@@ -302,9 +302,13 @@ class _OneEuro:
     def apply(
         self, t_ns: int, value_scale: float, value: npt.NDArray[np.float64]
     ) -> npt.NDArray[np.float64]:
-        if self.last_ns >= t_ns:
+        if self.last_ns >= t_ns and self.x is not None:
             return value  # MediaPipe returns the value as is for a stamp not rising
-        if self.last_ns != 0 and t_ns != 0:
+        # The graph's filter starts on the first frame even at stamp 0, and keeps its 30 Hz
+        # for the next one after a 0 stamp: its output on a still crop, then a 30 px step,
+        # matches this to 0.1-1 px at 30 and at 3 Hz, and not one_euro_filter.cc as read
+        # (which skips a first stamp of 0).
+        if self.last_ns > 0 and t_ns != 0:
             self.hz = 1e9 / (t_ns - self.last_ns)
         self.last_ns = t_ns
         dvalue = (
