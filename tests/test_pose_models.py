@@ -116,9 +116,9 @@ def test_backend_runtimes_agree_on_a_clip(realdata: Path) -> None:
 
 def test_runtime_choices() -> None:
     spec = {s.name: s for s in option_specs(MediaPipeOptions)}["runtime"]
-    assert spec.choices == ("litert", "graph")
-    assert spec.default == "litert"
-    with pytest.raises(OptionError, match="runtime='tflite': choose one of litert, graph"):
+    assert spec.choices == ("graph", "litert")
+    assert spec.default == "graph"  # bench/RESULTS.md, issue 17 session 9: why not litert yet
+    with pytest.raises(OptionError, match="runtime='tflite': choose one of graph, litert"):
         MediaPipeOptions(runtime="tflite")
 
 

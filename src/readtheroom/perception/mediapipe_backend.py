@@ -69,7 +69,7 @@ class _Follower:
     vis: FloatArray | None = None  # 33
 
 
-RUNTIMES = ("litert", "graph")
+RUNTIMES = ("graph", "litert")
 
 
 @dataclass(frozen=True)
@@ -88,9 +88,9 @@ class MediaPipeOptions(PluginOptions):
     depth_radius_px: float = option(DEFAULT_RADIUS_PX, "depth sampling radius", unit="px", min=0.0)
     cache_dir: str | None = option(None, "where the .task bundle is built (graph runtime)")
     runtime: str = option(
-        "litert",
-        "how each follower runs BlazePose: litert (the two models through ai-edge-litert) "
-        "or graph (MediaPipe's PoseLandmarker)",
+        "graph",
+        "how each follower runs BlazePose: graph (MediaPipe's PoseLandmarker) or litert "
+        "(the two models through ai-edge-litert, without the graph)",
         choices=RUNTIMES,
     )
 
@@ -106,15 +106,15 @@ class MediaPipeBackend:
     thresholds), ``min_keypoint_conf`` (visibility below which a keypoint is dropped),
     ``num_threads``, ``max_lost_frames`` (how long ByteTrack keeps a hidden person's id),
     ``depth_radius_px``, ``cache_dir`` (where the .task bundle is built), ``runtime``
-    (``litert``: :mod:`.pose_models` runs the two models without MediaPipe's graph;
-    ``graph``: a Tasks PoseLandmarker per follower).
+    (``graph``: a Tasks PoseLandmarker per follower; ``litert``: :mod:`.pose_models` runs
+    the two models without MediaPipe's graph).
     """
 
     name = "mediapipe"
     # Bumped whenever the same frames would give other keypoints (caches of real-clip
     # keypoints key on it: evaluation.realdata_keypoints). 2: one follower per head.
-    # 3: the followers run BlazePose through LiteRT by default (pose_models).
-    revision = 3
+    # (runtime=litert gives other keypoints; kept keypoints key on the options too.)
+    revision = 2
 
     def __init__(self, options: MediaPipeOptions | None = None) -> None:
         o = options or MediaPipeOptions()
