@@ -8,7 +8,7 @@ median 0.4-0.5 px on a 640 px crop; MediaPipeBackend at 640x360 and 3 Hz, over w
 clips, by a median 0.3-5 px on the head keypoints, no more than the graph's own jitter
 between two identical frames (2-8 px). The tolerances sit above those figures and below
 what a missing step gives: without the heatmap refinement the first frame below is off by
-a median 3.5 px, with the best detection instead of NMS's weighted one by 4.4 px.
+a median 3.5 px; the best detection instead of NMS's weighted one gave 4.4 px on another.
 """
 
 from __future__ import annotations
