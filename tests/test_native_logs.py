@@ -62,17 +62,42 @@ _IMPORT_MEDIAPIPE = """
 import sys
 from readtheroom.perception.native_logs import import_mediapipe
 import_mediapipe("a test")
-print("matplotlib.pyplot" in sys.modules)
+print("matplotlib.pyplot" in sys.modules, "matplotlib" in sys.modules)
 from mediapipe.python.solutions import drawing_utils
 import matplotlib.pyplot as plt
 print(type(plt).__name__, drawing_utils.plt.figure is plt.figure)
+import matplotlib
+print(type(matplotlib).__name__, matplotlib.pyplot is plt)
 """
 
 
-def test_mediapipe_is_imported_without_pyplot_which_still_works_after() -> None:
+def test_mediapipe_is_imported_without_matplotlib_which_still_works_after() -> None:
     pytest.importorskip("mediapipe")
     # a fresh interpreter: this one may have imported either already
     out = subprocess.run(
         [sys.executable, "-c", _IMPORT_MEDIAPIPE], capture_output=True, text=True, check=True
     )
-    assert out.stdout.split() == ["False", "module", "True"]
+    assert out.stdout.split() == ["False", "False", "module", "True", "module", "True"]
+
+
+_IMPORT_MEDIAPIPE_AFTER_MATPLOTLIB = """
+import sys
+import matplotlib
+from readtheroom.perception.native_logs import import_mediapipe
+import_mediapipe("a test")
+print("matplotlib.pyplot" in sys.modules, sys.modules["matplotlib"] is matplotlib)
+from mediapipe.python.solutions import drawing_utils
+import matplotlib.pyplot as plt
+print(drawing_utils.plt.figure is plt.figure)
+"""
+
+
+def test_with_matplotlib_imported_already_only_pyplot_waits() -> None:
+    pytest.importorskip("mediapipe")
+    out = subprocess.run(
+        [sys.executable, "-c", _IMPORT_MEDIAPIPE_AFTER_MATPLOTLIB],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert out.stdout.split() == ["False", "True", "True"]

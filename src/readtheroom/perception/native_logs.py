@@ -10,8 +10,9 @@ failure on every CPU-only machine. The only switch left is the file descriptor i
 Set ``READTHEROOM_NATIVE_LOGS=1`` to see them (``readtheroom -vv`` does).
 
 :func:`import_mediapipe` also keeps ``import mediapipe`` from importing
-``matplotlib.pyplot`` (its drawing helpers do, at import; nothing here draws with them):
-0.5-1.9 s of every run's start-up (bench/RESULTS.md, issue 17 session 8).
+``matplotlib.pyplot`` (its drawing helpers do, at import; nothing here draws with them),
+nor matplotlib itself: 0.5-1.9 s of every run's start-up (bench/RESULTS.md, issue 17
+sessions 8 and 9).
 """
 
 from __future__ import annotations
@@ -87,28 +88,39 @@ def import_mediapipe(feature: str, module: str = "mediapipe") -> ModuleType:
     return imported
 
 
-class _DeferredPyplot(ModuleType):
-    """Stands for ``matplotlib.pyplot`` in the module that imported it while mediapipe
-    was being imported: the real one is imported at the first use of any of its names."""
+class _Deferred(ModuleType):
+    """Stands for a module (``matplotlib``, ``matplotlib.pyplot``) in the module that
+    imported it while mediapipe was being imported: the real one is imported at the first
+    use of any of its names."""
 
     def __getattr__(self, name: str) -> object:
-        return getattr(importlib.import_module("matplotlib.pyplot"), name)
+        return getattr(importlib.import_module(self.__name__), name)
 
 
 @contextmanager
 def _pyplot_deferred() -> Iterator[None]:
     """While mediapipe's package is first imported, ``import matplotlib.pyplot`` binds a
-    :class:`_DeferredPyplot`; afterwards the name is the real module's again, for
-    anyone (the evaluation figures) who imports it."""
-    name = "matplotlib.pyplot"
-    if name in sys.modules or "mediapipe" in sys.modules:
+    :class:`_Deferred` (its package too, unless matplotlib is imported already: the
+    package alone is 0.3 s of start-up); afterwards the names are the real modules'
+    again, for anyone (the evaluation figures) who imports them."""
+    if "matplotlib.pyplot" in sys.modules or "mediapipe" in sys.modules:
         yield
         return
-    stand_in = _DeferredPyplot(name)
-    stand_in.__spec__ = None  # the import system returns a module without a spec as is
-    sys.modules[name] = stand_in
+    names = (
+        ["matplotlib.pyplot"]
+        if "matplotlib" in sys.modules
+        else ["matplotlib", "matplotlib.pyplot"]
+    )
+    stand_ins = {name: _Deferred(name) for name in names}
+    for stand_in in stand_ins.values():
+        stand_in.__spec__ = None  # the import system returns a module without a spec as is
+    if "matplotlib" in stand_ins:
+        # `import matplotlib.pyplot as plt` reads the attribute off the package
+        vars(stand_ins["matplotlib"])["pyplot"] = stand_ins["matplotlib.pyplot"]
+    sys.modules.update(stand_ins)
     try:
         yield
     finally:
-        if sys.modules.get(name) is stand_in:
-            del sys.modules[name]
+        for name, stand_in in stand_ins.items():
+            if sys.modules.get(name) is stand_in:
+                del sys.modules[name]
