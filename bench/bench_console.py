@@ -60,6 +60,9 @@ hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM:')][0].split(
 print('__BENCH__' + json.dumps({{'code': code, 'wall_s': wall,
     'cpu_s': use.ru_utime + use.ru_stime, 'peak_rss_mb': int(hwm) / 1024,
     'loop_cpu_s': span[-1] - span[0] if span else 0.0}}))
+sys.stdout.flush()
+import gc
+gc.freeze()  # and exit as the readtheroom program does (cli.main.console)
 """
 
 

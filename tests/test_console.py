@@ -28,6 +28,26 @@ def _parse(argv: list[str]):
     return parser.parse_args(rest)
 
 
+# -- the program ------------------------------------------------------------------------
+
+
+def test_the_program_exits_with_mains_code_leaving_its_objects_to_the_os(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import gc
+
+    import readtheroom.cli.main as program
+
+    monkeypatch.setattr(program, "main", lambda: 3)
+    try:
+        with pytest.raises(SystemExit) as exited:
+            program.console()
+        assert exited.value.code == 3
+        assert gc.get_freeze_count() > 0  # the exit's collections skip them
+    finally:
+        gc.unfreeze()
+
+
 # -- --config FILE --------------------------------------------------------------------
 
 
@@ -159,6 +179,36 @@ def test_a_rerun_with_another_detector_replays_the_kept_keypoints(
     other = EngineConfig(model_path=Path("geometric"), pose_width_px=320, **pose)  # type: ignore[arg-type]
     assert not run_recording(bag, other, out).pose_reused
     assert built == ["precomputed", "precomputed"]
+
+
+def test_a_run_closes_the_pose_backend_it_made_after_its_last_frame(
+    sim_bags: Path, sim_model: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Its graphs stop with the run, not at the interpreter's exit; the kept keypoints'
+    replay too."""
+    from readtheroom.perception.precomputed import PrecomputedBackend
+
+    bag, keypoints = _episode(sim_bags)
+    calls: list[str] = []
+    process, close = PrecomputedBackend.process, PrecomputedBackend.close
+
+    def processing(self: PrecomputedBackend, frame: Frame) -> FramePeople:
+        calls.append("process")
+        return process(self, frame)
+
+    def closing(self: PrecomputedBackend) -> None:
+        calls.append("close")
+        close(self)
+
+    monkeypatch.setattr(PrecomputedBackend, "process", processing)
+    monkeypatch.setattr(PrecomputedBackend, "close", closing)
+    pose = {"pose": "precomputed", "pose_options": {"path": str(keypoints)}}
+    out = tmp_path / "run"
+    run_recording(bag, EngineConfig(model_path=sim_model, **pose), out)  # type: ignore[arg-type]
+    assert "process" in calls and calls[-1] == "close" and calls.count("close") == 1
+    calls.clear()
+    again = run_recording(bag, EngineConfig(model_path=Path("geometric"), **pose), out)  # type: ignore[arg-type]
+    assert again.pose_reused and calls[-1] == "close" and calls.count("close") == 1
 
 
 def test_the_start_up_line_says_the_kept_keypoints_are_reused(

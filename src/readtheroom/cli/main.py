@@ -11,6 +11,7 @@ Any :class:`~readtheroom.errors.ReadTheRoomError` becomes one line on stderr and
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib
 import logging
 import os
@@ -106,5 +107,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     return code
 
 
+def console() -> None:
+    """The ``readtheroom`` program: :func:`main`, then exit leaving the objects it made to
+    the OS. The interpreter's exit would collect them first, every object at each of its
+    passes: 0.3-0.6 s with pandas and MediaPipe loaded (bench/RESULTS.md, issue 17 session
+    9). Everything a command writes is written and closed when ``main`` returns; objects
+    still freed by their last reference (the modules' own) are as before."""
+    code = main()
+    gc.freeze()  # collections skip these from now on, the exit's too
+    sys.exit(code)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    console()

@@ -176,6 +176,9 @@ def _run_recording(
             engine = engine_factory(cfg, fps)
         else:
             engine = Engine(cfg, fps, pose=None if kept is None else _replay(kept))
+            # the run made the pose backend: its graphs stop here, once nothing perceives
+            # (the closes below run first), not at the interpreter's exit
+            stack.callback(engine.pose.close)
         engine.wait_for_answers = not realtime  # offline: decisions independent of speed
         # decoded on a reader thread, ahead of the loop; closed before the recording is
         decoded = stack.enter_context(contextlib.closing(prefetched(rec.frames(every=every))))
