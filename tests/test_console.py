@@ -268,6 +268,31 @@ def test_a_resumed_run_does_not_open_the_recording_for_its_start_up_line(
     assert main(argv) == 0 and len(lines) == 1  # resumed: nothing opened for the line
 
 
+def test_a_run_opens_its_recording_once_its_start_up_line_included(
+    sim_bags: Path,
+    sim_model: Path,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    import readtheroom.recordings as recordings
+
+    bag, keypoints = _episode(sim_bags)
+    opened: list[Path] = []
+    real = recordings.open_recording
+
+    def counting(path: Path, *args, **kw):  # type: ignore[no-untyped-def]
+        opened.append(Path(path))
+        return real(path, *args, **kw)
+
+    monkeypatch.setattr(recordings, "open_recording", counting)
+    argv = ["run", str(bag), "--detector", str(sim_model), "--keypoints", str(keypoints)]
+    assert main([*argv, "--out", str(tmp_path / "run"), "--no-progress"]) == 0
+    assert opened == [bag]
+    line = next(x for x in capsys.readouterr().err.splitlines() if "; detector " in x)
+    assert f"readtheroom run: {bag.name}: streams rgb " in line
+
+
 # -- exit codes -----------------------------------------------------------------------
 
 

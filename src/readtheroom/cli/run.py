@@ -251,7 +251,7 @@ def write_report(run_dir: Path) -> Path:
 
 
 def run(args: Any) -> int:
-    from readtheroom.engine.run import keypoints_to_replay, resume_or_run, run_many
+    from readtheroom.engine.run import RunStart, resume_or_run, run_many
     from readtheroom.engine.sources import plan_items
     from readtheroom.stage2.reasoner import check_backend
 
@@ -275,17 +275,16 @@ def run(args: Any) -> int:
 
         name, path, cfg = items[0]
 
-        def announce() -> None:  # only once the run really starts: it opens the recording
-            detector, kp = Path(cfg.model_path).name, cfg.keypoints_path
-            reused = keypoints_to_replay(path, cfg, args.out)
+        def announce(start: RunStart) -> None:  # only once the run really starts
             line = startup_line(
                 "run",
                 path,
                 pose=cfg.pose,
-                detector=detector,
-                keypoints=kp,
-                reused=reused,
+                detector=Path(cfg.model_path).name,
+                keypoints=cfg.keypoints_path,
+                reused=start.replayed_keypoints,
                 body_fps=cfg.body_rate_fps,
+                info=start.recording,
             )
             print(line, file=sys.stderr)
 

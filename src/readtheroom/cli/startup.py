@@ -7,6 +7,10 @@ proxemic half of the gate is off, rather than ending with a silent "0 proxemic".
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from readtheroom.recordings import RecordingInfo
 
 
 def startup_line(
@@ -19,6 +23,7 @@ def startup_line(
     has_distance: bool | None = None,
     reused: Path | None = None,
     body_fps: float = 0.0,
+    info: RecordingInfo | None = None,
 ) -> str:
     """``readtheroom COMMAND: NAME: streams ...; pose ...; detector ...[; ... off: why]``.
 
@@ -26,6 +31,7 @@ def startup_line(
     keypoints carry any distance (None: not known yet, nothing is claimed). With
     ``reused`` (what an earlier run kept), pose does not run either: its keypoints are
     replayed. ``body_fps``: the whole body's rate when pose runs, if not every frame.
+    ``info``: the recording as the command opened it (None: opened here to read it).
     """
     from readtheroom.errors import RecordingError
     from readtheroom.recordings import open_recording
@@ -33,8 +39,9 @@ def startup_line(
     parts: list[str] = []
     off: list[str] = []
     try:
-        with open_recording(recording) as rec:
-            info = rec.info()
+        if info is None:
+            with open_recording(recording) as rec:
+                info = rec.info()
         streams = ", ".join(f"{k} {v}" for k, v in info.streams.items() if v)
         parts.append(f"streams {streams} ({info.width_px}x{info.height_px} px, {info.fps:g} fps)")
         no_depth = info.streams.get("depth") is None

@@ -47,6 +47,7 @@ from readtheroom.records import Decision, Frame, FramePeople, ReasoningStatus
 
 if TYPE_CHECKING:
     from readtheroom.executors import Executor, TaskResources
+    from readtheroom.recordings import RecordingInfo
 
 log = logging.getLogger(__name__)
 
@@ -103,6 +104,16 @@ def run_recording(
         )
 
 
+@dataclass(frozen=True)
+class RunStart:
+    """What a run is about to do, for its start-up line: the recording as opened, and the
+    keypoints an earlier run kept in the folder that it replays instead of running pose
+    (None: pose runs, or the config names its own keypoints file)."""
+
+    recording: RecordingInfo
+    replayed_keypoints: Path | None
+
+
 def resume_or_run(
     recording: str | Path,
     config: EngineConfig,
@@ -111,32 +122,23 @@ def resume_or_run(
     force: bool = False,
     realtime: bool = False,
     progress: bool = False,
-    on_start: Callable[[], None] | None = None,
+    on_start: Callable[[RunStart], None] | None = None,
 ) -> tuple[RunResult, bool]:
     """The recording's result and whether it was resumed: a finished ``out_dir`` made
     by this config is read back; one made otherwise is refused (``force``: run afresh).
     ``on_start`` is called once the run will really start (after the lock and the
-    resume check, so a refusal stays the only line the user sees)."""
+    resume check, so a refusal stays the only line the user sees), with the recording
+    the run opened (opened once: the start-up line reads it there)."""
     out = Path(out_dir)
     with locked(out):
         clean_leftovers(out)
-        if is_done(out, fingerprint(config, Path(recording)), force=force):
+        made_by = fingerprint(config, Path(recording))
+        if is_done(out, made_by, force=force):
             return _load_result(out), True
-        if on_start is not None:
-            on_start()
-        return _run_recording(recording, config, out, realtime, progress, None, True), False
-
-
-def keypoints_to_replay(
-    recording: str | Path, config: EngineConfig, out_dir: str | Path
-) -> Path | None:
-    """The keypoints an earlier run kept in ``out_dir`` that a run of ``recording`` with
-    ``config`` replays instead of running pose (None: pose runs, or the config names its
-    own keypoints file)."""
-    if config.keypoints_path is not None:
-        return None
-    made_by = pose_made_by(fingerprint(config, Path(recording)))
-    return reusable_keypoints(Path(out_dir), made_by)
+        result = _run_recording(
+            recording, config, out, realtime, progress, None, True, on_start, made_by
+        )
+        return result, False
 
 
 def _run_recording(
@@ -147,10 +149,13 @@ def _run_recording(
     progress: bool,
     engine_factory: Callable[[EngineConfig, float], Engine] | None,
     perceive_ahead: bool,
+    on_start: Callable[[RunStart], None] | None = None,
+    made_by: dict[str, Any] | None = None,
 ) -> RunResult:
     from readtheroom.recordings import open_recording, recording_name
 
-    made_by = fingerprint(config, Path(recording))
+    if made_by is None:
+        made_by = fingerprint(config, Path(recording))
     out.mkdir(parents=True, exist_ok=True)
     name = config.recording or recording_name(recording)
     cfg = dataclasses.replace(
@@ -163,11 +168,12 @@ def _run_recording(
     # pose is kept in the folder and replayed when recording and pose settings match
     pose_by = pose_made_by(made_by)
     own_pose = engine_factory is None and config.keypoints_path is None
-    # keypoints_to_replay's test, on the fingerprint made above (made once per run)
     kept = reusable_keypoints(out, pose_by) if own_pose else None
     seen: list[FramePeople] | None = [] if own_pose and kept is None else None
     with contextlib.ExitStack() as stack:
         rec = stack.enter_context(open_recording(recording))
+        if on_start is not None:
+            on_start(RunStart(rec.info(), kept))
         # The run reads the recording at pose's rate (the detector's grid by default: every
         # other frame of a 30 fps video); the engine, its ring and clips run at that rate.
         every = frames_per_pose(rec.fps, config.pose_rate_fps)
