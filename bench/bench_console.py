@@ -39,17 +39,20 @@ import readtheroom.engine.run as run
 # asked for (pose may run ahead of the loop: its first frames count) to the end of the
 # last frame: what must stay under 2 s per video second for real time on 2 cores
 cpu = lambda: sum(os.times()[:2])
-span = []
+span = []  # CPU at the first frame asked, then at the end of the last frame
+at = []  # the same moments' wall time since t0
 process_frame = engine.Engine.process_frame
 def timed(self, *a, **k):
     out = process_frame(self, *a, **k)
     span[1:] = [cpu()]
+    at[1:] = [time.perf_counter() - t0]
     return out
 engine.Engine.process_frame = timed
 prefetched = run.prefetched
 def started(items, *a, **k):
     def first_asked():
         span[:1] = [cpu()]
+        at[:1] = [time.perf_counter() - t0]
         yield from items
     return prefetched(first_asked(), *a, **k)
 run.prefetched = started
@@ -59,7 +62,10 @@ use = resource.getrusage(resource.RUSAGE_SELF)
 hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM:')][0].split()[1]
 print('__BENCH__' + json.dumps({{'code': code, 'wall_s': wall,
     'cpu_s': use.ru_utime + use.ru_stime, 'peak_rss_mb': int(hwm) / 1024,
-    'loop_cpu_s': span[-1] - span[0] if span else 0.0}}))
+    'loop_cpu_s': span[-1] - span[0] if span else 0.0,
+    'startup_cpu_s': span[0] if span else 0.0, 'startup_s': at[0] if at else 0.0,
+    'teardown_cpu_s': use.ru_utime + use.ru_stime - span[-1] if span else 0.0,
+    'teardown_s': wall - at[-1] if at else 0.0}}))
 sys.stdout.flush()
 import gc
 gc.freeze()  # and exit as the readtheroom program does (cli.main.console)
@@ -121,7 +127,10 @@ def bench_run(clip: Path, repeats: int, tmp: Path, extra: list[str]) -> None:
             f"  run {i}: exit {r['code']}, {r['wall_s']:.1f} s wall ({r['process_wall_s']:.1f} s "
             f"process), {r['cpu_s']:.1f} s CPU ({r['loop_cpu_s']:.1f} s in the frame loop), "
             f"frame loop {r['speed_x']:.2f}x real time, peak RSS {r['peak_rss_mb']:.0f} MB, "
-            f"load {r['load']}",
+            f"load {r['load']}; to the first frame {r['startup_cpu_s']:.2f} CPU-s / "
+            f"{r['startup_s']:.2f} s, after the last {r['teardown_cpu_s']:.2f} CPU-s / "
+            f"{r['teardown_s']:.2f} s, interpreter start and exit "
+            f"{r['process_wall_s'] - r['wall_s']:.2f} s",
             flush=True,
         )
     duration = rows[0]["duration_s"]
@@ -133,6 +142,16 @@ def bench_run(clip: Path, repeats: int, tmp: Path, extra: list[str]) -> None:
         f"{med['speed_x']:.2f}x; {med['cpu_s']:.1f} s CPU, {med['loop_cpu_s']:.1f} s of it in "
         f"the frame loop = {med['loop_cpu_s'] / duration:.2f} CPU-s per video second (real "
         f"time on 2 idle cores needs < 2); peak RSS {max(r['peak_rss_mb'] for r in rows):.0f} MB",
+        flush=True,
+    )
+    out = {k: statistics.median(r[k] for r in rows) for k in ("startup_cpu_s", "startup_s")}
+    out |= {k: statistics.median(r[k] for r in rows) for k in ("teardown_cpu_s", "teardown_s")}
+    ends = statistics.median(r["process_wall_s"] - r["wall_s"] for r in rows)
+    print(
+        f"  medians: process start to the first frame {out['startup_cpu_s']:.2f} CPU-s / "
+        f"{out['startup_s']:.2f} s; last frame to main's return (outputs, report) "
+        f"{out['teardown_cpu_s']:.2f} CPU-s / {out['teardown_s']:.2f} s; interpreter start "
+        f"and exit {ends:.2f} s",
         flush=True,
     )
 
