@@ -138,8 +138,17 @@ def test_ids_survive_a_short_occlusion(realdata: Path, girls: pd.DataFrame) -> N
     """Paint the right girl out for 10 frames (1/3 s): she must come back with her id."""
     first = girls[girls["frame"] == 45]
     right = first.loc[first["nose_x"].idxmax()]
-    box = tuple(int(v) for v in right[["bbox_x1", "bbox_y1", "bbox_x2", "bbox_y2"]])
     hidden = range(50, 60)
+    # The cover is her box over the hidden frames, not at frame 45: she leans right
+    # meanwhile, and the few pixels of her left outside a frame-45 box kept BlazePose on
+    # her for one frame more (bench/RESULTS.md, issue 17 session 9 (lead)).
+    her = girls[(girls["track_id"] == right["track_id"]) & girls["frame"].isin(hidden)]
+    box = (
+        int(her["bbox_x1"].min()),
+        int(her["bbox_y1"].min()),
+        int(her["bbox_x2"].max()) + 1,
+        int(her["bbox_y2"].max()) + 1,
+    )
     src = Downscaled(realdata / "two_girls_turns.mp4", cover=(hidden, box))
     df = extract_keypoints(src, "mediapipe", end_s=3.0)
     rid = int(df[df["frame"] == 45].sort_values("nose_x")["track_id"].iloc[-1])

@@ -88,7 +88,7 @@ class MediaPipeOptions(PluginOptions):
     depth_radius_px: float = option(DEFAULT_RADIUS_PX, "depth sampling radius", unit="px", min=0.0)
     cache_dir: str | None = option(None, "where the .task bundle is built (graph runtime)")
     runtime: str = option(
-        "graph",
+        "litert",
         "how each follower runs BlazePose: graph (MediaPipe's PoseLandmarker) or litert "
         "(the two models through ai-edge-litert, without the graph)",
         choices=RUNTIMES,
@@ -113,8 +113,8 @@ class MediaPipeBackend:
     name = "mediapipe"
     # Bumped whenever the same frames would give other keypoints (caches of real-clip
     # keypoints key on it: evaluation.realdata_keypoints). 2: one follower per head.
-    # (runtime=litert gives other keypoints; kept keypoints key on the options too.)
-    revision = 2
+    # 3: the followers through LiteRT by default (runtime=graph gives revision 2's).
+    revision = 3
 
     def __init__(self, options: MediaPipeOptions | None = None) -> None:
         o = options or MediaPipeOptions()

@@ -90,7 +90,7 @@
         num_threads: 2  # mediapipe: worker threads
         max_lost_frames: 30  # mediapipe: frames a hidden person keeps their track id
         depth_radius_px: 8.0  # mediapipe: depth sampling radius (px)
-        runtime: "graph"  # mediapipe: how each follower runs BlazePose: graph (MediaPipe's PoseLandmarker) or litert (the two models through ai-edge-litert, without the graph)
+        runtime: "litert"  # mediapipe: how each follower runs BlazePose: graph (MediaPipe's PoseLandmarker) or litert (the two models through ai-edge-litert, without the graph)
       precomputed:
         depth_radius_px: 8.0  # precomputed: depth sampling radius (px)
       rtmlib:
