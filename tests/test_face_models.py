@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from readtheroom.errors import ConfigError, MissingExtraError
-from readtheroom.perception.face_models import LiteFaceMesh, RotatedRect, ssd_anchor_centres
+from readtheroom.perception.face_models import LiteFaceMesh, RotatedRect
 from readtheroom.perception.head_pose import (
     HEAD_POSE_ESTIMATORS,
     RUNTIMES,
@@ -23,6 +23,7 @@ from readtheroom.perception.head_pose import (
     cut_square,
     head_pose_from_landmarks,
 )
+from readtheroom.perception.litert import ssd_anchor_centres
 from readtheroom.recordings import open_recording
 
 pytest.importorskip("mediapipe")
@@ -137,7 +138,7 @@ def test_no_face_on_a_blank_or_flat_crop(lite: LiteFaceMesh) -> None:
 
 
 def test_the_short_range_detector_has_896_anchors_on_two_grids() -> None:
-    anchors = ssd_anchor_centres()
+    anchors = ssd_anchor_centres((8, 16, 16, 16), 128)
     assert anchors.shape == (896, 2)
     # stride 8: 16x16 cells, two anchors each; then stride 16: 8x8 cells, six each
     assert np.allclose(anchors[:2], [0.5 / 16, 0.5 / 16])

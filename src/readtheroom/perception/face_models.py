@@ -21,11 +21,9 @@ time (LiteRT interpreters are not thread-safe).
 from __future__ import annotations
 
 import dataclasses
-import importlib
 import importlib.util
 import math
 from pathlib import Path
-from typing import Any
 
 import cv2
 import numpy as np
@@ -34,7 +32,7 @@ import numpy.typing as npt
 from readtheroom.errors import MissingExtraError
 from readtheroom.records import ImageArray
 
-from .native_logs import quiet_native_logs
+from .litert import new_interpreter, sigmoid, ssd_anchor_centres
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -44,7 +42,6 @@ LANDMARKS_MODEL = "face_landmark/face_landmark.tflite"
 # FaceDetectionShortRange's FaceDetectionOptions and FaceDetection's SsdAnchorsCalculator.
 _DETECTOR_SIZE = 128
 _ANCHOR_STRIDES = (8, 16, 16, 16)
-_ANCHOR_OFFSET = 0.5
 # TensorsToDetectionsCalculator: 16 coordinates a box (x, y, w, h, then 6 keypoints),
 # all in input pixels (x_scale = y_scale = w_scale = h_scale = 128).
 _NUM_KEYPOINTS = 6
@@ -63,14 +60,6 @@ _ROI_SCALE = 1.5
 _LANDMARKS_SIZE = 192
 _NUM_LANDMARKS = 468
 MIN_FACE_PRESENCE = 0.5
-
-
-def load_litert(feature: str) -> Any:
-    """``ai_edge_litert.interpreter``, or :class:`MissingExtraError` naming the extra."""
-    try:
-        return importlib.import_module("ai_edge_litert.interpreter")
-    except ImportError as err:
-        raise MissingExtraError(feature, "mediapipe", "ai-edge-litert==2.3.0") from err
 
 
 def mediapipe_model(relative: str, feature: str) -> Path:
@@ -138,25 +127,6 @@ def letterboxed(width_px: int, height_px: int) -> RotatedRect:
     return RotatedRect(width_px / 2.0, height_px / 2.0, side, side)
 
 
-def ssd_anchor_centres() -> FloatArray:
-    """SsdAnchorsCalculator for the short-range detector: ``(896, 2)`` anchor centres in
-    [0, 1] (fixed_anchor_size: every anchor is 1 x 1, so only centres matter). Layers of
-    the same stride share a grid; each layer has one aspect ratio plus the interpolated
-    one, so two anchors a cell at stride 8 and six at stride 16."""
-    centres: list[tuple[float, float]] = []
-    layer = 0
-    while layer < len(_ANCHOR_STRIDES):
-        stride = _ANCHOR_STRIDES[layer]
-        same = sum(1 for s in _ANCHOR_STRIDES[layer:] if s == stride)
-        cells = math.ceil(_DETECTOR_SIZE / stride)
-        for y in range(cells):
-            for x in range(cells):
-                centre = ((x + _ANCHOR_OFFSET) / cells, (y + _ANCHOR_OFFSET) / cells)
-                centres.extend([centre] * (2 * same))
-        layer += same
-    return np.array(centres, dtype=np.float64)
-
-
 @dataclasses.dataclass(frozen=True)
 class FaceDetection:
     """The best face of an image: its box ``(xmin, ymin, xmax, ymax)`` and six keypoints
@@ -182,13 +152,12 @@ class FaceDetector:
     """FaceDetectionShortRangeCpu: the best face found in an image (None below
     ``min_score``), as the face mesh's first (and, with one face, only) detection."""
 
-    def __init__(self, litert: Any, model: Path, min_score: float) -> None:
-        self._it = litert.Interpreter(model_path=str(model), num_threads=1)
-        self._it.allocate_tensors()
+    def __init__(self, model: Path, min_score: float, feature: str) -> None:
+        self._it = new_interpreter(model, feature)
         self._input = self._it.get_input_details()[0]["index"]
         outputs = {d["shape"][-1]: d["index"] for d in self._it.get_output_details()}
         self._boxes, self._scores = outputs[4 + 2 * _NUM_KEYPOINTS], outputs[1]
-        self._anchors = ssd_anchor_centres()
+        self._anchors = ssd_anchor_centres(_ANCHOR_STRIDES, _DETECTOR_SIZE)
         self.min_score = min_score
 
     def detect(self, rgb: ImageArray) -> FaceDetection | None:
@@ -201,7 +170,7 @@ class FaceDetector:
         raw = self._it.get_tensor(self._boxes)[0].astype(np.float64)
         logits = self._it.get_tensor(self._scores)[0, :, 0].astype(np.float64)
         # TensorsToDetectionsCalculator: sigmoid of the clipped logit, kept at min_score
-        scores = 1.0 / (1.0 + np.exp(-np.clip(logits, -_SCORE_CLIP, _SCORE_CLIP)))
+        scores = sigmoid(np.clip(logits, -_SCORE_CLIP, _SCORE_CLIP))
         keep = np.flatnonzero(scores >= self.min_score)
         if keep.size == 0:
             return None
@@ -250,9 +219,8 @@ class FaceLandmarks:
     """FaceLandmarkCpu: the 468 landmarks of the face in a ROI, in image pixels with z
     on the scale of x (None when the face-presence score is below ``min_presence``)."""
 
-    def __init__(self, litert: Any, model: Path, min_presence: float = MIN_FACE_PRESENCE) -> None:
-        self._it = litert.Interpreter(model_path=str(model), num_threads=1)
-        self._it.allocate_tensors()
+    def __init__(self, model: Path, feature: str, min_presence: float = MIN_FACE_PRESENCE) -> None:
+        self._it = new_interpreter(model, feature)
         self._input = self._it.get_input_details()[0]["index"]
         outputs = {d["shape"][-1]: d["index"] for d in self._it.get_output_details()}
         self._points, self._flag = outputs[3 * _NUM_LANDMARKS], outputs[1]
@@ -266,8 +234,8 @@ class FaceLandmarks:
         self._it.set_tensor(self._input, tensor)
         self._it.invoke()
         # TensorsToFloatsCalculator (sigmoid) and ThresholdingCalculator
-        logit = float(self._it.get_tensor(self._flag).reshape(-1)[0])
-        if 1.0 / (1.0 + math.exp(-logit)) < self.min_presence:
+        logit = self._it.get_tensor(self._flag).reshape(-1)[:1]
+        if float(sigmoid(logit)[0]) < self.min_presence:
             return None
         raw = self._it.get_tensor(self._points).reshape(_NUM_LANDMARKS, 3).astype(np.float64)
         # TensorsToLandmarksCalculator: [0, 1] of the ROI, z scaled as x (normalize_z 1);
@@ -283,16 +251,14 @@ class LiteFaceMesh:
     (``(468, 3)``), or None where no face is found. One thread at a time."""
 
     def __init__(self, min_face_score: float, feature: str = "the facemesh head-pose estimator"):
-        litert = load_litert(feature)
         detector = mediapipe_model(DETECTOR_MODEL, feature)
         landmarks = mediapipe_model(LANDMARKS_MODEL, feature)
-        with quiet_native_logs():  # "INFO: Created TensorFlow Lite XNNPACK delegate for CPU."
-            self.detector = FaceDetector(litert, detector, min_face_score)
-            self.landmarker = FaceLandmarks(litert, landmarks)
-            # the first invoke of each sets itself up: not on a frame's time
-            blank = np.zeros((64, 64, 3), dtype=np.uint8)
-            self.detector.detect(blank)
-            self.landmarker.landmarks(blank, RotatedRect(32.0, 32.0, 64.0, 64.0))
+        self.detector = FaceDetector(detector, min_face_score, feature)
+        self.landmarker = FaceLandmarks(landmarks, feature)
+        # the first invoke of each sets itself up: not on a frame's time
+        blank = np.zeros((64, 64, 3), dtype=np.uint8)
+        self.detector.detect(blank)
+        self.landmarker.landmarks(blank, RotatedRect(32.0, 32.0, 64.0, 64.0))
 
     def process(self, rgb: ImageArray) -> FloatArray | None:
         face = self.detector.detect(rgb)
@@ -315,7 +281,5 @@ __all__ = [
     "image_to_tensor",
     "landmarks_roi",
     "letterboxed",
-    "load_litert",
     "mediapipe_model",
-    "ssd_anchor_centres",
 ]

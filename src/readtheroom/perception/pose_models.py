@@ -32,12 +32,14 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from readtheroom.errors import MissingExtraError, PerceptionError
+from readtheroom.errors import PerceptionError
 from readtheroom.records import FloatArray, ImageArray
 
-from .native_logs import quiet_native_logs
+from .litert import interpreter_class, new_interpreter, sigmoid, ssd_anchor_centres
 
 _DETECTOR_SIZE = 224
+_ANCHOR_STRIDES = (8, 16, 32, 32, 32)  # SsdAnchorsCalculator: 5 layers
+_FEATURE = "the mediapipe pose backend's litert runtime"
 _LANDMARKS_SIZE = 256
 _NUM_LANDMARKS = 39  # 33 pose + 2 auxiliary (ROI) + 4 unused
 _POSE_LANDMARKS = 33
@@ -69,32 +71,6 @@ class PoseLandmarks:
 
     xy: FloatArray
     visibility: FloatArray
-
-
-def litert_interpreter_class() -> Any:
-    """``ai_edge_litert.interpreter.Interpreter``, or the error naming the extra."""
-    try:
-        from ai_edge_litert.interpreter import Interpreter
-    except ImportError as err:
-        raise MissingExtraError(
-            "the mediapipe pose backend's litert runtime", "mediapipe", "ai-edge-litert"
-        ) from err
-    return Interpreter
-
-
-def new_interpreter(model: bytes) -> Any:
-    """A one-thread LiteRT interpreter (XNNPACK) on ``model``, started quietly."""
-    Interpreter = litert_interpreter_class()  # noqa: N806 (a class)
-    with quiet_native_logs():  # "INFO: Created TensorFlow Lite XNNPACK delegate for CPU."
-        interpreter = Interpreter(model_content=model, num_threads=1)
-        interpreter.allocate_tensors()
-    return interpreter
-
-
-def _sigmoid(x: npt.NDArray[np.floating[Any]]) -> npt.NDArray[np.float64]:
-    with np.errstate(over="ignore"):  # exp overflows to inf for very negative x: 1 / inf = 0
-        out: npt.NDArray[np.float64] = 1.0 / (1.0 + np.exp(-x.astype(np.float64)))
-    return out
 
 
 def _warp(rgb: ImageArray, roi: Roi, size: int, border: int) -> ImageArray:
@@ -129,34 +105,15 @@ def _roi_from_points(
     return Roi(x0 / w, y0 / h, side * _ROI_SCALE / w, side * _ROI_SCALE / h, angle)
 
 
-def _ssd_anchor_centres() -> npt.NDArray[np.float32]:
-    """SsdAnchorsCalculator for the pose detector: 5 layers, strides 8, 16, 32, 32, 32,
-    aspect ratio 1 plus the interpolated one, fixed size: only the centres matter."""
-    strides = (8, 16, 32, 32, 32)
-    out = []
-    i = 0
-    while i < len(strides):
-        j = i
-        while j < len(strides) and strides[j] == strides[i]:
-            j += 1
-        per_cell = 2 * (j - i)  # layers of one stride share a grid; 2 anchors each
-        n = math.ceil(_DETECTOR_SIZE / strides[i])
-        ys, xs = np.meshgrid((np.arange(n) + 0.5) / n, (np.arange(n) + 0.5) / n, indexing="ij")
-        cells = np.stack([xs.ravel(), ys.ravel()], axis=1)
-        out.append(np.repeat(cells, per_cell, axis=0))
-        i = j
-    return np.concatenate(out).astype(np.float32)
-
-
 class PoseDetector:
     """``pose_detection.tflite``: the best pose ROI in an image, or None."""
 
     def __init__(self, model: bytes, min_score: float) -> None:
-        self._it = new_interpreter(model)
+        self._it = new_interpreter(model, _FEATURE)
         self._input = self._it.get_input_details()[0]["index"]
         outs = sorted(self._it.get_output_details(), key=lambda d: d["shape"][-1])
         self._scores, self._boxes = outs[0]["index"], outs[1]["index"]  # 1 and 12 wide
-        self._anchors = _ssd_anchor_centres()
+        self._anchors = ssd_anchor_centres(_ANCHOR_STRIDES, _DETECTOR_SIZE).astype(np.float32)
         self.min_score = min_score
 
     def detect(self, rgb: ImageArray) -> Roi | None:
@@ -169,7 +126,7 @@ class PoseDetector:
         self._it.set_tensor(self._input, (x.astype(np.float32) / 127.5 - 1.0)[None])
         self._it.invoke()
         raw = self._it.get_tensor(self._boxes)[0]
-        scores = _sigmoid(np.clip(self._it.get_tensor(self._scores)[0, :, 0], -100.0, 100.0))
+        scores = sigmoid(np.clip(self._it.get_tensor(self._scores)[0, :, 0], -100.0, 100.0))
         keep = np.flatnonzero(scores >= self.min_score)
         if keep.size == 0:
             return None
@@ -218,7 +175,7 @@ class PoseLandmarkModel:
     """``pose_landmark_full.tflite`` on one ROI: the 39 landmarks, or None (no presence)."""
 
     def __init__(self, model: bytes, min_presence: float) -> None:
-        self._it = new_interpreter(model)
+        self._it = new_interpreter(model, _FEATURE)
         self._input = self._it.get_input_details()[0]["index"]
         by_size = {int(np.prod(d["shape"])): d["index"] for d in self._it.get_output_details()}
         self._landmarks = by_size[_NUM_LANDMARKS * 5]
@@ -249,7 +206,7 @@ class PoseLandmarkModel:
             axis=1,
         )
         z = raw[:_USED_LANDMARKS, 2].astype(np.float64) / _LANDMARKS_SIZE * roi.width
-        vis = _sigmoid(raw[:_USED_LANDMARKS, 3]).astype(np.float32)
+        vis = sigmoid(raw[:_USED_LANDMARKS, 3]).astype(np.float32)
         return _LandmarkOutput(xy=xy, z=z, visibility=vis)
 
 
@@ -273,7 +230,7 @@ def _refine_from_heatmap(
     steps = np.arange(-off, off + 1)
     rows = np.clip(row, 0, hm_h - 1)[:, None] + steps  # n x 7, heatmap rows
     cols = np.clip(col, 0, hm_w - 1)[:, None] + steps
-    conf = _sigmoid(
+    conf = sigmoid(
         padded[rows[:, :, None] + off, cols[:, None, :] + off, np.arange(n)[:, None, None]]
     )
     total = conf.sum(axis=(1, 2))
@@ -331,7 +288,7 @@ class PoseModels:
     def __init__(
         self, detector_model: bytes, landmark_model: bytes, min_score: float, copies: int = 1
     ) -> None:
-        litert_interpreter_class()  # a missing extra fails here with its message
+        interpreter_class(_FEATURE)  # a missing extra fails here with its message
         self._free: queue.SimpleQueue[tuple[PoseDetector, PoseLandmarkModel]] = queue.SimpleQueue()
         for _ in range(copies):
             pair = (
