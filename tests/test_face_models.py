@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from readtheroom.errors import ConfigError, MissingExtraError
-from readtheroom.perception.face_models import LiteFaceMesh, RotatedRect
+from readtheroom.perception.face_models import FULL_RANGE, FaceDetector, LiteFaceMesh, RotatedRect
 from readtheroom.perception.head_pose import (
     HEAD_POSE_ESTIMATORS,
     RUNTIMES,
@@ -169,3 +169,51 @@ def test_the_runtime_option_has_its_choices_and_tracking_needs_the_graph() -> No
         HEAD_POSE_ESTIMATORS.create("facemesh", runtime="onnx")
     with pytest.raises(ConfigError, match="runtime=graph"):
         HEAD_POSE_ESTIMATORS.create("facemesh", tracking=True)
+
+
+@pytest.mark.realdata
+def test_the_full_range_detector_finds_the_graphs_faces(realdata: Path) -> None:
+    """The mediapipe backend's person finder: MediaPipe's FaceDetection(model_selection=1)
+    against ours at its effective threshold, 0.6 (its subgraph's own, whatever
+    min_detection_confidence says). Over every 10th frame of the real clips at 640 px the
+    two found the same number of faces on 304 of 304 frames, corners a median 0.05 px
+    and at most 3 px apart (bench/RESULTS.md, issue 17 session 9 (lead))."""
+    cv2 = pytest.importorskip("cv2")
+    from mediapipe.python.solutions import face_detection
+
+    ours = FaceDetector(FULL_RANGE, 0.6, "test")
+    graph = face_detection.FaceDetection(model_selection=1, min_detection_confidence=0.5)
+    found = 0
+    try:
+        with open_recording(realdata / "two_girls_turns.mp4") as rec:
+            for frame in rec.frames(end_s=4.0):
+                if frame.index % 20:
+                    continue
+                rgb = np.ascontiguousarray(
+                    cv2.resize(frame.rgb, (640, 360), interpolation=cv2.INTER_AREA)
+                )
+                want = graph.process(rgb).detections or []
+                got = ours.detect_all(rgb)
+                assert len(got) == len(want), f"frame {frame.index}"
+                for mine, theirs in zip(got, want, strict=True):
+                    b = theirs.location_data.relative_bounding_box
+                    corners = (
+                        b.xmin * 640,
+                        b.ymin * 360,
+                        (b.xmin + b.width) * 640,
+                        (b.ymin + b.height) * 360,
+                    )
+                    assert np.allclose(mine.box_px, corners, atol=WORST_PX)
+                    assert mine.score == pytest.approx(theirs.score[0], abs=0.01)
+                found += len(got)
+    finally:
+        graph.close()
+    assert found >= 10  # both girls on most of the 6 frames
+
+
+def test_the_full_range_anchors_are_one_a_cell() -> None:
+    anchors = ssd_anchor_centres(
+        FULL_RANGE.strides, FULL_RANGE.input_px, FULL_RANGE.anchors_per_layer
+    )
+    assert anchors.shape == (2304, 2)  # FaceDetectionFullRange's num_boxes: 48 x 48 cells
+    assert np.allclose(anchors[:2], [[0.5 / 48, 0.5 / 48], [1.5 / 48, 0.5 / 48]])

@@ -26,6 +26,7 @@ from readtheroom.records import Frame, ImageArray
 pytest.importorskip("mediapipe")
 pytest.importorskip("ai_edge_litert")
 
+from readtheroom.perception.litert import mediapipe_modules_dir
 from readtheroom.perception.mediapipe_backend import (
     MediaPipeBackend,
     MediaPipeOptions,
@@ -36,10 +37,7 @@ from readtheroom.perception.pose_models import (
     PoseModels,
     read_models,
 )
-from readtheroom.perception.task_bundle import (
-    mediapipe_modules_dir,
-    pose_landmarker_bundle,
-)
+from readtheroom.perception.task_bundle import pose_landmarker_bundle
 
 
 def _frames(path: Path, every: int, count: int, width: int = 640) -> list[tuple[float, ImageArray]]:
@@ -87,7 +85,7 @@ def test_first_frame_matches_the_graph(realdata: Path) -> None:
     assert result.pose_landmarks, "the graph finds the woman: the frame is a fair test"
     want = np.array([[m.x, m.y] for m in result.pose_landmarks[0]])
     want_vis = np.array([m.visibility for m in result.pose_landmarks[0]])
-    got = LitePoseTracker(PoseModels(*read_models(mediapipe_modules_dir()), 0.5))
+    got = LitePoseTracker(PoseModels(*read_models(mediapipe_modules_dir("test")), 0.5))
     pose = got.detect_for_video(crop, 0)
     assert pose is not None
     err_px = np.linalg.norm((pose.xy - want) * crop.shape[0], axis=1)
@@ -130,7 +128,7 @@ def test_litert_runtime_without_the_package(monkeypatch: pytest.MonkeyPatch) -> 
 
 
 def test_no_pose_in_a_blank_image_and_the_detector_runs_again() -> None:
-    tracker = LitePoseTracker(PoseModels(*read_models(mediapipe_modules_dir()), 0.5))
+    tracker = LitePoseTracker(PoseModels(*read_models(mediapipe_modules_dir("test")), 0.5))
     blank = np.zeros((256, 256, 3), dtype=np.uint8)
     assert tracker.detect_for_video(blank, 0) is None
     assert tracker.detect_for_video(blank, 333) is None

@@ -21,7 +21,6 @@ time (LiteRT interpreters are not thread-safe).
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import math
 from pathlib import Path
 
@@ -29,25 +28,40 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from readtheroom.errors import MissingExtraError
 from readtheroom.records import ImageArray
 
-from .litert import new_interpreter, sigmoid, ssd_anchor_centres
+from .litert import mediapipe_model, new_interpreter, sigmoid, ssd_anchor_centres
 
 FloatArray = npt.NDArray[np.float64]
 
-DETECTOR_MODEL = "face_detection/face_detection_short_range.tflite"
 LANDMARKS_MODEL = "face_landmark/face_landmark.tflite"
 
-# FaceDetectionShortRange's FaceDetectionOptions and FaceDetection's SsdAnchorsCalculator.
-_DETECTOR_SIZE = 128
-_ANCHOR_STRIDES = (8, 16, 16, 16)
-# TensorsToDetectionsCalculator: 16 coordinates a box (x, y, w, h, then 6 keypoints),
-# all in input pixels (x_scale = y_scale = w_scale = h_scale = 128).
+
+@dataclasses.dataclass(frozen=True)
+class DetectorModel:
+    """One of MediaPipe's face detectors, as its FaceDetectionOptions set it up: the
+    model file, the square input side (also the x/y/w/h scale of its coordinates), the
+    SsdAnchorsCalculator strides and whether each layer adds the interpolated anchor
+    (``interpolated_scale_aspect_ratio`` 1.0: two anchors a cell and layer; 0.0: one)."""
+
+    model: str
+    input_px: int
+    strides: tuple[int, ...]
+    anchors_per_layer: int
+
+
+#: FaceDetectionShortRange (face_detection_short_range.pbtxt): the face mesh's detector.
+SHORT_RANGE = DetectorModel(
+    "face_detection/face_detection_short_range.tflite", 128, (8, 16, 16, 16), 2
+)
+#: FaceDetectionFullRange (face_detection_full_range.pbtxt, the sparse model the
+#: solution's model_selection=1 loads): faces up to ~5 m, the mediapipe backend's.
+FULL_RANGE = DetectorModel("face_detection/face_detection_full_range_sparse.tflite", 192, (4,), 1)
+# TensorsToDetectionsCalculator (face_detection.pbtxt): 16 coordinates a box (x, y, w,
+# h, then 6 keypoints), in input pixels; the logit clipped to +-100, then the sigmoid.
 _NUM_KEYPOINTS = 6
-_COORD_SCALE = 128.0
 _SCORE_CLIP = 100.0
-# NonMaxSuppressionCalculator: weighted, IoU.
+# NonMaxSuppressionCalculator (face_detection.pbtxt): weighted, IoU above 0.3.
 _NMS_MIN_IOU = 0.3
 # FaceDetectionFrontDetectionToRoi: DetectionsToRectsCalculator rotates the box so the
 # eyes (keypoints 0 and 1) are level; RectTransformationCalculator squares it on its
@@ -60,18 +74,6 @@ _ROI_SCALE = 1.5
 _LANDMARKS_SIZE = 192
 _NUM_LANDMARKS = 468
 MIN_FACE_PRESENCE = 0.5
-
-
-def mediapipe_model(relative: str, feature: str) -> Path:
-    """A ``.tflite`` file shipped in the mediapipe wheel, found without importing
-    mediapipe (its import costs start-up time and nothing here needs its graphs)."""
-    spec = importlib.util.find_spec("mediapipe")
-    if spec is None or not spec.submodule_search_locations:
-        raise MissingExtraError(feature, "mediapipe", "mediapipe==0.10.14")
-    path = Path(next(iter(spec.submodule_search_locations))) / "modules" / relative
-    if not path.is_file():
-        raise MissingExtraError(f"{feature} ({path} is missing)", "mediapipe", "mediapipe==0.10.14")
-    return path
 
 
 @dataclasses.dataclass(frozen=True)
@@ -149,22 +151,30 @@ def _iou(box: FloatArray, boxes: FloatArray) -> FloatArray:
 
 
 class FaceDetector:
-    """FaceDetectionShortRangeCpu: the best face found in an image (None below
-    ``min_score``), as the face mesh's first (and, with one face, only) detection."""
+    """FaceDetection (face_detection.pbtxt) with one of its models: the faces found in
+    an image at ``min_score`` or above, best first."""
 
-    def __init__(self, model: Path, min_score: float, feature: str) -> None:
-        self._it = new_interpreter(model, feature)
+    def __init__(self, detector: DetectorModel, min_score: float, feature: str) -> None:
+        self._it = new_interpreter(mediapipe_model(detector.model, feature), feature)
         self._input = self._it.get_input_details()[0]["index"]
         outputs = {d["shape"][-1]: d["index"] for d in self._it.get_output_details()}
         self._boxes, self._scores = outputs[4 + 2 * _NUM_KEYPOINTS], outputs[1]
-        self._anchors = ssd_anchor_centres(_ANCHOR_STRIDES, _DETECTOR_SIZE)
+        self._size = detector.input_px
+        self._anchors = ssd_anchor_centres(
+            detector.strides, detector.input_px, detector.anchors_per_layer
+        )
         self.min_score = min_score
 
     def detect(self, rgb: ImageArray) -> FaceDetection | None:
+        """The best face (the face mesh keeps one: ClipDetectionVectorSizeCalculator)."""
+        faces = self.detect_all(rgb, most=1)
+        return faces[0] if faces else None
+
+    def detect_all(self, rgb: ImageArray, most: int | None = None) -> list[FaceDetection]:
         h, w = rgb.shape[:2]
         roi = letterboxed(w, h)
         # ImageToTensorCalculator: keep_aspect_ratio, BORDER_ZERO, values in [-1, 1]
-        tensor = image_to_tensor(rgb, roi, _DETECTOR_SIZE, cv2.BORDER_CONSTANT, (-1.0, 1.0))
+        tensor = image_to_tensor(rgb, roi, self._size, cv2.BORDER_CONSTANT, (-1.0, 1.0))
         self._it.set_tensor(self._input, tensor)
         self._it.invoke()
         raw = self._it.get_tensor(self._boxes)[0].astype(np.float64)
@@ -173,34 +183,42 @@ class FaceDetector:
         scores = sigmoid(np.clip(logits, -_SCORE_CLIP, _SCORE_CLIP))
         keep = np.flatnonzero(scores >= self.min_score)
         if keep.size == 0:
-            return None
+            return []
         # ... boxes and keypoints decoded from the anchors (x before y: reverse order)
         anchors = self._anchors[keep]
-        coords = raw[keep] / _COORD_SCALE
+        coords = raw[keep] / float(self._size)
         centre = coords[:, :2] + anchors
         half = coords[:, 2:4] / 2.0
         boxes = np.concatenate([centre - half, centre + half], axis=1)
         points = coords[:, 4:].reshape(-1, _NUM_KEYPOINTS, 2) + anchors[:, np.newaxis]
         valid = (half >= 0).all(axis=1)  # negative sizes are dropped (b/171391719)
         boxes, points, scores = boxes[valid], points[valid], scores[keep][valid]
-        if not len(scores):
-            return None
-        # NonMaxSuppressionCalculator (WEIGHTED): the first detection out is the best
-        # box's, its corners and keypoints the score-weighted mean of every box
-        # overlapping it by more than the IoU threshold; the face mesh keeps only it
-        # (ClipDetectionVectorSizeCalculator, num_faces = 1).
-        best = int(np.argmax(scores))
-        near = _iou(boxes[best], boxes) > _NMS_MIN_IOU
-        weights = scores[near] / scores[near].sum()
-        box = weights @ boxes[near]
-        kps = np.einsum("n,nkd->kd", weights, points[near])
-        # DetectionProjectionCalculator: from the letterboxed tensor back to the image
-        (x0, y0), (x1, y1) = roi.to_image(box.reshape(2, 2))
-        return FaceDetection(
-            box_px=(float(x0), float(y0), float(x1), float(y1)),
-            keypoints_px=roi.to_image(kps),
-            score=float(scores[best]),
-        )
+        out: list[FaceDetection] = []
+        # NonMaxSuppressionCalculator (WEIGHTED): the best box left takes every box left
+        # overlapping it by more than the IoU threshold (itself included); its corners
+        # and keypoints become their score-weighted mean, its score stays its own.
+        left = np.argsort(-scores, kind="stable")
+        while left.size and (most is None or len(out) < most):
+            best = left[0]
+            near = _iou(boxes[best], boxes[left]) > _NMS_MIN_IOU
+            # an empty box overlaps nothing, itself neither: it is kept as it is, and
+            # the calculator's loop stops there (nothing was removed)
+            stop = not near.any()
+            group = left[:1] if stop else left[near]
+            weights = scores[group] / scores[group].sum()
+            box = weights @ boxes[group]
+            kps = np.einsum("n,nkd->kd", weights, points[group])
+            # DetectionProjectionCalculator: from the letterboxed tensor back to the image
+            (x0, y0), (x1, y1) = roi.to_image(box.reshape(2, 2))
+            out.append(
+                FaceDetection(
+                    box_px=(float(x0), float(y0), float(x1), float(y1)),
+                    keypoints_px=roi.to_image(kps),
+                    score=float(scores[best]),
+                )
+            )
+            left = left[:0] if stop else left[~near]
+        return out
 
 
 def landmarks_roi(face: FaceDetection) -> RotatedRect:
@@ -251,9 +269,8 @@ class LiteFaceMesh:
     (``(468, 3)``), or None where no face is found. One thread at a time."""
 
     def __init__(self, min_face_score: float, feature: str = "the facemesh head-pose estimator"):
-        detector = mediapipe_model(DETECTOR_MODEL, feature)
         landmarks = mediapipe_model(LANDMARKS_MODEL, feature)
-        self.detector = FaceDetector(detector, min_face_score, feature)
+        self.detector = FaceDetector(SHORT_RANGE, min_face_score, feature)
         self.landmarker = FaceLandmarks(landmarks, feature)
         # the first invoke of each sets itself up: not on a frame's time
         blank = np.zeros((64, 64, 3), dtype=np.uint8)
@@ -272,7 +289,10 @@ class LiteFaceMesh:
 
 
 __all__ = [
+    "FULL_RANGE",
     "MIN_FACE_PRESENCE",
+    "SHORT_RANGE",
+    "DetectorModel",
     "FaceDetection",
     "FaceDetector",
     "FaceLandmarks",
@@ -281,5 +301,4 @@ __all__ = [
     "image_to_tensor",
     "landmarks_roi",
     "letterboxed",
-    "mediapipe_model",
 ]

@@ -10,6 +10,7 @@ the logistic activation; they are here once.
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import math
 from pathlib import Path
 from typing import Any
@@ -23,6 +24,24 @@ from .native_logs import quiet_native_logs
 
 #: The pip requirement the LiteRT runtimes need (the mediapipe extra holds it).
 LITERT_REQUIREMENT = "ai-edge-litert==2.3.0"
+
+
+def mediapipe_modules_dir(feature: str) -> Path:
+    """The ``modules`` folder of the mediapipe wheel, where its ``.tflite`` files are,
+    found without importing mediapipe (its import costs start-up time, and nothing run
+    through LiteRT needs its graphs)."""
+    spec = importlib.util.find_spec("mediapipe")
+    if spec is None or not spec.submodule_search_locations:
+        raise MissingExtraError(feature, "mediapipe", "mediapipe==0.10.14")
+    return Path(next(iter(spec.submodule_search_locations))) / "modules"
+
+
+def mediapipe_model(relative: str, feature: str) -> Path:
+    """A ``.tflite`` file shipped in the mediapipe wheel (``relative`` to its modules)."""
+    path = mediapipe_modules_dir(feature) / relative
+    if not path.is_file():
+        raise MissingExtraError(f"{feature} ({path} is missing)", "mediapipe", "mediapipe==0.10.14")
+    return path
 
 
 def interpreter_class(feature: str) -> Any:
@@ -53,11 +72,14 @@ def sigmoid(x: npt.NDArray[np.floating[Any]]) -> npt.NDArray[np.float64]:
     return out
 
 
-def ssd_anchor_centres(strides: tuple[int, ...], input_size_px: int) -> npt.NDArray[np.float64]:
-    """SsdAnchorsCalculator with ``fixed_anchor_size`` and one aspect ratio plus the
-    interpolated one: the ``(n, 2)`` anchor centres in [0, 1], x first. Every anchor is
-    1 x 1, so only centres matter; consecutive layers of one stride share a grid, with
-    two anchors a cell for each of them (anchor offset 0.5)."""
+def ssd_anchor_centres(
+    strides: tuple[int, ...], input_size_px: int, anchors_per_layer: int = 2
+) -> npt.NDArray[np.float64]:
+    """SsdAnchorsCalculator with ``fixed_anchor_size`` and one aspect ratio: the ``(n,
+    2)`` anchor centres in [0, 1], x first. Every anchor is 1 x 1, so only centres
+    matter; consecutive layers of one stride share a grid, with ``anchors_per_layer``
+    anchors a cell for each of them (2 with the interpolated anchor, 1 without; anchor
+    offset 0.5)."""
     out = []
     i = 0
     while i < len(strides):
@@ -67,7 +89,7 @@ def ssd_anchor_centres(strides: tuple[int, ...], input_size_px: int) -> npt.NDAr
         n = math.ceil(input_size_px / strides[i])
         ys, xs = np.meshgrid((np.arange(n) + 0.5) / n, (np.arange(n) + 0.5) / n, indexing="ij")
         cells = np.stack([xs.ravel(), ys.ravel()], axis=1)
-        out.append(np.repeat(cells, 2 * (j - i), axis=0))
+        out.append(np.repeat(cells, anchors_per_layer * (j - i), axis=0))
         i = j
     return np.concatenate(out).astype(np.float64)
 
@@ -75,6 +97,8 @@ def ssd_anchor_centres(strides: tuple[int, ...], input_size_px: int) -> npt.NDAr
 __all__ = [
     "LITERT_REQUIREMENT",
     "interpreter_class",
+    "mediapipe_model",
+    "mediapipe_modules_dir",
     "new_interpreter",
     "sigmoid",
     "ssd_anchor_centres",

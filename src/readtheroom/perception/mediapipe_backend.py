@@ -38,10 +38,12 @@ from readtheroom.records import FloatArray, Frame, FramePeople, ImageArray, Pers
 from .base import POSE_BACKENDS
 from .coco import blazepose_to_coco
 from .distance import DEFAULT_RADIUS_PX, shoulder_distance_m
+from .face_models import FULL_RANGE, FaceDetector
 from .head_pose import cut_square
+from .litert import mediapipe_modules_dir
 from .native_logs import ignore_mediapipe_protobuf_warning, import_mediapipe, quiet_native_logs
 from .pose_models import LitePoseTracker, PoseModels, read_models
-from .task_bundle import mediapipe_modules_dir, pose_landmarker_bundle
+from .task_bundle import pose_landmarker_bundle
 from .tracking import ByteTracker, iou_matrix
 
 log = logging.getLogger(__name__)
@@ -76,7 +78,10 @@ RUNTIMES = ("graph", "litert")
 class MediaPipeOptions(PluginOptions):
     detect_every: int = option(5, "frames between face-detector runs", min=1)
     max_people: int = option(8, "most people tracked at once", min=1)
-    min_face_score: float = option(0.5, "face detection threshold", min=0.0, max=1.0)
+    # 0.6: the threshold the graph runtime's full-range face detector always applies
+    min_face_score: float = option(
+        0.6, "face detection threshold (litert runtime)", min=0.0, max=1.0
+    )
     min_pose_score: float = option(
         0.5, "BlazePose detection / presence / tracking threshold", min=0.0, max=1.0
     )
@@ -114,10 +119,40 @@ class MediaPipeBackend:
     # Bumped whenever the same frames would give other keypoints (caches of real-clip
     # keypoints key on it: evaluation.realdata_keypoints). 2: one follower per head.
     # 3: the followers through LiteRT by default (runtime=graph gives revision 2's).
-    revision = 3
+    # 4: the full-range face detector through LiteRT too (litert runtime).
+    revision = 4
 
     def __init__(self, options: MediaPipeOptions | None = None) -> None:
         o = options or MediaPipeOptions()
+        self.detect_every = o.detect_every
+        self.max_people = o.max_people
+        self.min_pose_score = o.min_pose_score
+        self.min_keypoint_conf = o.min_keypoint_conf
+        self.depth_radius_px = o.depth_radius_px
+        self.runtime = o.runtime
+        self._lite: PoseModels | None = None
+        self._lite_faces: FaceDetector | None = None
+        self._faces: Any = None
+        self._bundle = ""
+        if o.runtime == "litert":
+            # Nothing of MediaPipe but its model files: no import, no graph.
+            feature = "the mediapipe pose backend's litert runtime"
+            models = read_models(mediapipe_modules_dir(feature))
+            # One pair of interpreters per worker thread: the followers run in parallel.
+            self._lite = PoseModels(*models, o.min_pose_score, copies=o.num_threads)
+            # The full-range detector runs on the caller's thread only.
+            self._lite_faces = FaceDetector(FULL_RANGE, o.min_face_score, feature)
+        else:
+            self._start_graphs(o)
+        self._pool = ThreadPoolExecutor(max_workers=o.num_threads, thread_name_prefix="mediapipe")
+        self._tracker = ByteTracker(max_lost_frames=o.max_lost_frames)
+        self._followers: list[_Follower] = []
+        self._frames_seen = 0
+        self._lost_one = False
+        self._cooldown: list[tuple[npt.NDArray[np.float64], int]] = []
+        self._closed = False
+
+    def _start_graphs(self, o: MediaPipeOptions) -> None:
         mp = import_mediapipe("the mediapipe pose backend")  # without pyplot (native_logs)
         try:
             from mediapipe.python.solutions import face_detection
@@ -130,34 +165,17 @@ class MediaPipeBackend:
         self._mp = mp
         self._vision = vision
         self._base_options = BaseOptions
-        self.detect_every = o.detect_every
-        self.max_people = o.max_people
-        self.min_pose_score = o.min_pose_score
-        self.min_keypoint_conf = o.min_keypoint_conf
-        self.depth_radius_px = o.depth_radius_px
-        self.runtime = o.runtime
-        self._lite: PoseModels | None = None
-        self._bundle = ""
-        if o.runtime == "litert":
-            # One pair of interpreters per worker thread: the followers run in parallel.
-            models = read_models(mediapipe_modules_dir())
-            self._lite = PoseModels(*models, o.min_pose_score, copies=o.num_threads)
-        else:
-            self._bundle = str(pose_landmarker_bundle(o.cache_dir))
+        self._bundle = str(pose_landmarker_bundle(o.cache_dir))
         # model_selection=1 is the full-range (up to ~5 m) model, shipped in the wheel.
+        # Its subgraph keeps its own threshold, 0.6, whatever min_detection_confidence
+        # says (measured, bench/RESULTS.md issue 17 session 9 (lead)): min_face_score
+        # counts in the litert runtime only.
         with quiet_native_logs():
             self._faces = face_detection.FaceDetection(
                 model_selection=1, min_detection_confidence=o.min_face_score
             )
             # Its TFLite interpreter starts (and prints) on the first image, not here.
             self._faces.process(np.zeros((64, 64, 3), dtype=np.uint8))
-        self._pool = ThreadPoolExecutor(max_workers=o.num_threads, thread_name_prefix="mediapipe")
-        self._tracker = ByteTracker(max_lost_frames=o.max_lost_frames)
-        self._followers: list[_Follower] = []
-        self._frames_seen = 0
-        self._lost_one = False
-        self._cooldown: list[tuple[npt.NDArray[np.float64], int]] = []
-        self._closed = False
 
     # -- streaming API ---------------------------------------------------------------
 
@@ -215,7 +233,8 @@ class MediaPipeBackend:
         if self._closed:
             return
         self.reset()
-        self._faces.close()
+        if self._faces is not None:
+            self._faces.close()
         self._pool.shutdown(wait=True)
         self._closed = True
 
@@ -230,6 +249,12 @@ class MediaPipeBackend:
     def _detect_faces(self, rgb: ImageArray) -> list[tuple[float, float, float]]:
         """Faces as (centre x, centre y, size) in pixels."""
         h, w = rgb.shape[:2]
+        if self._lite_faces is not None:
+            out: list[tuple[float, float, float]] = []
+            for face in self._lite_faces.detect_all(rgb):
+                x0, y0, x1, y1 = face.box_px
+                out.append(((x0 + x1) / 2, (y0 + y1) / 2, max(x1 - x0, y1 - y0)))
+            return out
         result = self._faces.process(rgb)
         out = []
         for det in result.detections or ():

@@ -18,7 +18,7 @@ from pathlib import Path
 
 from readtheroom.atomic import write_bytes
 from readtheroom.errors import PerceptionError
-from readtheroom.perception.native_logs import import_mediapipe
+from readtheroom.perception.litert import mediapipe_modules_dir
 
 log = logging.getLogger(__name__)
 
@@ -40,11 +40,6 @@ def cache_dir() -> Path:
     return (Path(xdg) if xdg else Path.home() / ".cache") / "readtheroom"
 
 
-def mediapipe_modules_dir() -> Path:
-    mediapipe = import_mediapipe("the mediapipe pose backend")
-    return Path(str(mediapipe.__file__)).parent / "modules"
-
-
 def _with_metadata(model: bytes, name: str, mean: float, std: float) -> bytes:
     from mediapipe.tasks.python.metadata.metadata_writers import metadata_writer, writer_utils
 
@@ -64,7 +59,7 @@ def pose_landmarker_bundle(directory: str | os.PathLike[str] | None = None) -> P
     The file name carries a hash of the source models, so a different mediapipe wheel
     gets its own bundle.
     """
-    modules = mediapipe_modules_dir()
+    modules = mediapipe_modules_dir("the mediapipe pose backend")
     sources: dict[str, tuple[bytes, tuple[float, float]]] = {}
     digest = hashlib.sha256(str(_FORMAT).encode())
     for member, (rel, norm) in _SOURCES.items():

@@ -84,7 +84,7 @@
       mediapipe:
         detect_every: 5  # mediapipe: frames between face-detector runs
         max_people: 8  # mediapipe: most people tracked at once
-        min_face_score: 0.5  # mediapipe: face detection threshold
+        min_face_score: 0.6  # mediapipe: face detection threshold (litert runtime)
         min_pose_score: 0.5  # mediapipe: BlazePose detection / presence / tracking threshold
         min_keypoint_conf: 0.0  # mediapipe: visibility below which a keypoint is dropped
         num_threads: 2  # mediapipe: worker threads
