@@ -115,7 +115,9 @@ def test_backend_runtimes_agree_on_a_clip(realdata: Path) -> None:
 def test_runtime_choices() -> None:
     spec = {s.name: s for s in option_specs(MediaPipeOptions)}["runtime"]
     assert spec.choices == ("graph", "litert")
-    assert spec.default == "litert"  # bench/RESULTS.md, issue 17 session 9 (lead)
+    assert (
+        spec.default == "graph"
+    )  # bench/RESULTS.md, issue 17 session 9 (lead): why not litert yet
     with pytest.raises(OptionError, match="runtime='tflite': choose one of graph, litert"):
         MediaPipeOptions(runtime="tflite")
 

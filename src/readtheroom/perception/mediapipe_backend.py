@@ -79,8 +79,12 @@ class MediaPipeOptions(PluginOptions):
     detect_every: int = option(5, "frames between face-detector runs", min=1)
     max_people: int = option(8, "most people tracked at once", min=1)
     # 0.6: the threshold the graph runtime's full-range face detector always applies
+    # (its subgraph's own, whatever it is given): the litert runtime's, the same faces
     min_face_score: float = option(
-        0.6, "face detection threshold (litert runtime)", min=0.0, max=1.0
+        0.6,
+        "face detection threshold (litert runtime; the graph's is always 0.6)",
+        min=0.0,
+        max=1.0,
     )
     min_pose_score: float = option(
         0.5, "BlazePose detection / presence / tracking threshold", min=0.0, max=1.0
@@ -93,7 +97,7 @@ class MediaPipeOptions(PluginOptions):
     depth_radius_px: float = option(DEFAULT_RADIUS_PX, "depth sampling radius", unit="px", min=0.0)
     cache_dir: str | None = option(None, "where the .task bundle is built (graph runtime)")
     runtime: str = option(
-        "litert",
+        "graph",
         "how each follower runs BlazePose: graph (MediaPipe's PoseLandmarker) or litert "
         "(the two models through ai-edge-litert, without the graph)",
         choices=RUNTIMES,
@@ -118,9 +122,9 @@ class MediaPipeBackend:
     name = "mediapipe"
     # Bumped whenever the same frames would give other keypoints (caches of real-clip
     # keypoints key on it: evaluation.realdata_keypoints). 2: one follower per head.
-    # 3: the followers through LiteRT by default (runtime=graph gives revision 2's).
-    # 4: the full-range face detector through LiteRT too (litert runtime).
-    revision = 4
+    # (runtime=litert, opt-in: BlazePose and the full-range face detector through LiteRT,
+    # other keypoints; kept keypoints key on the options too.)
+    revision = 2
 
     def __init__(self, options: MediaPipeOptions | None = None) -> None:
         o = options or MediaPipeOptions()

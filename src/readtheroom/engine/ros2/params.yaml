@@ -84,13 +84,13 @@
       mediapipe:
         detect_every: 5  # mediapipe: frames between face-detector runs
         max_people: 8  # mediapipe: most people tracked at once
-        min_face_score: 0.6  # mediapipe: face detection threshold (litert runtime)
+        min_face_score: 0.6  # mediapipe: face detection threshold (litert runtime; the graph's is always 0.6)
         min_pose_score: 0.5  # mediapipe: BlazePose detection / presence / tracking threshold
         min_keypoint_conf: 0.0  # mediapipe: visibility below which a keypoint is dropped
         num_threads: 2  # mediapipe: worker threads
         max_lost_frames: 30  # mediapipe: frames a hidden person keeps their track id
         depth_radius_px: 8.0  # mediapipe: depth sampling radius (px)
-        runtime: "litert"  # mediapipe: how each follower runs BlazePose: graph (MediaPipe's PoseLandmarker) or litert (the two models through ai-edge-litert, without the graph)
+        runtime: "graph"  # mediapipe: how each follower runs BlazePose: graph (MediaPipe's PoseLandmarker) or litert (the two models through ai-edge-litert, without the graph)
       precomputed:
         depth_radius_px: 8.0  # precomputed: depth sampling radius (px)
       rtmlib:
